@@ -1,0 +1,40 @@
+"""Shared fixtures: the shipped vehicle, and a CLI runner that captures exit code and streams."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from torsim.model.parameters import DATA_DIR, load_vehicle
+
+BR120_TEXT = (DATA_DIR / "br120.toml").read_text()
+
+
+@pytest.fixture(scope="session")
+def br120():
+    return load_vehicle("br120")
+
+
+def run_cli(*args: str, cwd: Path | None = None, env: dict | None = None):
+    """Run ``torsim ARGS`` in a subprocess, as a user would; returns CompletedProcess."""
+    return subprocess.run(
+        [sys.executable, "-m", "torsim.cli.main", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=env,
+        timeout=600,
+    )
+
+
+def assert_clean_error(proc, *needles: str) -> None:
+    """Exit code 2, one message on stderr naming ``needles``, no traceback."""
+    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
+    assert "Traceback" not in proc.stderr, proc.stderr
+    lines = [line for line in proc.stderr.strip().splitlines() if line.strip()]
+    assert len(lines) == 1, proc.stderr
+    for needle in needles:
+        assert needle in proc.stderr, (needle, proc.stderr)

@@ -1,0 +1,90 @@
+"""Parameter files: validation and the one-clear-message rule."""
+
+from __future__ import annotations
+
+import pytest
+
+from torsim.errors import TorsimInputError
+from torsim.model.parameters import load_vehicle, parse_value
+
+from .conftest import BR120_TEXT, assert_clean_error, run_cli
+
+
+def write(tmp_path, text, name="veh.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_shipped_set_has_table1(br120):
+    springs = br120.drivetrain.springs
+    assert springs["wheelset_axle"].stiffness == 7.06e6
+    assert springs["coupling_wheel_side"].damping == 11731.40
+    assert br120.motor.t_i == pytest.approx(2 * br120.motor.t_ers)
+
+
+def test_override_by_dotted_path(br120):
+    veh = load_vehicle("br120", [("drivetrain.springs.wheelset_axle.stiffness", 8e6)])
+    assert veh.drivetrain.springs["wheelset_axle"].stiffness == 8e6
+    assert veh.param_hash() != br120.param_hash()
+
+
+def test_override_unknown_path():
+    with pytest.raises(TorsimInputError, match="no key 'stiffnes'"):
+        load_vehicle("br120", [("drivetrain.springs.wheelset_axle.stiffnes", 8e6)])
+
+
+def test_parse_value():
+    assert parse_value("3") == 3 and parse_value("2.5e6") == 2.5e6
+    assert parse_value("open_loop") == "open_loop" and parse_value("[1, 2]") == [1, 2]
+
+
+BAD_FILES = {
+    "unknown key": (
+        BR120_TEXT.replace("gear_ratio = 4.818", "gear_ratio = 4.818\ngear_ration = 4"),
+        ["drivetrain.gear_ration", "unknown key"],
+    ),
+    "negative stiffness": (
+        BR120_TEXT.replace("stiffness = 7.06e6", "stiffness = -7.06e6"),
+        ["drivetrain.springs.wheelset_axle.stiffness", "greater than 0"],
+    ),
+    "missing inertia": (
+        BR120_TEXT.replace("[drivetrain.inertias.left_wheel]\ninertia = 159.999\n", ""),
+        ["left_wheel", "not an inertia"],
+    ),
+    "non-numeric": (
+        BR120_TEXT.replace("inertia = 464.408", 'inertia = "heavy"'),
+        ["drivetrain.inertias.rotor.inertia", "valid number"],
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_FILES))
+def test_bad_file_api(tmp_path, case):
+    text, needles = BAD_FILES[case]
+    path = write(tmp_path, text)
+    with pytest.raises(TorsimInputError) as info:
+        load_vehicle(str(path))
+    for needle in needles:
+        assert needle in str(info.value)
+    assert str(path) in str(info.value)
+
+
+@pytest.mark.parametrize("case", sorted(BAD_FILES))
+def test_bad_file_cli(tmp_path, case):
+    text, needles = BAD_FILES[case]
+    path = write(tmp_path, text)
+    proc = run_cli("modal", "--vehicle", str(path))
+    assert_clean_error(proc, str(path), *needles)
+
+
+def test_unknown_vehicle_name_cli():
+    assert_clean_error(run_cli("modal", "--vehicle", "br999"), "br999", "br120")
+
+
+def test_bad_set_cli():
+    assert_clean_error(run_cli("modal", "--set", "drivetrain.nope=1"), "nope", "--set")
+
+
+def test_missing_file_cli(tmp_path):
+    assert_clean_error(run_cli("modal", "--vehicle", str(tmp_path / "none.toml")), "not found")

@@ -1,0 +1,1 @@
+"""The ``torsim`` command line: a thin typer face over the Python API."""

@@ -1,0 +1,108 @@
+"""``torsim modal`` and ``torsim identify``: the levitating drive train."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from torsim.cli.common import clean_errors, parse_floats, parse_sets, print_json
+from torsim.errors import TorsimInputError
+from torsim.model.modal import choose_physical, identify_inertias, modal_analysis
+from torsim.model.parameters import load_vehicle
+
+VEHICLE_HELP = "vehicle: a shipped name (br120) or a TOML file path"
+SET_HELP = (
+    "override a parameter by dotted path, e.g. drivetrain.springs.wheelset_axle.stiffness=7e6"
+)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("modal")(modal)
+    app.command("identify")(identify)
+
+
+@clean_errors
+def modal(
+    vehicle: str = typer.Option("br120", "--vehicle", help=VEHICLE_HELP),
+    sets: list[str] = typer.Option(None, "--set", help=SET_HELP),
+    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
+    plot: Path = typer.Option(None, "--plot", help="write the mode shapes to this PNG"),
+) -> None:
+    """Eigenfrequencies, damping ratios and mode shapes of the levitating drive train."""
+    veh = load_vehicle(vehicle, parse_sets(sets))
+    result = modal_analysis(veh.drivetrain)
+    if plot is not None:
+        from torsim.plots import plot_mode_shapes
+
+        plot_mode_shapes(result, plot)
+    if as_json:
+        print_json(result.to_dict())
+        return
+    console = Console()
+    table = Table(title=f"Levitating drive train: {veh.name}")
+    for col in ("mode", "f \\[Hz]", "f_d \\[Hz]", "zeta \\[-]"):
+        table.add_column(col, justify="right")
+    for i, (f, fd, z) in enumerate(
+        zip(result.frequencies_hz, result.damped_frequencies_hz, result.damping_ratios, strict=True)
+    ):
+        table.add_row(str(i + 1), f"{f:.2f}", f"{fd:.2f}", f"{z:.4f}")
+    console.print(table)
+    shapes = Table(title="Mode shapes (standardised amplitudes, wheel side)")
+    shapes.add_column("component")
+    for i, f in enumerate(result.frequencies_hz):
+        shapes.add_column(f"{i + 1}: {f:.1f} Hz", justify="right")
+    for k, name in enumerate(result.coordinates):
+        shapes.add_row(name, *[f"{m[k]:+.3f}" for m in result.mode_shapes])
+    console.print(shapes)
+    if plot is not None:
+        console.print(f"mode shapes written to {plot}")
+
+
+@clean_errors
+def identify(
+    targets: str = typer.Option(..., "--targets", help="measured non-zero eigenfrequencies, Hz"),
+    vehicle: str = typer.Option("br120", "--vehicle", help=VEHICLE_HELP),
+    sets: list[str] = typer.Option(None, "--set", help=SET_HELP),
+    starts: int = typer.Option(60, "--starts", help="multi-start count of the search"),
+    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
+) -> None:
+    """Fit the inertias (equal wheels) to measured eigenfrequencies; list every exact solution."""
+    veh = load_vehicle(vehicle, parse_sets(sets))
+    target_hz = parse_floats(targets, "--targets")
+    try:
+        solutions = identify_inertias(veh.drivetrain, target_hz, starts=starts)
+    except ValueError as exc:
+        raise TorsimInputError(str(exc), source="--targets") from None
+    chosen = choose_physical(solutions)
+    reason = (
+        "the physical family: the rotor carries the largest reflected inertia (at least twice any "
+        "other); of several such, the one with the largest rotor"
+    )
+    if as_json:
+        print_json(
+            {
+                "targets_hz": target_hz,
+                "solutions": [s.__dict__ for s in solutions],
+                "chosen": None if chosen is None else solutions.index(chosen),
+                "reason": reason,
+            }
+        )
+        return
+    console = Console()
+    names = list(veh.drivetrain.inertias)
+    table = Table(title="Inertia sets \\[kg m^2, wheel side] reproducing " + targets + " Hz")
+    table.add_column("inertia")
+    for i, s in enumerate(solutions):
+        table.add_column(f"#{i}" + (" chosen" if s is chosen else ""), justify="right")
+    for n in names:
+        table.add_row(n, *[f"{s.inertias[n]:.6g}" for s in solutions])
+    table.add_row("max |res| \\[Hz]", *[f"{s.max_abs_residual_hz:.1e}" for s in solutions])
+    table.add_row("physical", *["yes" if s.physical else "no" for s in solutions])
+    console.print(table)
+    if chosen is None:
+        console.print("no physical solution found (rotor is never the largest inertia)")
+    else:
+        console.print(f"chosen: #{solutions.index(chosen)} — {reason}")

@@ -1,0 +1,179 @@
+"""Modal analysis of the levitating drive train and identification of unknown inertias.
+
+The article's Table 3 gives the eigenfrequencies of the free drive train (no contact), Table 1
+the stiffnesses and damping rates, but no inertias. :func:`identify_inertias` recovers them:
+with the table's springs and equal wheel inertias there are five unknowns for five non-zero
+frequencies. The problem has several exact solutions; only the family in which the rotor carries
+by far the largest reflected inertia is physical (a ~1.4 MW traction motor has ~20 kg m² of its
+own, ×i² ≈ 460 kg m² on the wheel side), see :func:`choose_physical`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import exudyn as exu
+import numpy as np
+import scipy.linalg
+from scipy.optimize import least_squares
+
+from torsim.model.drivetrain import build_levitating, chain_matrices
+from torsim.model.parameters import DriveTrain
+
+
+@dataclass
+class ModalResult:
+    """Eigen-analysis of the levitating drive train, modes sorted by undamped frequency."""
+
+    coordinates: list[str]
+    frequencies_hz: list[float]  # undamped eigenfrequencies [Hz]
+    damped_frequencies_hz: list[float]  # damped eigenfrequencies [Hz]
+    damping_ratios: list[float]  # modal damping ratios [-] (0 for the rigid-body mode)
+    mode_shapes: list[list[float]]  # per mode: amplitude per coordinate, max |amplitude| = 1
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _normalise(vec: np.ndarray) -> np.ndarray:
+    """Scale so that the largest-magnitude entry is +1 (the article's 'standardised' amplitudes)."""
+    k = int(np.argmax(np.abs(vec)))
+    return vec / vec[k]
+
+
+def modal_analysis(drivetrain: DriveTrain) -> ModalResult:
+    """Undamped and damped modes of the free drive train from Exudyn's eigenvalue solver."""
+    _, mbs, handles = build_levitating(drivetrain)
+    omega2, vectors = exu.solver.ComputeODE2Eigenvalues(mbs, useAbsoluteValues=True)
+    order = np.argsort(omega2)
+    omega2, vectors = np.asarray(omega2)[order], np.asarray(vectors)[:, order]
+    idx = [handles.ode2[n] for n in handles.names]
+    omega = np.sqrt(np.clip(omega2, 0.0, None))
+    omega[omega < 1e-3 * max(omega.max(), 1.0)] = 0.0  # rigid-body mode: numerically ~1e-5 rad/s
+
+    lam, _ = exu.solver.ComputeODE2Eigenvalues(
+        mbs, computeComplexEigenvalues=True, useAbsoluteValues=False
+    )
+    lam = np.asarray(lam)
+    damped, ratios = [], []
+    for w in omega:
+        if w == 0.0:
+            damped.append(0.0)
+            ratios.append(0.0)
+            continue
+        # each oscillating mode is a conjugate pair; pick the one with |λ| nearest ω (Im ≥ 0)
+        cand = lam[lam.imag >= 0]
+        j = int(np.argmin(np.abs(np.abs(cand) - w)))
+        damped.append(float(cand[j].imag / (2 * math.pi)))
+        ratios.append(float(-cand[j].real / abs(cand[j])))
+    shapes = [_normalise(vectors[idx, m]).tolist() for m in range(len(omega))]
+    return ModalResult(
+        coordinates=handles.names,
+        frequencies_hz=(omega / (2 * math.pi)).tolist(),
+        damped_frequencies_hz=damped,
+        damping_ratios=ratios,
+        mode_shapes=shapes,
+    )
+
+
+def frequencies_scipy(mass: np.ndarray, stiffness: np.ndarray) -> np.ndarray:
+    """Undamped eigenfrequencies [Hz] of K φ = ω² M φ by scipy (sorted)."""
+    w2 = scipy.linalg.eigh(stiffness, mass, eigvals_only=True)
+    return np.sqrt(np.clip(w2, 0.0, None)) / (2 * math.pi)
+
+
+# ----------------------------------------------------------------------------- identification
+
+
+@dataclass
+class InertiaSolution:
+    """One set of inertias [kg m^2, wheel side] reproducing the target frequencies."""
+
+    inertias: dict[str, float]
+    frequencies_hz: list[float]
+    residuals_hz: list[float]
+    max_abs_residual_hz: float
+    physical: bool
+
+
+def identify_inertias(
+    drivetrain: DriveTrain,
+    targets_hz: list[float],
+    equal: list[tuple[str, ...]] | None = None,
+    bounds: tuple[float, float] = (0.1, 5000.0),
+    starts: int = 60,
+    seed: int = 1,
+) -> list[InertiaSolution]:
+    """All distinct inertia sets whose non-zero eigenfrequencies match ``targets_hz``.
+
+    The springs of ``drivetrain`` are kept; each group in ``equal`` (default: the two wheels)
+    shares one unknown, every other inertia is its own unknown. The number of unknowns must equal
+    the number of targets. Multi-start least squares in log-space within ``bounds`` [kg m^2];
+    solutions with a residual below 1e-6 Hz are kept, duplicates merged, sorted by rotor inertia
+    (largest first). Nothing is chosen here: see :func:`choose_physical`.
+    """
+    names, _, stiffness, _ = chain_matrices(drivetrain)
+    if equal is None:
+        equal = [(drivetrain.right_wheel, drivetrain.left_wheel)]
+    groups: list[list[str]] = [list(g) for g in equal]
+    grouped = {n for g in groups for n in g}
+    groups += [[n] for n in names if n not in grouped]
+    if len(groups) != len(targets_hz):
+        raise ValueError(
+            f"{len(groups)} unknown inertias but {len(targets_hz)} target frequencies; "
+            "they must be equal"
+        )
+    pos = {n: i for i, n in enumerate(names)}
+    target = np.sort(np.asarray(targets_hz, float))
+
+    def expand(logj: np.ndarray) -> np.ndarray:
+        j = np.empty(len(names))
+        for g, lj in zip(groups, logj, strict=True):
+            for n in g:
+                j[pos[n]] = math.exp(lj)
+        return j
+
+    def residual(logj: np.ndarray) -> np.ndarray:
+        f = frequencies_scipy(np.diag(expand(logj)), stiffness)[1:]
+        return (f - target) / target
+
+    rng = np.random.default_rng(seed)
+    lo, hi = math.log(bounds[0]), math.log(bounds[1])
+    found: list[np.ndarray] = []
+    for _ in range(starts):
+        x0 = rng.uniform(lo, hi, len(groups))
+        sol = least_squares(residual, x0, bounds=(lo, hi), xtol=1e-15, ftol=1e-15, gtol=1e-15)
+        if np.max(np.abs(sol.fun)) > 1e-7:
+            continue
+        j = expand(sol.x)
+        if not any(np.allclose(j, k, rtol=1e-4) for k in found):
+            found.append(j)
+    solutions = []
+    for j in found:
+        f = frequencies_scipy(np.diag(j), stiffness)
+        res = f[1:] - target
+        inertias = {n: float(j[pos[n]]) for n in names}
+        solutions.append(
+            InertiaSolution(
+                inertias=inertias,
+                frequencies_hz=f.tolist(),
+                residuals_hz=res.tolist(),
+                max_abs_residual_hz=float(np.max(np.abs(res))),
+                physical=is_physical(inertias, drivetrain.motor),
+            )
+        )
+    solutions.sort(key=lambda s: -s.inertias[drivetrain.motor])
+    return solutions
+
+
+def is_physical(inertias: dict[str, float], motor: str) -> bool:
+    """The rotor is the largest reflected inertia, at least twice any other."""
+    others = [v for k, v in inertias.items() if k != motor]
+    return inertias[motor] >= 2.0 * max(others)
+
+
+def choose_physical(solutions: list[InertiaSolution]) -> InertiaSolution | None:
+    """The physical solution: rotor ≥ 2× every other inertia; of several, the largest rotor."""
+    physical = [s for s in solutions if s.physical]
+    return physical[0] if physical else None

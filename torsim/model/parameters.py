@@ -1,0 +1,315 @@
+"""Typed, validated parameter sets: vehicle (drive train, wheel, contact, motor, control, train).
+
+A vehicle is a TOML file with the schema below; the shipped class 120 set is
+``torsim/model/data/br120.toml`` (``--vehicle br120``). Every field carries its unit in its
+description. Values are checked on load (unknown keys, wrong types, non-positive stiffnesses,
+springs between inertias that do not exist, ...) and any failure becomes a single
+:class:`~torsim.errors.TorsimInputError` that names the file, the key and what was expected.
+
+Conventions: SI units; drive-train quantities are reflected to the wheelset side unless an
+entry says ``side = "motor"``, in which case the builder multiplies by ``gear_ratio**2``.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import tomllib
+from importlib.resources import files
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from torsim.errors import TorsimInputError
+
+DATA_DIR = Path(str(files("torsim.model") / "data"))
+
+Side = Literal["wheel", "motor"]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+class Inertia(_Strict):
+    """One rotational inertia of the drive train."""
+
+    inertia: float = Field(gt=0, description="moment of inertia [kg m^2]")
+    side: Side = Field("wheel", description="'motor' if given on the motor side of the gear")
+
+
+class Spring(_Strict):
+    """A torsional spring-damper between two inertias of the drive train."""
+
+    between: tuple[str, str] = Field(description="names of the two inertias it connects")
+    stiffness: float = Field(gt=0, description="torsional stiffness [Nm/rad]")
+    damping: float = Field(ge=0, description="torsional damping rate [Nm s/rad]")
+    side: Side = Field("wheel", description="'motor' if given on the motor side of the gear")
+
+
+class DriveTrain(_Strict):
+    """The rotational chain (or tree) from rotor to wheels."""
+
+    gear_ratio: float = Field(gt=0, description="motor speed / wheel speed [-]")
+    inertias: dict[str, Inertia] = Field(description="inertias by name, rotor first")
+    springs: dict[str, Spring] = Field(description="spring-dampers by name")
+    motor: str = Field("rotor", description="inertia the motor torque acts on")
+    right_wheel: str = Field("right_wheel", description="directly driven wheel (contact 1)")
+    left_wheel: str = Field("left_wheel", description="indirectly driven wheel (contact 2)")
+    axle: str = Field("wheelset_axle", description="spring whose torque is the dynamic torque")
+
+    @model_validator(mode="after")
+    def _check_topology(self) -> DriveTrain:
+        names = set(self.inertias)
+        for role in ("motor", "right_wheel", "left_wheel"):
+            if getattr(self, role) not in names:
+                raise ValueError(
+                    f"{role} = '{getattr(self, role)}' is not an inertia; expected one of "
+                    f"{sorted(names)}"
+                )
+        if self.axle not in self.springs:
+            raise ValueError(
+                f"axle = '{self.axle}' is not a spring; expected one of {sorted(self.springs)}"
+            )
+        for sname, spring in self.springs.items():
+            for end in spring.between:
+                if end not in names:
+                    raise ValueError(
+                        f"springs.{sname}.between names '{end}', which is not an inertia; "
+                        f"expected one of {sorted(names)}"
+                    )
+            if spring.between[0] == spring.between[1]:
+                raise ValueError(f"springs.{sname} connects '{spring.between[0]}' to itself")
+        # connected: every inertia reachable from the motor through springs
+        reached, todo = {self.motor}, [self.motor]
+        while todo:
+            node = todo.pop()
+            for spring in self.springs.values():
+                if node in spring.between:
+                    other = spring.between[1] if spring.between[0] == node else spring.between[0]
+                    if other not in reached:
+                        reached.add(other)
+                        todo.append(other)
+        if reached != names:
+            raise ValueError(f"inertias {sorted(names - reached)} are not connected to the motor")
+        return self
+
+    def reflected_inertias(self) -> dict[str, float]:
+        """Inertias reflected to the wheel side [kg m^2], in chain order."""
+        i2 = self.gear_ratio**2
+        return {n: j.inertia * (i2 if j.side == "motor" else 1.0) for n, j in self.inertias.items()}
+
+    def reflected_springs(self) -> dict[str, tuple[str, str, float, float]]:
+        """(end 1, end 2, stiffness [Nm/rad], damping [Nm s/rad]) reflected to the wheel side."""
+        i2 = self.gear_ratio**2
+        out = {}
+        for n, s in self.springs.items():
+            f = i2 if s.side == "motor" else 1.0
+            out[n] = (s.between[0], s.between[1], s.stiffness * f, s.damping * f)
+        return out
+
+
+class Wheel(_Strict):
+    """Wheel and rail geometry and material at the contact."""
+
+    radius: float = Field(gt=0, description="rolling radius r_w [m]")
+    load: float = Field(gt=0, description="static wheel load Q [N]")
+    transverse_radius: float | None = Field(
+        None, description="wheel tread transverse radius [m]; none = flat (conical) tread"
+    )
+    rail_head_radius: float = Field(gt=0, description="rail head transverse radius [m]")
+    youngs_modulus: float = Field(gt=0, description="Young's modulus E of wheel and rail [Pa]")
+    poisson: float = Field(ge=0, le=0.5, description="Poisson's ratio nu [-]")
+
+
+class Contact(_Strict):
+    """Tangential contact law and adhesion condition."""
+
+    law: Literal["polach", "fastsim", "kalker"] = Field("polach", description="contact law")
+    condition: str = Field(
+        "article", description="adhesion condition: a built-in name or a TOML file path"
+    )
+    mu0: float | None = Field(None, gt=0, description="override of the condition's mu0 [-]")
+    k_a: float | None = Field(None, gt=0, le=1, description="override: Polach kA [-]")
+    k_s: float | None = Field(None, gt=0, le=1, description="override: Polach kS [-]")
+    polach_a: float | None = Field(None, gt=0, le=1, description="override: Polach A [-]")
+    polach_b: float | None = Field(None, ge=0, description="override: Polach B [s/m]")
+    v_min: float = Field(
+        0.1, gt=0, description="creepage regularisation speed [m/s]: s = w / max(|V|, v_min)"
+    )
+    fastsim_grid: int = Field(24, ge=4, description="FASTSIM strips and elements per strip")
+
+
+class Motor(_Strict):
+    """Torque-controlled traction motor as a PT2 element (article eq. 8)."""
+
+    t_ers: float = Field(gt=0, description="substitute time constant T_ers [s]")
+    t_i: float = Field(gt=0, description="time constant T_I [s]")
+
+
+class Control(_Strict):
+    """Drive/slip controller, chosen by ``kind``."""
+
+    kind: str = Field("schwartz", description="schwartz | constant_torque | open_loop")
+    sample_time: float = Field(1e-3, gt=0, description="controller sample time [s]")
+    delta_a: float = Field(0.275, gt=0, description="Schwartz acceleration offset [m/s^2]")
+    delta_m: float = Field(100.0, gt=0, description="Schwartz torque deviation, motor side [Nm]")
+    k_p: float = Field(13.3e3, gt=0, description="speed controller gain, wheel side [Nm s/rad]")
+    accel_filter_time: float = Field(
+        0.2, gt=0, description="time constant of the vehicle-acceleration estimate [s]"
+    )
+    torque: float = Field(0.0, description="constant_torque: set value, wheel side [Nm]")
+    table: list[tuple[float, float]] = Field(
+        default_factory=list, description="open_loop: [time s, torque Nm wheel side] pairs"
+    )
+
+
+class Train(_Strict):
+    """The train the locomotive pulls, for resistance and inertia (quarter model per axle)."""
+
+    mass: float = Field(gt=0, description="total train mass, locomotive included [kg]")
+    driven_axles: int = Field(4, ge=1, description="driven axles sharing the train [-]")
+    kind: Literal["passenger", "cargo"] = Field("passenger", description="for k_air")
+    k_roll: float = Field(1.5e-3, ge=0, description="rolling resistance factor [-] (eq. 6)")
+    k_air: float | None = Field(
+        None, ge=0, description="air resistance factor [(km/h)^-2] (eq. 7); none = by kind"
+    )
+
+    @property
+    def mass_per_axle(self) -> float:
+        """Translational mass carried by one drive train [kg]."""
+        return self.mass / self.driven_axles
+
+
+class Vehicle(_Strict):
+    """A complete parameter set for one driven wheelset and its share of the train."""
+
+    name: str
+    description: str = ""
+    drivetrain: DriveTrain
+    wheel: Wheel
+    contact: Contact = Contact()
+    motor: Motor
+    control: Control = Control()
+    train: Train
+
+    def param_hash(self) -> str:
+        """SHA-256 of the canonical JSON of the whole tree."""
+        return stable_hash(self.model_dump(mode="json"))
+
+
+def stable_hash(data: Any) -> str:
+    """SHA-256 hex digest of ``data`` as canonical JSON (sorted keys)."""
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+# ----------------------------------------------------------------------------- loading
+
+
+def read_toml(path: Path) -> dict:
+    """Read a TOML file; a missing or malformed file is a TorsimInputError naming it."""
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise TorsimInputError("file not found", source=str(path)) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise TorsimInputError(f"not valid TOML ({exc})", source=str(path)) from None
+
+
+def parse_value(text: str) -> Any:
+    """A ``--set`` value: a TOML literal (number, bool, array, quoted string) or a bare string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def set_dotted(data: dict, path: str, value: Any, source: str = "--set") -> None:
+    """Set ``data[a][b][c] = value`` for ``path = 'a.b.c'``; the path must already exist."""
+    keys = path.split(".")
+    node = data
+    for i, k in enumerate(keys):
+        if not isinstance(node, dict) or k not in node:
+            where = ".".join(keys[:i]) or "the top level"
+            options = sorted(node) if isinstance(node, dict) else []
+            raise TorsimInputError(
+                f"no key '{k}' under {where}; expected one of {options}", source=source, key=path
+            )
+        if i == len(keys) - 1:
+            node[k] = value
+        else:
+            node = node[k]
+
+
+def split_override(item: str) -> tuple[str, Any]:
+    """``'a.b=3'`` → ``('a.b', 3)``."""
+    if "=" not in item:
+        raise TorsimInputError("expected KEY=VALUE", source="--set", key=item)
+    key, _, value = item.partition("=")
+    return key.strip(), parse_value(value.strip())
+
+
+def validate(model: type[BaseModel], data: dict, source: str) -> Any:
+    """Validate ``data`` as ``model``; any failure becomes one TorsimInputError."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        raise TorsimInputError(describe_validation_error(exc), source=source) from None
+
+
+def describe_validation_error(exc: ValidationError) -> str:
+    """One line per pydantic error: 'key: what was expected (got …)'."""
+    parts = []
+    for err in exc.errors():
+        key = ".".join(str(p) for p in err["loc"])
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key"
+        elif err["type"] == "missing":
+            msg = "required key is missing"
+        got = err.get("input")
+        got_txt = "" if err["type"] in ("missing", "extra_forbidden") else f" (got {got!r})"
+        parts.append(f"{key}: {msg}{got_txt}" if key else f"{msg}{got_txt}")
+    return "; ".join(parts)
+
+
+def vehicle_path(name_or_path: str) -> Path:
+    """Resolve ``--vehicle``: a shipped name (``br120``) or a TOML file path."""
+    shipped = DATA_DIR / f"{name_or_path}.toml"
+    if "/" not in name_or_path and not name_or_path.endswith(".toml"):
+        if shipped.exists():
+            return shipped
+        known = sorted(p.stem for p in DATA_DIR.glob("*.toml") if p.stem != "conditions")
+        raise TorsimInputError(
+            f"unknown vehicle '{name_or_path}'; expected one of {known} or a TOML file path",
+            source="--vehicle",
+        )
+    return Path(name_or_path)
+
+
+def load_vehicle(name_or_path: str = "br120", overrides: list[tuple[str, Any]] = ()) -> Vehicle:
+    """Load and validate a vehicle, then apply ``(dotted.key, value)`` overrides.
+
+    Raises TorsimInputError naming the file and key on any problem.
+    """
+    path = vehicle_path(name_or_path)
+    data = read_toml(path)
+    vehicle = validate(Vehicle, data, source=str(path))
+    if overrides:
+        full = vehicle.model_dump(mode="python")
+        for key, value in overrides:
+            set_dotted(full, key, value)
+        vehicle = validate(Vehicle, full, source=f"{path} with --set")
+    return vehicle
+
+
+def with_overrides(vehicle: Vehicle, overrides: dict[str, Any]) -> Vehicle:
+    """A copy of ``vehicle`` with dotted-path overrides applied and validated."""
+    full = copy.deepcopy(vehicle.model_dump(mode="python"))
+    for key, value in overrides.items():
+        set_dotted(full, key, value)
+    return validate(Vehicle, full, source=f"{vehicle.name} with overrides")
