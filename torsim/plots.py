@@ -43,3 +43,43 @@ def plot_mode_shapes(result, path: Path, modes: tuple[int, ...] | None = None) -
     axes[-1].set_xticks(x, [c.replace("_", " ") for c in result.coordinates], rotation=15)
     axes[-1].set_xlabel("drive-train component (rotor → left wheel), angles wheel side [rad/rad]")
     return _save(fig, path)
+
+
+def plot_adhesion_curves(curves, path: Path, title: str = "") -> Path:
+    """μ over slip velocity, one line per (law, speed), maxima marked (article Figs. 5 and 9)."""
+    fig, ax = plt.subplots(figsize=(8, 5))
+    styles = {"polach": "-", "fastsim": "--", "kalker": ":"}
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    speeds = sorted({c.speed_kmh for c in curves})
+    ymax = (
+        max(max(c.mu_max for c in curves if c.law != "kalker"), 0.05)
+        if any(c.law != "kalker" for c in curves)
+        else 0.5
+    )
+    for c in curves:
+        color = colors[speeds.index(c.speed_kmh) % len(colors)]
+        ax.plot(
+            c.slip_velocity_ms * 3.6,
+            c.mu,
+            styles.get(c.law, "-"),
+            color=color,
+            label=f"{c.law}, V = {c.speed_kmh:g} km/h",
+        )
+        if c.law == "polach":
+            ax.plot(c.slip_velocity_at_max_ms * 3.6, c.mu_max, "o", color=color)
+            ax.annotate(
+                f"{c.mu_max:.3f}",
+                (c.slip_velocity_at_max_ms * 3.6, c.mu_max),
+                textcoords="offset points",
+                xytext=(4, 5),
+                fontsize=8,
+                color=color,
+            )
+    ax.set_ylim(0, 1.15 * ymax)
+    ax.set_xlim(0, max(c.slip_velocity_ms.max() for c in curves) * 3.6)
+    ax.set_xlabel("slip velocity w = ωr − V [km/h]")
+    ax.set_ylabel("adhesion coefficient μ = F/Q [-]")
+    ax.set_title(f"Adhesion characteristics {title}".strip())
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)

@@ -1,5 +1,96 @@
-"""``torsim contact curves`` (filled in by the contact module)."""
+"""``torsim contact curves``: adhesion characteristics μ(w) per vehicle speed (Figs. 5 and 9)."""
+
+from __future__ import annotations
+
+from pathlib import Path
 
 import typer
+from rich.console import Console
+from rich.table import Table
+
+from torsim.cli.common import clean_errors, parse_floats, parse_sets, print_json
+from torsim.errors import TorsimInputError
+from torsim.model.contact import LAWS, adhesion_curve, contact_patch, resolve_condition
+from torsim.model.parameters import load_vehicle
 
 app = typer.Typer(no_args_is_help=True)
+
+
+@app.command("curves")
+@clean_errors
+def curves(
+    speeds: str = typer.Option("10,20,36,200", "--speeds", help="vehicle speeds, km/h"),
+    condition: str = typer.Option(None, "--condition", help="adhesion condition name or TOML"),
+    law: str = typer.Option("polach", "--law", help="polach|fastsim|kalker, comma-separated"),
+    max_slip: float = typer.Option(5.0, "--max-slip", help="largest slip velocity, m/s"),
+    vehicle: str = typer.Option("br120", "--vehicle", help="vehicle name or TOML file"),
+    sets: list[str] = typer.Option(None, "--set", help="parameter override KEY=VALUE"),
+    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
+    plot: Path = typer.Option(None, "--plot", help="write the curves to this PNG"),
+    csv: Path = typer.Option(None, "--csv", help="write the curves to this CSV"),
+) -> None:
+    """Adhesion coefficient over slip velocity for each vehicle speed."""
+    veh = load_vehicle(vehicle, parse_sets(sets))
+    laws = [x.strip() for x in law.split(",") if x.strip()]
+    for name in laws:
+        if name not in LAWS:
+            raise TorsimInputError(
+                f"unknown law '{name}'; expected one of {list(LAWS)}", source="--law"
+            )
+    if max_slip <= 0:
+        raise TorsimInputError(f"must be > 0 m/s, got {max_slip}", source="--max-slip")
+    cond = resolve_condition(veh.contact, condition)
+    patch = contact_patch(veh.wheel)
+    import numpy as np
+
+    grid = max_slip * np.linspace(0.0, 1.0, 400) ** 2
+    result = [
+        adhesion_curve(name, patch, cond, v, grid, veh.contact.v_min, veh.contact.fastsim_grid)
+        for name in laws
+        for v in parse_floats(speeds, "--speeds")
+    ]
+    if plot is not None:
+        from torsim.plots import plot_adhesion_curves
+
+        plot_adhesion_curves(result, plot, title=f"condition '{cond.name}'")
+    if csv is not None:
+        import pandas as pd
+
+        frames = [
+            pd.DataFrame(
+                {
+                    "law": c.law,
+                    "speed_kmh": c.speed_kmh,
+                    "slip_velocity_ms": c.slip_velocity_ms,
+                    "mu": c.mu,
+                }
+            )
+            for c in result
+        ]
+        Path(csv).parent.mkdir(parents=True, exist_ok=True)
+        pd.concat(frames).to_csv(csv, index=False)
+    if as_json:
+        print_json(
+            {
+                "condition": cond.__dict__,
+                "curves": [
+                    {
+                        "law": c.law,
+                        "speed_kmh": c.speed_kmh,
+                        "mu_max": c.mu_max,
+                        "slip_velocity_at_max_ms": c.slip_velocity_at_max_ms,
+                        "points": np.column_stack([c.slip_velocity_ms, c.mu]).tolist(),
+                    }
+                    for c in result
+                ],
+            }
+        )
+        return
+    table = Table(title=f"Adhesion maxima, condition '{cond.name}'")
+    for col in ("law", "V \\[km/h]", "mu_max \\[-]", "w at max \\[m/s]"):
+        table.add_column(col, justify="right")
+    for c in result:
+        table.add_row(
+            c.law, f"{c.speed_kmh:g}", f"{c.mu_max:.4f}", f"{c.slip_velocity_at_max_ms:.3f}"
+        )
+    Console().print(table)
