@@ -83,3 +83,63 @@ def plot_adhesion_curves(curves, path: Path, title: str = "") -> Path:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, path)
+
+
+def _kmh(x):
+    return np.asarray(x) * 3.6
+
+
+def plot_speeds(result, path: Path) -> Path:
+    """Rotor (as translational speed, ω_rotor·r) and vehicle speed over time (article Fig. 10)."""
+    d = result.data
+    r = result.vehicle.wheel.radius
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    ax.plot(d["time"], _kmh(d["rotor_speed"] * r), label="rotor (ω_rotor · r, via gear ratio)")
+    ax.plot(d["time"], _kmh(d["vehicle_speed"]), "--", label="vehicle")
+    ax.set_xlabel("time t [s]")
+    ax.set_ylabel("speed [km/h]")
+    ax.set_title("Rotor and vehicle speed")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return _save(fig, path)
+
+
+def plot_mu_over_slip(result, path: Path) -> Path:
+    """Utilised adhesion μ = F/Q over slip velocity, both wheels (article Fig. 11)."""
+    d = result.data
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for side, style in (("right", "-"), ("left", "-")):
+        ax.plot(
+            _kmh(d[f"slip_velocity_{side}"]),
+            d[f"mu_{side}"],
+            style,
+            lw=0.7,
+            label=f"{side} wheel",
+            alpha=0.8,
+        )
+    ax.set_xlabel("slip velocity w = ωr − V [km/h]")
+    ax.set_ylabel("adhesion coefficient μ = F/Q [-]")
+    ax.set_xlim(left=min(0.0, ax.get_xlim()[0]))
+    ax.set_title("Adhesion coefficient over slip velocity")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return _save(fig, path)
+
+
+def plot_forces(result, path: Path) -> Path:
+    """Tangential forces over time: each wheel and the locomotive total (article Fig. 12)."""
+    d = result.data
+    n = result.vehicle.train.driven_axles
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    total = (d["force_right"] + d["force_left"]) * n / 1e3
+    ax.plot(d["time"], total, label=f"locomotive total ({n} × quarter model)")
+    ax.plot(d["time"], d["force_right"] * n / 1e3, lw=0.6, alpha=0.7, label=f"right wheels ({n} ×)")
+    ax.plot(d["time"], d["force_left"] * n / 1e3, lw=0.6, alpha=0.7, label=f"left wheels ({n} ×)")
+    set_value = result.scenario.traction_force / 1e3
+    ax.axhline(set_value, color="k", ls=":", label=f"traction set value {set_value:.0f} kN")
+    ax.set_xlabel("time t [s]")
+    ax.set_ylabel("tangential force [kN]")
+    ax.set_title("Transmitted tangential forces")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from torsim.cli import contact_cmd, model_cmd
+from torsim.cli import contact_cmd, model_cmd, simulate_cmd
 
 app = typer.Typer(
     help="torsim — torsional vibration of driven railway wheelsets (Exudyn + Polach + slip "
@@ -15,6 +15,7 @@ app = typer.Typer(
 )
 model_cmd.register(app)
 app.add_typer(contact_cmd.app, name="contact", help="Wheel-rail contact: adhesion curves.")
+app.command("simulate")(simulate_cmd.simulate)
 
 if __name__ == "__main__":  # pragma: no cover
     app()

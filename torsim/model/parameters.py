@@ -160,6 +160,9 @@ class Control(_Strict):
     accel_filter_time: float = Field(
         0.2, gt=0, description="time constant of the vehicle-acceleration estimate [s]"
     )
+    torque_filter_time: float = Field(
+        0.025, ge=0, description="smoothing of M_set for the peak storage [s]; 0 = none"
+    )
     torque: float = Field(0.0, description="constant_torque: set value, wheel side [Nm]")
     table: list[tuple[float, float]] = Field(
         default_factory=list, description="open_loop: [time s, torque Nm wheel side] pairs"

@@ -1,0 +1,219 @@
+"""Time-domain simulation: the article's acceleration run (T5–T8), closed-form limits,
+step-halving convergence, controllers and bad input."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import signal
+
+from torsim.control.base import Measurement
+from torsim.control.motor import PT2Motor
+from torsim.control.slip import OpenLoop, SchwartzSlipControl
+from torsim.model.parameters import load_vehicle
+from torsim.model.resistance import G
+from torsim.scenario import Scenario, load_scenario
+from torsim.simulation import Simulation
+
+from .conftest import assert_clean_error, run_cli
+
+
+@pytest.fixture(scope="session")
+def acceleration_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("acceleration")
+    proc = run_cli("simulate", "acceleration", "--json", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout), out
+
+
+def test_acceleration_targets(acceleration_run):
+    summary, _ = acceleration_run
+    assert 27.0 <= summary["speed_end_kmh"] <= 33.0  # T5: ≈ 30 km/h after 20 s
+    assert 260.0 <= summary["max_total_tangential_force_kn"] <= 300.0  # T8: ≈ 280 kN
+    assert summary["controller_switches"] >= 10  # T7: cycling around the maximum
+    assert all(abs(w) < 3.0 for w in summary["slip_velocity_end_ms"])  # T6: no run-away
+
+
+def test_acceleration_time_history(acceleration_run):
+    _, out = acceleration_run
+    d = pd.read_parquet(out / "timeseries.parquet")
+    late = d[d["time"] > 15.0]
+    # T7: the controller still cycles at the end — switches keep coming, torque never stuck at 0
+    assert late["switches"].iloc[-1] - late["switches"].iloc[0] >= 2
+    assert (late["m_set"] > 0.5 * late["m_set"].max()).mean() > 0.9
+    # T6: rotor (as translational speed) at or above the vehicle speed after the start
+    moving = d[d["time"] > 1.0]
+    r = 0.625
+    assert (moving["rotor_speed"] * r >= moving["vehicle_speed"] - 0.05).mean() > 0.99
+    # T8: later force maxima lower than the first (1 s windows of the locomotive total)
+    total = (d["force_right"] + d["force_left"]) * 4
+    first = total[d["time"] < 10].max()
+    last = total[d["time"] > 17].max()
+    assert last < first
+
+
+def test_acceleration_figures(acceleration_run):
+    _, out = acceleration_run
+    for name in ("fig10_speeds.png", "fig11_mu_over_slip.png", "fig12_forces.png"):
+        path = out / name
+        assert path.stat().st_size > 20_000, name
+        assert path.read_bytes()[:4] == b"\x89PNG"
+
+
+def rigid(vehicle, factor=1e3):
+    data = vehicle.model_dump(mode="python")
+    for spring in data["drivetrain"]["springs"].values():
+        spring["stiffness"] *= factor
+    return type(vehicle).model_validate(data)
+
+
+@pytest.mark.parametrize("grade", [0.0, 0.01])
+def test_constant_torque_rigid_limit(br120, grade):
+    torque = 30e3
+    veh = load_vehicle(
+        "br120",
+        [
+            ("control.kind", "constant_torque"),
+            ("control.torque", torque),
+            ("train.k_roll", 0.0),
+            ("train.k_air", 0.0),
+        ],
+    )
+    veh = rigid(veh)
+    v0, duration = 10 / 3.6, 1.0
+    sc = Scenario(duration=duration, initial_speed_kmh=v0 * 3.6, grade=grade, output_step=1e-3)
+    d = Simulation(veh, sc).run().data
+    r = veh.wheel.radius
+    m_q = veh.train.mass_per_axle
+    m_eff = m_q + sum(veh.drivetrain.reflected_inertias().values()) / r**2
+    f_grade = m_q * G * math.sin(math.atan(grade))
+    # PT2 step response: ∫(1 − h) dt = T_I, so the torque impulse by T is M (T − T_I)
+    v_end = v0 + (torque * (duration - veh.motor.t_i) / r - f_grade * duration) / m_eff
+    assert d["vehicle_speed"].iloc[-1] == pytest.approx(v_end, rel=5e-3)
+    dv = d["vehicle_speed"].iloc[-1] - v0
+    assert dv == pytest.approx(v_end - v0, rel=5e-3)
+
+
+def test_step_halving_convergence():
+    """v(20 s) changes < 0.1 %, peak axle torque < 1 % when the step is halved (1e-4 → 5e-5 s)."""
+    veh = load_vehicle("br120")
+    results = []
+    for h in (1e-4, 5e-5):
+        sc = load_scenario("acceleration", [("step_size", h), ("output_step", 1e-3)])
+        d = Simulation(veh, sc).run().data
+        results.append((d["vehicle_speed"].iloc[-1], d["axle_torque"].abs().max()))
+    (v1, m1), (v2, m2) = results
+    assert abs(v2 - v1) / v2 < 1e-3
+    assert abs(m2 - m1) / m2 < 1e-2
+
+
+def test_pt2_exact_against_scipy(br120):
+    motor = PT2Motor(br120.motor, 0.0)
+    motor.set_value(0.0, 1000.0)
+    t = np.linspace(0, 0.05, 51)
+    mine = np.array([motor.torque(x) for x in t])
+    num, den = [1.0], [br120.motor.t_i * br120.motor.t_ers, br120.motor.t_i, 1.0]
+    _, ref = signal.step((num, den), T=t)
+    assert np.allclose(mine, 1000.0 * ref, atol=1e-6)
+    # a new set value mid-way keeps M and M' continuous
+    m_before, rate_before = motor.state(0.01)
+    motor.set_value(0.01, -500.0)
+    m_after, rate_after = motor.state(0.01)
+    assert m_after == pytest.approx(m_before) and rate_after == pytest.approx(rate_before)
+
+
+def test_schwartz_ramp_while_adhering():
+    ctrl = SchwartzSlipControl(
+        radius=0.625,
+        k_p=13.3e3,
+        delta_a=0.275,
+        delta_m_wheel=482.0,
+        torque_limit=46875.0,
+        sample_time=1e-3,
+        accel_filter_time=0.2,
+    )
+    ctrl.start(Measurement(0.0, 0.0, 0.0), 0.0)
+    a_vehicle, torques = 0.3, []
+    for k in range(1, 2001):  # 2 s with the wheel following the vehicle exactly
+        t = k * 1e-3
+        torques.append(ctrl.step(Measurement(t, a_vehicle * t / 0.625, 0.0)))
+    ramp = (torques[-1] - torques[-1001]) / 1.0
+    assert ramp == pytest.approx(13.3e3 * 0.275 / 0.625, rel=0.02)  # k_P Δa / r
+    assert ctrl.branch == 1 and ctrl.switches == 0
+
+
+def test_schwartz_switches_on_slip_and_back():
+    ctrl = SchwartzSlipControl(
+        radius=0.625,
+        k_p=13.3e3,
+        delta_a=0.275,
+        delta_m_wheel=482.0,
+        torque_limit=46875.0,
+        sample_time=1e-3,
+        accel_filter_time=0.2,
+        torque_filter_time=0.0,
+    )
+    ctrl.start(Measurement(0.0, 10.0, 20e3), 20e3)
+    omega = 10.0
+    for k in range(1, 400):  # the wheel spins up fast: past the maximum
+        omega += 2.0 * 1e-3
+        ctrl.step(Measurement(k * 1e-3, omega, 0.0))
+    assert ctrl.branch == 0 and ctrl.switches == 1
+    for k in range(400, 800):  # the wheel decelerates back onto the stable side
+        omega -= 2.0 * 1e-3
+        ctrl.step(Measurement(k * 1e-3, omega, 0.0))
+    assert ctrl.branch == 1 and ctrl.switches == 2
+
+
+def test_open_loop_table():
+    ctrl = OpenLoop([(0.0, 0.0), (1.0, 1000.0), (2.0, 1000.0)], 1e-3)
+    values = [ctrl.step(Measurement(t, 0.0, 0.0)) for t in (-1.0, 0.25, 1.5, 3.0)]
+    assert values == [0.0, 250.0, 1000.0, 1000.0]
+
+
+def test_user_controller(br120):
+    class Ramp:
+        sample_time = 1e-3
+        state_names = ("calls",)
+
+        def __init__(self):
+            self.calls = 0
+
+        def start(self, m, torque):
+            pass
+
+        def step(self, m):
+            self.calls += 1
+            return 20e3 * m.time
+
+        def state(self):
+            return (float(self.calls),)
+
+    sc = Scenario(duration=0.2, initial_speed_kmh=20.0, hold_speed=True)
+    d = Simulation(br120, sc, controller=Ramp()).run().data
+    assert d["calls"].iloc[-1] == pytest.approx(200, abs=1)
+    assert d["m_set"].iloc[-1] == pytest.approx(20e3 * 0.199, rel=1e-2)
+
+
+@pytest.mark.parametrize(
+    "args,needles",
+    [
+        (["--set", "scenario.duration=-1"], ["duration", "greater than 0"]),
+        (["--set", "scenario.durration=5"], ["durration", "--set"]),
+        (["--set", "control.kind=pid"], ["pid", "schwartz"]),
+        (["--set", "drivetrain.springs.axle.stiffness=1"], ["axle"]),
+    ],
+)
+def test_bad_simulate_input(args, needles):
+    assert_clean_error(run_cli("simulate", "acceleration", *args), *needles)
+
+
+def test_bad_scenario_file(tmp_path):
+    path = tmp_path / "ride.toml"
+    path.write_text("name = 'x'\nduration = 1.0\nspeeed_kmh = 20\n")
+    assert_clean_error(run_cli("simulate", str(path)), str(path), "speeed_kmh", "unknown key")
+    assert_clean_error(run_cli("simulate", "no_such_ride"), "no_such_ride", "acceleration")

@@ -1,0 +1,103 @@
+"""``torsim simulate SCENARIO|FILE``: one run, its summary, time series and figures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+from torsim.cli.common import clean_errors, parse_sets, print_json
+from torsim.cli.model_cmd import SET_HELP, VEHICLE_HELP
+from torsim.model.parameters import load_vehicle
+from torsim.scenario import load_scenario
+
+
+def split_sets(sets: list[str] | None):
+    """``--set`` items → (vehicle overrides, scenario overrides without the prefix)."""
+    pairs = parse_sets(sets)
+    vehicle = [(k, v) for k, v in pairs if not k.startswith("scenario.")]
+    scenario = [(k.removeprefix("scenario."), v) for k, v in pairs if k.startswith("scenario.")]
+    return vehicle, scenario
+
+
+def run_with_progress(sim, label: str, quiet: bool = False):
+    """Run ``sim`` with a rich progress bar on stderr (simulated time)."""
+    if quiet:
+        return sim.run()
+    duration = sim.scenario.duration
+    with Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed:.1f}/{task.total:.1f} s simulated"),
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    ) as bar:
+        task = bar.add_task(label, total=duration)
+        return sim.run(progress=lambda t: bar.update(task, completed=min(t, duration)))
+
+
+@clean_errors
+def simulate(
+    scenario: str = typer.Argument(..., help="built-in scenario name or a scenario TOML file"),
+    vehicle: str = typer.Option("br120", "--vehicle", help=VEHICLE_HELP),
+    sets: list[str] = typer.Option(None, "--set", help=SET_HELP + "; scenario.KEY=VALUE too"),
+    out: Path = typer.Option(None, "--out", help="directory for time series and figures"),
+    csv: bool = typer.Option(False, "--csv", help="also write the time series as CSV"),
+    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
+) -> None:
+    """Simulate one scenario in the time domain (drive train + contact + motor + control)."""
+    from torsim.simulation import Simulation, SimulationFailed
+
+    vehicle_sets, scenario_sets = split_sets(sets)
+    veh = load_vehicle(vehicle, vehicle_sets)
+    scen = load_scenario(scenario, scenario_sets)
+    sim = Simulation(veh, scen)
+    try:
+        result = run_with_progress(sim, f"simulate {scen.name}", quiet=as_json)
+    except SimulationFailed as exc:
+        typer.echo(f"torsim: simulation failed: {exc}", err=True)
+        raise typer.Exit(1) from None
+    summary = result.summary()
+    events = []
+    try:
+        from torsim.analysis import torsional_events
+    except ImportError:  # pragma: no cover - analysis is part of the package
+        torsional_events = None
+    if torsional_events is not None:
+        events = [e.to_dict() for e in torsional_events(result)]
+        summary["events"] = events
+    if out is not None:
+        write_outputs(result, out, csv)
+        summary["out"] = str(out)
+    if as_json:
+        print_json(summary)
+        return
+    console = Console()
+    for key, value in summary.items():
+        if key != "events":
+            console.print(f"{key:32s} {value}")
+    for e in events:
+        console.print(
+            f"event {e['wheel']} wheel at {e['time_s']:.3f} s: dμ = {e['d_mu']:.3f}, "
+            f"dv_s = {e['d_vs']:.3f} m/s, dt_max = {e['dt_max'] * 1e3:.1f} ms, "
+            f"M_t = {e['mt_first_max'] / 1e3:.1f} kNm (Vogel {e['vogel_mt'] / 1e3:.1f})"
+        )
+
+
+def write_outputs(result, out: Path, csv: bool = False) -> None:
+    """Time series (Parquet, CSV on request) and the article's figures for this run."""
+    from torsim import plots
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    result.data.to_parquet(out / "timeseries.parquet")
+    if csv:
+        result.data.to_csv(out / "timeseries.csv", index=False)
+    plots.plot_speeds(result, out / "fig10_speeds.png")
+    plots.plot_mu_over_slip(result, out / "fig11_mu_over_slip.png")
+    plots.plot_forces(result, out / "fig12_forces.png")
+    if hasattr(plots, "plot_adhesion_step") and result.scenario.all_steps():
+        plots.plot_adhesion_step(result, out / "fig13_adhesion_step.png")

@@ -1,0 +1,183 @@
+"""Scenario: what happens on the track — speed, duration, traction demand, adhesion, grade.
+
+A scenario is a TOML file (built-in ones in ``torsim/model/data/scenarios/``) validated by
+:class:`Scenario`. Adhesion enters through Polach's input function C1 (article eq. 4), per wheel:
+
+* ``sections`` along the track (position of the vehicle [m]): each names an adhesion condition
+  (``dry``, ``wet``, ``article`` or a TOML file) and/or a factor on μ — how wet/dry rail sections
+  of a test ride with water spraying are described;
+* ``steps`` in time: from ``time`` on, μ of ``wheel`` is multiplied by ``mu_factor`` (a unit step
+  of the dynamic adhesion coefficient, article Section 4);
+* ``adhesion_drop`` (0 … 1) with ``adhesion_drop_time`` and ``adhesion_drop_wheel``: shorthand
+  for one step with factor 1 − drop, as in the article's study (Figs. 13–15).
+
+Where no section applies, the vehicle's ``contact.condition`` holds with factor 1.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from torsim.errors import TorsimInputError
+from torsim.model.parameters import DATA_DIR, _Strict, read_toml, set_dotted, validate
+
+SCENARIO_DIR = DATA_DIR / "scenarios"
+Wheel = Literal["right", "left", "both"]
+WHEELS = ("right", "left")
+
+
+class Section(_Strict):
+    """An adhesion section of the track between ``start`` and ``end`` [m]."""
+
+    start: float = Field(description="start position along the track [m]")
+    end: float = Field(description="end position along the track [m]")
+    wheel: Wheel = Field("both", description="wheel(s) it applies to")
+    condition: str | None = Field(None, description="adhesion condition name or TOML file")
+    mu_factor: float = Field(1.0, ge=0, description="factor on μ (input function C1) [-]")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Section:
+        if not self.end > self.start:
+            raise ValueError(f"end ({self.end} m) must be greater than start ({self.start} m)")
+        return self
+
+
+class Step(_Strict):
+    """A unit step of μ at ``time``: μ of ``wheel`` is multiplied by ``mu_factor`` from then on."""
+
+    time: float = Field(ge=0, description="time of the step [s]")
+    wheel: Wheel = Field("left", description="wheel(s) it applies to")
+    mu_factor: float = Field(ge=0, description="factor on μ from this time on [-]")
+
+
+class Scenario(_Strict):
+    """What happens in one simulated run (see module docstring)."""
+
+    name: str = "custom"
+    description: str = ""
+    duration: float = Field(gt=0, description="simulated time [s]")
+    initial_speed_kmh: float = Field(0.0, ge=0, description="vehicle speed at t = 0 [km/h]")
+    hold_speed: bool = Field(
+        False, description="a load vehicle holds the vehicle speed constant (test ride)"
+    )
+    traction_force: float = Field(
+        300e3, gt=0, description="driver's traction set value for the locomotive [N]"
+    )
+    initial_utilisation: float = Field(
+        0.0, ge=0, lt=1, description="initial torque as a fraction of the adhesion maximum [-]"
+    )
+    grade: float = Field(0.0, ge=-0.1, le=0.1, description="track slope, positive uphill [-]")
+    sections: list[Section] = Field(default_factory=list)
+    steps: list[Step] = Field(default_factory=list)
+    adhesion_drop: float | None = Field(
+        None, ge=0, le=1, description="drop of μ as a fraction (0 … 1) at adhesion_drop_time"
+    )
+    adhesion_drop_time: float = Field(1.0, ge=0, description="time of the drop [s]")
+    adhesion_drop_wheel: Wheel = Field("left", description="wheel whose μ drops")
+    step_size: float = Field(1e-4, gt=0, le=1e-3, description="integration step [s]")
+    output_step: float | None = Field(
+        None, gt=0, description="sample period of the Result [s]; none = every step"
+    )
+
+    @property
+    def initial_speed(self) -> float:
+        """Vehicle speed at t = 0 [m/s]."""
+        return self.initial_speed_kmh / 3.6
+
+    def all_steps(self) -> list[Step]:
+        """The explicit steps plus the one ``adhesion_drop`` stands for, sorted by time."""
+        steps = list(self.steps)
+        if self.adhesion_drop is not None:
+            steps.append(
+                Step(
+                    time=self.adhesion_drop_time,
+                    wheel=self.adhesion_drop_wheel,
+                    mu_factor=1.0 - self.adhesion_drop,
+                )
+            )
+        return sorted(steps, key=lambda s: s.time)
+
+
+def scenario_path(name_or_path: str) -> Path:
+    """A built-in scenario name or a TOML file path."""
+    if name_or_path.endswith(".toml") or "/" in name_or_path:
+        return Path(name_or_path)
+    path = SCENARIO_DIR / f"{name_or_path}.toml"
+    if not path.exists():
+        raise TorsimInputError(
+            f"unknown scenario '{name_or_path}'; expected one of {builtin_scenarios()} or a "
+            "TOML file path",
+            source="scenario",
+        )
+    return path
+
+
+def builtin_scenarios() -> list[str]:
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def load_scenario(name_or_path: str, overrides: list[tuple[str, object]] = ()) -> Scenario:
+    """Load a scenario and apply ``scenario.``-less dotted overrides."""
+    path = scenario_path(name_or_path)
+    scenario = validate(Scenario, read_toml(path), source=str(path))
+    if overrides:
+        data = scenario.model_dump(mode="python")
+        for key, value in overrides:
+            set_dotted(data, key, value, source="--set scenario")
+        scenario = validate(Scenario, data, source=f"{path} with --set")
+    return scenario
+
+
+class AdhesionProfile:
+    """Per wheel: which Polach law and which C1 factor hold at time t and position x.
+
+    ``lookup`` is called in the Exudyn user function (twice per evaluation): ``bisect`` only.
+    """
+
+    def __init__(self, scenario: Scenario, default_law, law_for_condition):
+        self.wheels = []
+        for wheel in WHEELS:
+            secs = sorted(
+                (s for s in scenario.sections if s.wheel in (wheel, "both")), key=lambda s: s.start
+            )
+            for a, b in zip(secs, secs[1:], strict=False):
+                if b.start < a.end:
+                    raise TorsimInputError(
+                        f"sections overlap on the {wheel} wheel: {a.start}–{a.end} m and "
+                        f"{b.start}–{b.end} m",
+                        key="scenario.sections",
+                    )
+            # boundaries and the (law, factor) of each interval between them
+            bounds, items = [-math.inf], [(default_law, 1.0)]
+            for s in secs:
+                law = default_law if s.condition is None else law_for_condition(s.condition)
+                if s.start > bounds[-1]:  # a stretch of default rail before this section
+                    bounds.append(s.start)
+                    items.append((law, s.mu_factor))
+                else:  # adjacent to the previous section: replace the default placeholder
+                    items[-1] = (law, s.mu_factor)
+                bounds.append(s.end)
+                items.append((default_law, 1.0))
+            steps = [s for s in scenario.all_steps() if s.wheel in (wheel, "both")]
+            times, factors, f = [-math.inf], [1.0], 1.0
+            for s in steps:
+                f *= s.mu_factor
+                times.append(s.time)
+                factors.append(f)
+            self.wheels.append((bounds, items, times, factors))
+
+    def lookup(self, wheel: int, t: float, x: float):
+        """(PolachLaw, C1 factor) for wheel 0 (right) or 1 (left) at time t [s], position x [m]."""
+        bounds, items, times, factors = self.wheels[wheel]
+        law, factor = items[bisect.bisect_right(bounds, x) - 1]
+        return law, factor * factors[bisect.bisect_right(times, t) - 1]
+
+    def changes(self, wheel: int) -> tuple[list[float], list[float]]:
+        """(step times [s], section boundary positions [m]) where adhesion changes."""
+        bounds, _, times, _ = self.wheels[wheel]
+        return times[1:], bounds[1:]

@@ -1,0 +1,430 @@
+"""One run: ``Simulation(vehicle, scenario).run() -> Result``.
+
+The Exudyn model (all coordinates ODE2, wheel side):
+
+* the drive train (``model/drivetrain.py``): one Node1D + ObjectRotationalMass1D per inertia,
+  CoordinateSpringDampers between them;
+* the PT2 motor (``control/motor.py``), solved exactly per controller sample (zero-order hold
+  of the set value) and applied to the rotor as a smooth function of time;
+* the vehicle: a Node1D (position x [m]) with the axle's share of the train as a 1D mass —
+  unless the scenario holds the speed (a load vehicle, see below);
+* the coupling: one ``ObjectGenericODE2`` with a zero mass matrix over [rotor, right wheel,
+  left wheel, vehicle] whose ``forceUserFunction`` gives the motor torque on the
+  rotor, the two Polach contact forces on wheels and vehicle, and the train resistance. The
+  implicit solver differentiates it numerically, so the stiff contact (slope ∝ 1/V) is in the
+  Newton Jacobian;
+* the controller in ``preStep``, sampled at its own sample time (zero-order hold).
+
+Solver: Exudyn's generalized-α (implicit; spectral radius 0.9) at the scenario's fixed step
+(default 1e-4 s). Why: the contact is stiff at low speed (eigenvalue ≈ −2.3e4/V 1/s on a wheel),
+which an explicit method could only follow with h ≈ 1e-5 s near standstill, and the 307 Hz mode
+needs ~30 steps per period for accuracy. The step-halving convergence test keeps this choice
+honest (tests/test_simulation.py).
+
+Load vehicle (``hold_speed``): the vehicle node is left out and V is prescribed constant
+(x = x0 + V t) — an ideal speed controller of a braking load vehicle behind the locomotive,
+as on torsional test rides. The tangential forces then act on the drive train only.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import exudyn as exu
+import exudyn.itemInterface as eii
+import numpy as np
+import pandas as pd
+from scipy.optimize import brentq
+
+import torsim
+from torsim.control.base import Controller, Measurement, make_controller
+from torsim.control.motor import PT2Motor
+from torsim.errors import TorsimInputError
+from torsim.model.contact import PolachLaw, contact_patch, load_condition, resolve_condition
+from torsim.model.drivetrain import add_drivetrain, chain_matrices
+from torsim.model.parameters import Vehicle, stable_hash
+from torsim.model.resistance import resistance_coefficients, resistance_force
+from torsim.scenario import AdhesionProfile, Scenario
+
+SPECTRAL_RADIUS = 0.9
+RUNAWAY_SLIP = 20.0  # [m/s] a wheel slipping faster than this has run away: the run failed
+
+
+class SimulationFailed(RuntimeError):
+    """The run diverged or the solver gave up; the message says why."""
+
+
+@dataclass
+class Result:
+    """Time series and metadata of one run (cf. python-control's TimeResponseData)."""
+
+    data: pd.DataFrame  # one row per output sample; columns in SI, see ``columns_doc``
+    metadata: dict
+    vehicle: Vehicle
+    scenario: Scenario
+    adhesion_changes: dict = field(default_factory=dict)  # wheel → (times [s], positions [m])
+
+    def summary(self) -> dict:
+        """The headline numbers of the run (``torsim simulate --json``)."""
+        d, n_axles = self.data, self.vehicle.train.driven_axles
+        total = (d["force_right"] + d["force_left"]) * n_axles
+        return {
+            "speed_end_kmh": float(d["vehicle_speed"].iloc[-1] * 3.6),
+            "max_total_tangential_force_kn": float(total.max() / 1e3),
+            "controller_switches": int(d["switches"].iloc[-1]) if "switches" in d else 0,
+            "slip_velocity_end_ms": [
+                float(d["slip_velocity_right"].iloc[-1]),
+                float(d["slip_velocity_left"].iloc[-1]),
+            ],
+            "axle_torque_peak_nm": float(d["axle_torque"].abs().max()),
+            "wall_time_s": self.metadata["wall_time_s"],
+        }
+
+
+COLUMNS_DOC = {
+    "time": "s",
+    "vehicle_speed": "m/s",
+    "position": "m",
+    "rotor_speed": "rad/s (wheel side)",
+    "wheel_speed_right": "rad/s",
+    "wheel_speed_left": "rad/s",
+    "slip_velocity_right": "m/s",
+    "slip_velocity_left": "m/s",
+    "creepage_right": "-",
+    "creepage_left": "-",
+    "mu_right": "F/Q",
+    "mu_left": "F/Q",
+    "force_right": "N",
+    "force_left": "N",
+    "torque_<spring>": "Nm",
+    "axle_torque": "Nm",
+    "m_set": "Nm (wheel side)",
+    "motor_torque": "Nm (wheel side)",
+}
+
+
+class Simulation:
+    """One vehicle on one scenario, solved in Exudyn."""
+
+    def __init__(self, vehicle: Vehicle, scenario: Scenario, controller: Controller | None = None):
+        self.vehicle, self.scenario = vehicle, scenario
+        self.controller = controller or make_controller(vehicle, scenario)
+        self.patch = contact_patch(vehicle.wheel)
+        v_min = vehicle.contact.v_min
+        self.default_law = PolachLaw(self.patch, resolve_condition(vehicle.contact), v_min)
+        self._laws: dict[str, PolachLaw] = {}
+        self.profile = AdhesionProfile(
+            scenario,
+            self.default_law,
+            lambda name: self._laws.setdefault(
+                name, PolachLaw(self.patch, load_condition(name), v_min)
+            ),
+        )
+        ratio = self.controller.sample_time / scenario.step_size
+        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+            raise TorsimInputError(
+                f"control.sample_time ({self.controller.sample_time} s) must be a whole multiple "
+                f"of scenario.step_size ({scenario.step_size} s)",
+                key="scenario.step_size",
+            )
+
+    # ------------------------------------------------------------------ initial state
+
+    def initial_torque(self) -> float:
+        """Initial motor torque [Nm]: initial_utilisation × the adhesion maximum at V0."""
+        u = self.scenario.initial_utilisation
+        if u == 0.0:
+            return 0.0
+        v0 = self.scenario.initial_speed
+        w = np.linspace(0.0, 5.0, 5001)
+        total = 0.0
+        for wheel in (0, 1):
+            law, c1 = self.profile.lookup(wheel, 0.0, 0.0)
+            total += float(np.max(law.force_array(w, v0, c1)))
+        return u * total * self.vehicle.wheel.radius
+
+    def _steady_state(self, torque: float):
+        """Angles [rad], common speed [rad/s] and wheel forces [N] carrying ``torque`` steadily.
+
+        Both wheels turn at one speed (a static axle twist), so their slip — and, on equal rail,
+        their forces — are equal; the slip is solved from F_R + F_L = torque / r.
+        """
+        veh, v0, r = self.vehicle, self.scenario.initial_speed, self.vehicle.wheel.radius
+        laws = [self.profile.lookup(k, 0.0, 0.0) for k in (0, 1)]
+
+        def residual(w):
+            return sum(law.force(w, v0, c1) for law, c1 in laws) * r - torque
+
+        slip = 0.0
+        if torque > 0:
+            w_max = (
+                5.0
+                * np.linspace(0, 1, 2001)[
+                    int(np.argmax([residual(w) for w in 5.0 * np.linspace(0, 1, 2001)]))
+                ]
+            )
+            if residual(w_max) < 0:
+                raise TorsimInputError(
+                    "initial torque exceeds the adhesion maximum",
+                    key="scenario.initial_utilisation",
+                )
+            slip = brentq(residual, 0.0, w_max, xtol=1e-14) if w_max > 0 else 0.0
+        forces = [law.force(slip, v0, c1) for law, c1 in laws]
+        names, _, stiff, _ = chain_matrices(veh.drivetrain)
+        tau = np.zeros(len(names))
+        tau[names.index(veh.drivetrain.motor)] += torque
+        tau[names.index(veh.drivetrain.right_wheel)] -= forces[0] * r
+        tau[names.index(veh.drivetrain.left_wheel)] -= forces[1] * r
+        angles = np.linalg.lstsq(stiff, tau, rcond=None)[0]
+        angles -= angles[names.index(veh.drivetrain.left_wheel)]
+        return dict(zip(names, angles, strict=True)), (v0 + slip) / r, forces
+
+    # ------------------------------------------------------------------ run
+
+    def run(self, progress=None) -> Result:
+        """Solve the scenario. ``progress(t_sim)`` is called every ~0.1 s of simulated time.
+
+        Raises SimulationFailed if the solver fails, the state becomes non-finite or a wheel
+        runs away (slip above 20 m/s).
+        """
+        veh, sc = self.vehicle, self.scenario
+        r, h = veh.wheel.radius, sc.step_size
+        m0 = self.initial_torque()
+        angles, omega0, _ = self._steady_state(m0)
+
+        ex = exu.SystemContainer()
+        mbs = ex.AddSystem()
+        dt = add_drivetrain(mbs, veh.drivetrain)
+        for name, node in dt.nodes.items():
+            mbs.SetNodeParameter(node, "initialCoordinates", [float(angles[name])])
+            mbs.SetNodeParameter(node, "initialVelocities", [float(omega0)])
+        motor = PT2Motor(veh.motor, m0)
+        motor_torque = motor.torque
+        v0 = sc.initial_speed
+        coupled = [
+            dt.nodes[veh.drivetrain.motor],
+            dt.nodes[veh.drivetrain.right_wheel],
+            dt.nodes[veh.drivetrain.left_wheel],
+        ]
+        vehicle_node = None
+        if not sc.hold_speed:
+            vehicle_node = mbs.AddNode(
+                eii.Node1D(name="vehicle", referenceCoordinates=[0.0], initialVelocities=[v0])
+            )
+            mbs.AddObject(
+                eii.ObjectRotationalMass1D(
+                    name="train", nodeNumber=vehicle_node, inertia=veh.train.mass_per_axle
+                )
+            )
+            coupled.append(vehicle_node)
+        f_roll, c_air, f_grade = resistance_coefficients(veh.train, sc.grade)
+        lookup = self.profile.lookup
+        hold = sc.hold_speed
+        tanh = math.tanh
+
+        def coupling_forces(mbs_, t, item, q, q_t):
+            # math only: this runs ~6 times per step
+            if hold:
+                speed, x = v0, v0 * t
+            else:
+                speed, x = q_t[3], q[3]
+            law_r, c1_r = lookup(0, t, x)
+            law_l, c1_l = lookup(1, t, x)
+            f_r = law_r.force(q_t[1] * r - speed, speed, c1_r)
+            f_l = law_l.force(q_t[2] * r - speed, speed, c1_l)
+            out = [motor_torque(t), -f_r * r, -f_l * r]
+            if not hold:
+                res = f_roll * tanh(speed / 0.01) + c_air * speed * abs(speed) + f_grade
+                out.append(f_r + f_l - res)
+            return out
+
+        n = len(coupled)
+        mbs.AddObject(
+            eii.ObjectGenericODE2(
+                nodeNumbers=coupled, massMatrix=np.zeros((n, n)), forceUserFunction=coupling_forces
+            )
+        )
+
+        # controller, sampled at the start of every control period (zero-order hold)
+        ctrl = self.controller
+        rotor_node = dt.nodes[veh.drivetrain.motor]
+        records: list[tuple] = []
+        ctrl.start(Measurement(0.0, omega0, m0), m0)
+        n_per_sample = int(round(ctrl.sample_time / h))
+        counter = [0]
+        next_report = [0.1]
+        coords_t = exu.OutputVariableType.Coordinates_t
+        coords = exu.OutputVariableType.Coordinates
+
+        def pre_step(mbs_, t):
+            k = counter[0]
+            counter[0] = k + 1
+            if k % n_per_sample == 0:
+                t0 = k * h  # start of this step: the state Exudyn holds now
+                omega = mbs_.GetNodeOutput(rotor_node, coords_t)
+                m_set = ctrl.step(Measurement(t0, omega, motor_torque(t0)))
+                motor.set_value(t0, m_set)
+                records.append((t0, m_set, *ctrl.state()))
+            if progress is not None and t >= next_report[0]:
+                next_report[0] += 0.1
+                progress(t)
+            return True
+
+        mbs.SetPreStepUserFunction(pre_step)
+
+        out_step = sc.output_step or h
+        sensor_nodes = {f"node:{k}": v for k, v in dt.nodes.items()}
+        if vehicle_node is not None:
+            sensor_nodes["vehicle"] = vehicle_node
+        sensors = {}
+        for key, node in sensor_nodes.items():
+            for var, tag in ((coords, "q"), (coords_t, "v")):
+                sensors[(key, tag)] = mbs.AddSensor(
+                    eii.SensorNode(
+                        nodeNumber=node,
+                        outputVariableType=var,
+                        storeInternal=True,
+                        writeToFile=False,
+                    )
+                )
+        mbs.Assemble()
+
+        settings = solver_settings(sc.duration, h, out_step)
+        exu.config.printToConsole = False  # Exudyn's per-run warnings
+        wall = time.perf_counter()
+        try:
+            ok = exu.SolveDynamic(mbs, settings, solverType=exu.DynamicSolverType.GeneralizedAlpha)
+        except Exception as exc:  # Exudyn raises on Newton failure or user-function errors
+            raise SimulationFailed(f"solver stopped: {exc}".strip()) from None
+        finally:
+            exu.config.printToConsole = True
+        wall = time.perf_counter() - wall
+        if not ok:
+            raise SimulationFailed("solver did not converge (Newton failure)")
+
+        def series(key, tag):
+            return mbs.GetSensorStoredData(sensors[(key, tag)])
+
+        t_out = series(f"node:{veh.drivetrain.motor}", "q")[:, 0]
+        data = {"time": t_out}
+        if vehicle_node is not None:
+            data["position"] = series("vehicle", "q")[:, 1]
+            data["vehicle_speed"] = series("vehicle", "v")[:, 1]
+        else:
+            data["position"] = v0 * t_out
+            data["vehicle_speed"] = np.full_like(t_out, v0)
+        q = {k: series(f"node:{k}", "q")[:, 1] for k in dt.nodes}
+        v = {k: series(f"node:{k}", "v")[:, 1] for k in dt.nodes}
+        dtp = veh.drivetrain
+        data["rotor_speed"] = v[dtp.motor]
+        speed = data["vehicle_speed"]
+        for side, wname, wheel in (("right", dtp.right_wheel, 0), ("left", dtp.left_wheel, 1)):
+            data[f"wheel_speed_{side}"] = v[wname]
+            slip = v[wname] * r - speed
+            data[f"slip_velocity_{side}"] = slip
+            data[f"creepage_{side}"] = slip / np.sqrt(speed**2 + veh.contact.v_min**2)
+            force = self._forces_array(wheel, t_out, data["position"], slip, speed)
+            data[f"force_{side}"] = force
+            data[f"mu_{side}"] = force / self.patch.load
+            data[f"mu_available_{side}"] = self._mu_available(wheel, t_out, data["position"], slip)
+        for sname, (a, b, k, d) in dtp.reflected_springs().items():
+            data[f"torque_{sname}"] = k * (q[a] - q[b]) + d * (v[a] - v[b])
+        data["axle_torque"] = data[f"torque_{dtp.axle}"]
+        frame = pd.DataFrame(data)
+        rec = np.array(records)
+        idx = np.clip(np.searchsorted(rec[:, 0], t_out, side="right") - 1, 0, len(rec) - 1)
+        frame["motor_torque"] = _pt2_replay(veh.motor, m0, rec[:, 0], rec[:, 1], t_out)
+        frame["m_set"] = rec[idx, 1]
+        for j, name in enumerate(ctrl.state_names):
+            frame[name] = rec[idx, 2 + j]
+        frame["resistance"] = (
+            [resistance_force(s, f_roll, c_air, f_grade) for s in speed]
+            if not sc.hold_speed
+            else 0.0
+        )
+        self._check(frame)
+        metadata = {
+            "torsim_version": torsim.__version__,
+            "exudyn_version": exu.config.Version(),
+            "vehicle_hash": veh.param_hash(),
+            "scenario_hash": stable_hash(sc.model_dump(mode="json")),
+            "param_hash": stable_hash(
+                {"vehicle": veh.model_dump(mode="json"), "scenario": sc.model_dump(mode="json")}
+            ),
+            "solver": {
+                "type": "GeneralizedAlpha",
+                "spectral_radius": SPECTRAL_RADIUS,
+                "pt2": "exact per controller sample (zero-order hold)",
+                "step_size": h,
+                "output_step": out_step,
+                "steps": int(round(sc.duration / h)),
+            },
+            "controller": type(ctrl).__name__,
+            "sample_time": ctrl.sample_time,
+            "initial_torque": m0,
+            "wall_time_s": wall,
+            "units": COLUMNS_DOC,
+        }
+        changes = {side: self.profile.changes(k) for k, side in enumerate(("right", "left"))}
+        return Result(frame, metadata, veh, sc, changes)
+
+    def _forces_array(self, wheel, t, x, slip, speed) -> np.ndarray:
+        """Contact force per sample, the same laws as the user function (vectorised path)."""
+        out = np.empty_like(slip)
+        keys = [self.profile.lookup(wheel, ti, xi) for ti, xi in zip(t, x, strict=True)]
+        laws = {id(k[0]): k[0] for k in keys}
+        law_id = np.array([id(k[0]) for k in keys])
+        c1 = np.array([k[1] for k in keys])
+        for lid, law in laws.items():
+            sel = law_id == lid
+            out[sel] = law.force_array(slip[sel], speed[sel], c1[sel])
+        return out
+
+    def _mu_available(self, wheel, t, x, slip) -> np.ndarray:
+        """μ0·C1·C3(|w|): the dynamic adhesion coefficient the rail offers (Fig. 13, top)."""
+        out = np.empty_like(slip)
+        for i, (ti, xi, wi) in enumerate(zip(t, x, slip, strict=True)):
+            law, c1 = self.profile.lookup(wheel, ti, xi)
+            out[i] = law.mu(wi, c1)
+        return out
+
+    @staticmethod
+    def _check(frame: pd.DataFrame) -> None:
+        values = frame.select_dtypes("number").to_numpy()
+        if not np.all(np.isfinite(values)):
+            bad = frame.columns[~np.all(np.isfinite(frame.select_dtypes("number")), axis=0)]
+            raise SimulationFailed(f"state became non-finite ({', '.join(map(str, bad))})")
+        for side in ("right", "left"):
+            w = frame[f"slip_velocity_{side}"].abs().max()
+            if w > RUNAWAY_SLIP:
+                raise SimulationFailed(f"{side} wheel ran away: slip velocity {w:.1f} m/s")
+
+
+def _pt2_replay(motor_params, m0, sample_times, set_values, t_out) -> np.ndarray:
+    """Motor torque at the output times, replaying the exact PT2 over the recorded set values."""
+    motor = PT2Motor(motor_params, m0)
+    out = np.empty_like(t_out)
+    k = -1
+    for i, t in enumerate(t_out):
+        while k + 1 < len(sample_times) and sample_times[k + 1] <= t + 1e-12:
+            k += 1
+            motor.set_value(sample_times[k], set_values[k])
+        out[i] = motor.torque(t)
+    return out
+
+
+def solver_settings(duration: float, step: float, output_step: float) -> exu.SimulationSettings:
+    """Exudyn settings: generalized-α at a fixed step, no files, sensors sampled internally."""
+    s = exu.SimulationSettings()
+    ti = s.timeIntegration
+    ti.endTime = duration
+    ti.numberOfSteps = int(round(duration / step))
+    ti.verboseMode = 0
+    ti.generalizedAlpha.spectralRadius = SPECTRAL_RADIUS
+    ti.adaptiveStep = False  # a Newton failure ends the run as failed (fixed sample grid)
+    s.solution.file.write = False
+    s.solution.sensors.writePeriod = output_step
+    s.show.computationTime = False
+    return s
