@@ -143,3 +143,114 @@ def plot_forces(result, path: Path) -> Path:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, path)
+
+
+def plot_adhesion_step(result, path: Path, wheel: str | None = None) -> Path:
+    """μ, slip velocity and dynamic torque around the first adhesion change (article Fig. 13),
+    with dμ, dv_s and dt_max marked."""
+    from torsim.analysis import torsional_events
+
+    events = torsional_events(result)
+    if wheel is not None:
+        events = [e for e in events if e.wheel == wheel]
+    d = result.data
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    if not events:
+        axes[0].set_title("no adhesion change in this run")
+        return _save(fig, path)
+    e = events[0]
+    t0, t1 = e.time_s - 0.05, min(e.time_s + 0.35, d["time"].iloc[-1])
+    sel = (d["time"] >= t0) & (d["time"] <= t1)
+    t = d["time"][sel]
+    ax = axes[0]
+    ax.plot(t, d[f"mu_available_{e.wheel}"][sel], label="dynamic adhesion coefficient μ0·C1·C3")
+    ax.plot(t, d[f"mu_{e.wheel}"][sel], lw=0.8, label="utilised μ = F/Q")
+    before = float(d[f"mu_available_{e.wheel}"][d["time"] < e.time_s].iloc[-1])
+    ax.annotate(
+        "",
+        (e.time_s, before + e.d_mu),
+        (e.time_s, before),
+        arrowprops={"arrowstyle": "<->", "color": "k"},
+    )
+    ax.text(e.time_s + 0.005, before + e.d_mu / 2, f"dμ = {e.d_mu:.3f}")
+    ax.set_ylabel("μ [-]")
+    ax.set_title(f"{e.wheel} wheel: adhesion change at t = {e.time_s:.3f} s")
+    ax.legend(fontsize=8)
+    ax = axes[1]
+    ax.plot(t, d[f"slip_velocity_{e.wheel}"][sel], label=f"{e.wheel} wheel")
+    other = "right" if e.wheel == "left" else "left"
+    ax.plot(t, d[f"slip_velocity_{other}"][sel], lw=0.8, alpha=0.7, label=f"{other} wheel")
+    ax.axhline(e.slip_before, color="k", ls=":", lw=0.8)
+    ax.axhline(e.slip_before + e.d_vs, color="k", ls=":", lw=0.8)
+    ax.text(t1, e.slip_before + e.d_vs, f"dv_s = {e.d_vs:.3f} m/s ", ha="right", va="bottom")
+    ax.set_ylabel("slip velocity [m/s]")
+    ax.legend(fontsize=8)
+    ax = axes[2]
+    ax.plot(t, d["axle_torque"][sel] / 1e3)
+    ax.plot(e.time_s + e.dt_max, e.mt_first_max / 1e3, "ro")
+    ax.annotate(
+        "",
+        (e.time_s + e.dt_max, e.mt_first_max / 1e3),
+        (e.time_s, e.mt_first_max / 1e3),
+        arrowprops={"arrowstyle": "<->", "color": "r"},
+    )
+    ax.text(
+        e.time_s + e.dt_max,
+        e.mt_first_max / 1e3,
+        f"  dt_max = {e.dt_max * 1e3:.1f} ms, M_t = {e.mt_first_max / 1e3:.1f} kNm",
+        color="r",
+        va="bottom",
+    )
+    ax.set_ylabel("dynamic torque M_t [kNm]")
+    ax.set_xlabel("time t [s]")
+    for a in axes:
+        a.axvline(e.time_s, color="grey", lw=0.8)
+        a.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_dmu_over_dvs(frame, path: Path, fit: dict | None = None, title: str = "") -> Path:
+    """|dμ| over dv_s with the linear fit and R² (article Fig. 14). ``frame``: events."""
+    from torsim.analysis import linear_fit
+
+    x, y = frame["d_vs"].to_numpy(), np.abs(frame["d_mu"].to_numpy())
+    fit = fit or linear_fit(x, y)
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    ax.plot(x, y, "o", label="events")
+    if np.isfinite(fit["slope"]):
+        xx = np.linspace(min(0.0, x.min()), x.max(), 50)
+        ax.plot(
+            xx,
+            fit["slope"] * xx + fit["intercept"],
+            "-",
+            label=f"|dμ| = {fit['slope']:.3f} s/m · dv_s + {fit['intercept']:.3f}, "
+            f"R² = {fit['r2']:.3f}",
+        )
+    ax.set_xlabel("change of slip velocity dv_s [m/s]")
+    ax.set_ylabel("change of adhesion coefficient |dμ| [-]")
+    ax.set_title(title or "Adhesion change over slip change")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def plot_mt_over_dtmax(frame, path: Path, title: str = "") -> Path:
+    """Dynamic torque at the first relative maximum over the swing-up time (article Fig. 15)."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    dt = frame["dt_max"].to_numpy() * 1e3
+    ax.plot(dt, frame["mt_first_max"].to_numpy() / 1e3, "o", label="events")
+    mean, spread = float(np.nanmean(dt)), float(np.nanstd(dt))
+    ax.axvspan(
+        mean - spread,
+        mean + spread,
+        alpha=0.15,
+        color="tab:orange",
+        label=f"dt_max = {mean:.1f} ± {spread:.1f} ms (mean ± std)",
+    )
+    ax.set_xlim(0, 1.5 * np.nanmax(dt))
+    ax.set_xlabel("swing-up time to the first relative maximum dt_max [ms]")
+    ax.set_ylabel("dynamic torque at first maximum M_t [kNm]")
+    ax.set_title(title or "Dynamic torque over swing-up time")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)

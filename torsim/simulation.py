@@ -65,6 +65,7 @@ class Result:
     vehicle: Vehicle
     scenario: Scenario
     adhesion_changes: dict = field(default_factory=dict)  # wheel → (times [s], positions [m])
+    profile: AdhesionProfile | None = None  # the contact laws and C1 per wheel, for analysis
 
     def summary(self) -> dict:
         """The headline numbers of the run (``torsim simulate --json``)."""
@@ -368,7 +369,7 @@ class Simulation:
             "units": COLUMNS_DOC,
         }
         changes = {side: self.profile.changes(k) for k, side in enumerate(("right", "left"))}
-        return Result(frame, metadata, veh, sc, changes)
+        return Result(frame, metadata, veh, sc, changes, self.profile)
 
     def _forces_array(self, wheel, t, x, slip, speed) -> np.ndarray:
         """Contact force per sample, the same laws as the user function (vectorised path)."""

@@ -61,14 +61,10 @@ def simulate(
         typer.echo(f"torsim: simulation failed: {exc}", err=True)
         raise typer.Exit(1) from None
     summary = result.summary()
-    events = []
-    try:
-        from torsim.analysis import torsional_events
-    except ImportError:  # pragma: no cover - analysis is part of the package
-        torsional_events = None
-    if torsional_events is not None:
-        events = [e.to_dict() for e in torsional_events(result)]
-        summary["events"] = events
+    from torsim.analysis import torsional_events
+
+    events = [e.to_dict() for e in torsional_events(result)]
+    summary["events"] = events
     if out is not None:
         write_outputs(result, out, csv)
         summary["out"] = str(out)
@@ -99,5 +95,5 @@ def write_outputs(result, out: Path, csv: bool = False) -> None:
     plots.plot_speeds(result, out / "fig10_speeds.png")
     plots.plot_mu_over_slip(result, out / "fig11_mu_over_slip.png")
     plots.plot_forces(result, out / "fig12_forces.png")
-    if hasattr(plots, "plot_adhesion_step") and result.scenario.all_steps():
+    if result.scenario.all_steps() or result.scenario.sections:
         plots.plot_adhesion_step(result, out / "fig13_adhesion_step.png")

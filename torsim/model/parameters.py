@@ -59,6 +59,7 @@ class DriveTrain(_Strict):
     right_wheel: str = Field("right_wheel", description="directly driven wheel (contact 1)")
     left_wheel: str = Field("left_wheel", description="indirectly driven wheel (contact 2)")
     axle: str = Field("wheelset_axle", description="spring whose torque is the dynamic torque")
+    axle_diameter: float = Field(0.2, gt=0, description="axle shaft diameter for stress [m]")
 
     @model_validator(mode="after")
     def _check_topology(self) -> DriveTrain:

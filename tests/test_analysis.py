@@ -1,0 +1,161 @@
+"""Torsional-vibration metrics on synthetic signals with known answers, and the article's
+adhesion-step study (T9–T11)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from torsim.analysis import (
+    adhesion_step_study,
+    dominant_frequency,
+    energy_balance_amplitude,
+    first_relative_max,
+    linear_fit,
+    shear_stress_mpa,
+    torsional_events,
+    vogel_torque,
+)
+from torsim.scenario import Scenario
+from torsim.simulation import Result
+
+from .conftest import assert_clean_error, run_cli
+
+F, DELTA, A = 47.3, 8.0, 5e3  # synthetic torque: A e^(−δτ) sin(2π f τ) on top of M0
+M0, T_EVENT, DVS, RAMP = 20e3, 0.5, 0.25, 0.05
+
+
+def damped_sine(tau):
+    return A * np.exp(-DELTA * tau) * np.sin(2 * math.pi * F * tau)
+
+
+def synthetic_result(br120) -> Result:
+    t = np.arange(0.0, 1.5, 1e-4)
+    tau = np.clip(t - T_EVENT, 0.0, None)
+    # slip: 0.1 m/s, after the event a ramp up by DVS over RAMP s, then it slowly falls back
+    slip = 0.1 + np.where(tau < RAMP, DVS * tau / RAMP, DVS - 0.2 * (tau - RAMP))
+    slip = np.where(t < T_EVENT, 0.1, slip)
+    mu_av = np.where(t < T_EVENT, 0.34, 0.34 * 0.65)
+    frame = pd.DataFrame(
+        {
+            "time": t,
+            "position": 5.0 * t,
+            "vehicle_speed": 5.0,
+            "slip_velocity_left": slip,
+            "slip_velocity_right": 0.1,
+            "mu_available_left": mu_av,
+            "mu_available_right": 0.34,
+            "axle_torque": M0 + damped_sine(tau),
+        }
+    )
+    scen = Scenario(duration=1.5)
+    return Result(frame, {}, br120, scen, {"left": ([T_EVENT], []), "right": ([], [])}, None)
+
+
+def test_dominant_frequency_of_damped_sine():
+    t = np.arange(0, 1.0, 1e-4)
+    assert dominant_frequency(t, damped_sine(t)) == pytest.approx(F, abs=0.2)
+
+
+def test_first_relative_max_of_damped_sine():
+    t = np.arange(0, 0.2, 1e-5)
+    w = 2 * math.pi * F
+    expected = math.atan(w / DELTA) / w  # d/dt [e^(−δt) sin ωt] = 0
+    i = first_relative_max(damped_sine(t), tol=1.0)
+    assert t[i] == pytest.approx(expected, abs=2e-5)
+
+
+def test_event_metrics_on_synthetic_result(br120):
+    (event,) = torsional_events(synthetic_result(br120))
+    w = 2 * math.pi * F
+    t_peak = math.atan(w / DELTA) / w
+    assert event.wheel == "left" and event.time_s == pytest.approx(T_EVENT)
+    assert event.d_mu == pytest.approx(0.34 * 0.65 - 0.34, rel=1e-9)
+    assert event.d_vs == pytest.approx(DVS, abs=1e-3)
+    assert event.slip_before == pytest.approx(0.1)
+    assert event.dt_max == pytest.approx(t_peak, abs=2e-4)
+    peak = M0 + A * math.exp(-DELTA * t_peak) * math.sin(w * t_peak)
+    assert event.mt_first_max == pytest.approx(peak, rel=1e-3)
+    assert event.mt_dynamic == pytest.approx((peak - M0) / 2, rel=1e-2)
+    assert event.frequency_hz == pytest.approx(F, abs=0.3)
+    j_w = br120.drivetrain.inertias["left_wheel"].inertia
+    assert event.vogel_mt == pytest.approx(
+        2 * math.pi * j_w * event.frequency_hz * DVS / 0.625, rel=1e-2
+    )
+    assert event.vogel_ratio == pytest.approx(event.mt_dynamic / event.vogel_mt)
+    assert event.mt_abs_max == pytest.approx(peak, rel=1e-3)
+    assert event.stress_mpa == pytest.approx(16 * peak / (math.pi * 0.2**3) / 1e6, rel=1e-3)
+
+
+def test_closed_forms():
+    assert vogel_torque(160.0, 50.76, 1.0, 0.625) == pytest.approx(81.6e3, rel=2e-3)
+    assert shear_stress_mpa(1e4, 0.2) == pytest.approx(6.366, rel=1e-3)
+    fit = linear_fit([0, 1, 2, 3], [1, 3, 5, 7])
+    assert fit["slope"] == pytest.approx(2) and fit["intercept"] == pytest.approx(1)
+    assert fit["r2"] == pytest.approx(1.0) and fit["n"] == 4
+
+
+class LinearLaw:
+    """F = k w: a contact with constant slope (negative = negative damping)."""
+
+    def __init__(self, slope):
+        self.slope = slope
+
+    def force_array(self, w, speed, c1):
+        return self.slope * np.asarray(w)
+
+
+def test_energy_balance_stability_limit():
+    r, omega, c = 0.625, 2 * math.pi * 50.0, 1000.0
+    # the contact's damping r² k against the mode's c: stable below, unbounded growth above
+    stable = LinearLaw(-0.9 * c / r**2)
+    unstable = LinearLaw(-1.1 * c / r**2)
+    off = LinearLaw(0.0)
+    assert (
+        energy_balance_amplitude(((stable, 1), (off, 1)), (0.3, 0.3), 5.0, omega, c, (0.0, 1.0), r)
+        == 0.0
+    )
+    assert energy_balance_amplitude(
+        ((unstable, 1), (off, 1)), (0.3, 0.3), 5.0, omega, c, (1.0, 0.0), r
+    ) == pytest.approx(5.0)
+
+
+@pytest.fixture(scope="module")
+def study(br120):
+    return adhesion_step_study(br120)
+
+
+def test_study_linear_dmu_over_dvs(study):
+    assert len(study) == 20
+    fit = linear_fit(study["d_vs"], study["d_mu"].abs())
+    assert fit["r2"] >= 0.95 and fit["slope"] > 0
+
+
+def test_study_characteristic_swing_up_time(study):
+    dt = study["dt_max"]
+    assert dt.std() < 0.1 * dt.mean()
+    assert ((study["frequency_hz"] - 50.8).abs() < 3.0).all()
+
+
+def test_study_vogel_beside_every_drop(study):
+    assert (study["vogel_mt"] > 0).all()
+    ratio = study["mt_dynamic"] / study["vogel_mt"]
+    assert np.allclose(ratio, study["vogel_ratio"])
+
+
+def test_cli_adhesion_step_json():
+    proc = run_cli("simulate", "adhesion_step", "--json", "--set", "scenario.adhesion_drop=0.5")
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(proc.stdout)
+    (event,) = data["events"]
+    assert event["wheel"] == "left" and event["d_mu"] < 0 < event["d_vs"]
+    assert 47.8 < event["frequency_hz"] < 53.8
+
+
+def test_cli_bad_drop():
+    proc = run_cli("simulate", "adhesion_step", "--set", "scenario.adhesion_drop=1.7")
+    assert_clean_error(proc, "adhesion_drop", "less than or equal to 1")
