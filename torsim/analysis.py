@@ -13,7 +13,8 @@ Definitions (article Section 4, Figs. 13–15; physics.md §6):
   turning point: a maximum when the wheel starts to slip, a minimum when it regains adhesion;
   the window's last value if it does not turn) − its value before [m/s].
 * **dt_max** = time from the event to the first relative maximum of the dynamic torque M_t (the
-  torque in the wheelset axle) [s]; **mt_first_max** = M_t there [Nm]; **mt_dynamic** = the
+  torque in the wheelset axle) [s], NaN if M_t does not turn in the window;
+  **mt_first_max** = M_t there [Nm]; **mt_dynamic** = the
   amplitude of that first swing, (M_t at the first maximum − the minimum before it)/2 [Nm];
   **mt_abs_max** = the largest |M_t| in the window [Nm].
 * **frequency_hz**: dominant frequency of M_t in the window (Hann-windowed FFT, 5–500 Hz).
@@ -116,13 +117,14 @@ def first_extreme(x: np.ndarray, tol: float) -> int:
 
 
 def first_relative_max(x: np.ndarray, tol: float) -> int:
-    """Index of the first local maximum of x that stands ``tol`` above the minimum before it."""
+    """Index of the first local maximum of x that stands ``tol`` above the minimum before it;
+    −1 if there is none (the torque does not oscillate, e.g. at very low speed)."""
     low = x[0]
     for i in range(1, len(x) - 1):
         low = min(low, x[i])
         if x[i] >= x[i - 1] and x[i] > x[i + 1] and x[i] - low > tol:
             return i
-    return int(np.argmax(x))
+    return -1
 
 
 def refine_peak(t: np.ndarray, x: np.ndarray, i: int) -> tuple[float, float]:
@@ -231,11 +233,12 @@ def torsional_events(result, axle_diameter: float | None = None) -> list[Event]:
         mt_before = float(torque[before].mean())
         tol = max(50.0, 0.002 * abs(mt_before))
         i = first_relative_max(mw, tol)
-        t_peak, m_peak = refine_peak(tw, mw, i)
+        nan = float("nan")
+        t_peak, m_peak = refine_peak(tw, mw, i) if i >= 0 else (nan, nan)
         freq = dominant_frequency(tw, mw)
         j_w = inertias[wheel_name[wheel]]
         vogel = vogel_torque(j_w, freq, d_vs, veh.wheel.radius) if math.isfinite(freq) else 0.0
-        dyn = 0.5 * (m_peak - float(np.min(mw[: i + 1])))
+        dyn = 0.5 * (m_peak - float(np.min(mw[: i + 1]))) if i >= 0 else nan
         if modal is None:
             modal = modal_analysis(veh.drivetrain)
         # operating slips the swing-up reaches: both wheels' mean over the window's last 50 ms

@@ -237,8 +237,8 @@ def plot_dmu_over_dvs(frame, path: Path, fit: dict | None = None, title: str = "
 def plot_mt_over_dtmax(frame, path: Path, title: str = "") -> Path:
     """Dynamic torque at the first relative maximum over the swing-up time (article Fig. 15)."""
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    dt = frame["dt_max"].to_numpy() * 1e3
-    ax.plot(dt, frame["mt_first_max"].to_numpy() / 1e3, "o", label="events")
+    dt = frame["dt_max"].to_numpy(dtype=float) * 1e3
+    ax.plot(dt, frame["mt_first_max"].to_numpy(dtype=float) / 1e3, "o", label="events")
     mean, spread = float(np.nanmean(dt)), float(np.nanstd(dt))
     ax.axvspan(
         mean - spread,
@@ -251,6 +251,28 @@ def plot_mt_over_dtmax(frame, path: Path, title: str = "") -> Path:
     ax.set_xlabel("swing-up time to the first relative maximum dt_max [ms]")
     ax.set_ylabel("dynamic torque at first maximum M_t [kNm]")
     ax.set_title(title or "Dynamic torque over swing-up time")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def plot_peak_torque_over_speed(events, runs, path: Path, title: str = "") -> Path:
+    """Largest dynamic (axle) torque per event and per run over the vehicle speed."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    ax.plot(
+        events["speed_kmh"],
+        events["mt_abs_max"] / 1e3,
+        "o",
+        alpha=0.4,
+        label="events: largest |M_t| in the window",
+    )
+    done = runs[runs["status"] == "done"]
+    peak = done.groupby("speed_kmh")["axle_torque_peak_nm"].max() / 1e3
+    ax.plot(peak.index, peak.to_numpy(), "s-", color="tab:red", label="largest |M_t| per speed")
+    ax.set_xlabel("vehicle speed V [km/h]")
+    ax.set_ylabel("dynamic torque |M_t| [kNm]")
+    ax.set_ylim(bottom=0)
+    ax.set_title(f"{title}: peak dynamic torque over speed".strip(": "))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, path)

@@ -9,7 +9,11 @@ A scenario is a TOML file (built-in ones in ``torsim/model/data/scenarios/``) va
 * ``steps`` in time: from ``time`` on, μ of ``wheel`` is multiplied by ``mu_factor`` (a unit step
   of the dynamic adhesion coefficient, article Section 4);
 * ``adhesion_drop`` (0 … 1) with ``adhesion_drop_time`` and ``adhesion_drop_wheel``: shorthand
-  for one step with factor 1 − drop, as in the article's study (Figs. 13–15).
+  for one step with factor 1 − drop, as in the article's study (Figs. 13–15);
+* ``spraying``: water sprayed on the rail in intervals, as on torsional test rides: ``count``
+  wet sections of ``wet_length`` separated by ``dry_length`` from ``start`` on, each with the
+  named ``condition`` (default ``wet``). With ``hold_speed`` and no ``duration`` the run lasts
+  until the vehicle has passed the last dry gap.
 
 Where no section applies, the vehicle's ``contact.condition`` holds with factor 1.
 """
@@ -55,12 +59,42 @@ class Step(_Strict):
     mu_factor: float = Field(ge=0, description="factor on μ from this time on [-]")
 
 
+class Spraying(_Strict):
+    """Water sprayed on the rail in intervals along the track (a torsional test ride)."""
+
+    start: float = Field(5.0, ge=0, description="where the first wet section begins [m]")
+    wet_length: float = Field(gt=0, description="length of each wet section [m]")
+    dry_length: float = Field(gt=0, description="dry gap after each wet section [m]")
+    count: int = Field(3, ge=1, le=100, description="number of wet sections [-]")
+    condition: str = Field("wet", description="adhesion condition of the wet sections")
+    wheel: Wheel = Field("both", description="wheel(s) whose rail is sprayed")
+
+    def sections(self) -> list[Section]:
+        period = self.wet_length + self.dry_length
+        return [
+            Section(
+                start=self.start + k * period,
+                end=self.start + k * period + self.wet_length,
+                wheel=self.wheel,
+                condition=self.condition,
+            )
+            for k in range(self.count)
+        ]
+
+    @property
+    def end(self) -> float:
+        """Position after the last dry gap [m]."""
+        return self.start + self.count * (self.wet_length + self.dry_length)
+
+
 class Scenario(_Strict):
     """What happens in one simulated run (see module docstring)."""
 
     name: str = "custom"
     description: str = ""
-    duration: float = Field(gt=0, description="simulated time [s]")
+    duration: float | None = Field(
+        None, gt=0, description="simulated time [s]; none = to the end of the spraying"
+    )
     initial_speed_kmh: float = Field(0.0, ge=0, description="vehicle speed at t = 0 [km/h]")
     hold_speed: bool = Field(
         False, description="a load vehicle holds the vehicle speed constant (test ride)"
@@ -73,6 +107,7 @@ class Scenario(_Strict):
     )
     grade: float = Field(0.0, ge=-0.1, le=0.1, description="track slope, positive uphill [-]")
     sections: list[Section] = Field(default_factory=list)
+    spraying: Spraying | None = None
     steps: list[Step] = Field(default_factory=list)
     adhesion_drop: float | None = Field(
         None, ge=0, le=1, description="drop of μ as a fraction (0 … 1) at adhesion_drop_time"
@@ -84,10 +119,29 @@ class Scenario(_Strict):
         None, gt=0, description="sample period of the Result [s]; none = every step"
     )
 
+    @model_validator(mode="after")
+    def _has_duration(self) -> Scenario:
+        if self.duration is None and not (
+            self.spraying is not None and self.hold_speed and self.initial_speed_kmh > 0
+        ):
+            raise ValueError("duration is required unless a held speed > 0 passes a spraying")
+        return self
+
     @property
     def initial_speed(self) -> float:
         """Vehicle speed at t = 0 [m/s]."""
         return self.initial_speed_kmh / 3.6
+
+    @property
+    def end_time(self) -> float:
+        """Simulated time [s]: ``duration``, or until the spraying has been passed."""
+        if self.duration is not None:
+            return self.duration
+        return self.spraying.end / self.initial_speed
+
+    def all_sections(self) -> list[Section]:
+        """The explicit sections plus those of the spraying."""
+        return list(self.sections) + (self.spraying.sections() if self.spraying else [])
 
     def all_steps(self) -> list[Step]:
         """The explicit steps plus the one ``adhesion_drop`` stands for, sorted by time."""
@@ -143,7 +197,8 @@ class AdhesionProfile:
         self.wheels = []
         for wheel in WHEELS:
             secs = sorted(
-                (s for s in scenario.sections if s.wheel in (wheel, "both")), key=lambda s: s.start
+                (s for s in scenario.all_sections() if s.wheel in (wheel, "both")),
+                key=lambda s: s.start,
             )
             for a, b in zip(secs, secs[1:], strict=False):
                 if b.start < a.end:

@@ -134,7 +134,8 @@ class Simulation:
     # ------------------------------------------------------------------ initial state
 
     def initial_torque(self) -> float:
-        """Initial motor torque [Nm]: initial_utilisation × the adhesion maximum at V0."""
+        """Initial motor torque [Nm]: initial_utilisation × the adhesion maximum at V0, or × the
+        driver's traction set value where that is lower (the drive cannot ask for more)."""
         u = self.scenario.initial_utilisation
         if u == 0.0:
             return 0.0
@@ -144,7 +145,8 @@ class Simulation:
         for wheel in (0, 1):
             law, c1 = self.profile.lookup(wheel, 0.0, 0.0)
             total += float(np.max(law.force_array(w, v0, c1)))
-        return u * total * self.vehicle.wheel.radius
+        limit = self.scenario.traction_force / self.vehicle.train.driven_axles
+        return u * min(total, limit) * self.vehicle.wheel.radius
 
     def _steady_state(self, torque: float):
         """Angles [rad], common speed [rad/s] and wheel forces [N] carrying ``torque`` steadily.
@@ -292,7 +294,7 @@ class Simulation:
                 )
         mbs.Assemble()
 
-        settings = solver_settings(sc.duration, h, out_step)
+        settings = solver_settings(sc.end_time, h, out_step)
         exu.config.printToConsole = False  # Exudyn's per-run warnings
         wall = time.perf_counter()
         try:
@@ -360,7 +362,7 @@ class Simulation:
                 "pt2": "exact per controller sample (zero-order hold)",
                 "step_size": h,
                 "output_step": out_step,
-                "steps": int(round(sc.duration / h)),
+                "steps": int(round(sc.end_time / h)),
             },
             "controller": type(ctrl).__name__,
             "sample_time": ctrl.sample_time,

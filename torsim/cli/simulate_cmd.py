@@ -26,7 +26,7 @@ def run_with_progress(sim, label: str, quiet: bool = False):
     """Run ``sim`` with a rich progress bar on stderr (simulated time)."""
     if quiet:
         return sim.run()
-    duration = sim.scenario.duration
+    duration = sim.scenario.end_time
     with Progress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),
@@ -95,5 +95,5 @@ def write_outputs(result, out: Path, csv: bool = False) -> None:
     plots.plot_speeds(result, out / "fig10_speeds.png")
     plots.plot_mu_over_slip(result, out / "fig11_mu_over_slip.png")
     plots.plot_forces(result, out / "fig12_forces.png")
-    if result.scenario.all_steps() or result.scenario.sections:
+    if result.scenario.all_steps() or result.scenario.all_sections():
         plots.plot_adhesion_step(result, out / "fig13_adhesion_step.png")

@@ -1,0 +1,1 @@
+"""Parameterised campaigns that mirror torsional test rides; results land in the store."""

@@ -1,0 +1,178 @@
+"""Campaign definitions: a base scenario and vehicle, and the parameters to vary.
+
+A campaign is a TOML file (built-in ones in ``torsim/campaigns/builtin/``)::
+
+    name = "wet_intervals"
+    description = "..."
+    scenario = "wet_ride"          # built-in scenario name or TOML path
+    vehicle = "br120"              # shipped vehicle name or TOML path
+    metrics = ["summary", "events"]
+
+    [set]                          # overrides applied to every case
+    "vehicle.contact.condition" = "dry"
+
+    [grid]                         # the product of these lists is the set of cases
+    "scenario.initial_speed_kmh" = [10, 20, 40, 60]
+    "scenario.spraying.wet_length" = { start = 4.0, stop = 8.0, step = 4.0 }   # inclusive
+
+or, instead of ``[grid]``, an explicit list of cases: ``[[cases]]`` tables of the same keys.
+Every key is a dotted path into the vehicle (``vehicle.…``) or scenario (``scenario.…``) tree.
+Each case is identified by the SHA-256 of its full parameter tree (vehicle + scenario).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pydantic import Field, field_validator, model_validator
+
+from torsim.errors import TorsimInputError
+from torsim.model.parameters import (
+    _Strict,
+    load_vehicle,
+    read_toml,
+    set_dotted,
+    stable_hash,
+    validate,
+    with_overrides,
+)
+from torsim.scenario import Scenario, load_scenario
+
+BUILTIN_DIR = Path(__file__).parent / "builtin"
+METRICS = ("summary", "events")
+
+
+class Range(_Strict):
+    """An inclusive range ``start, start + step, … ≤ stop``."""
+
+    start: float
+    stop: float
+    step: float = Field(gt=0)
+
+    def values(self) -> list[float]:
+        n = int(math.floor((self.stop - self.start) / self.step + 1e-9)) + 1
+        if n < 1:
+            raise ValueError(f"empty range {self.start} … {self.stop}")
+        return [round(self.start + k * self.step, 12) for k in range(n)]
+
+
+GridValue = list[Any] | Range
+
+
+class CampaignSpec(_Strict):
+    """A validated campaign definition (see module docstring)."""
+
+    name: str = Field(min_length=1, max_length=200)
+    description: str = ""
+    scenario: str
+    vehicle: str = "br120"
+    metrics: list[str] = Field(default_factory=lambda: list(METRICS))
+    set: dict[str, Any] = Field(default_factory=dict)
+    grid: dict[str, GridValue] = Field(default_factory=dict)
+    cases: list[dict[str, Any]] = Field(default_factory=list)
+
+    @field_validator("metrics")
+    @classmethod
+    def _known_metrics(cls, value: list[str]) -> list[str]:
+        unknown = set(value) - set(METRICS)
+        if unknown:
+            raise ValueError(f"unknown metrics {sorted(unknown)}; expected some of {METRICS}")
+        return value
+
+    @model_validator(mode="after")
+    def _one_source(self) -> CampaignSpec:
+        if self.grid and self.cases:
+            raise ValueError("give either [grid] or [[cases]], not both")
+        if not self.grid and not self.cases:
+            raise ValueError("the campaign varies nothing: [grid] and [[cases]] are empty")
+        for key, value in self.grid.items():
+            values = value.values() if isinstance(value, Range) else value
+            if len(values) == 0:
+                raise ValueError(f"grid.{key} is empty")
+        for key in [*self.set, *self.grid, *(k for c in self.cases for k in c)]:
+            if not key.startswith(("vehicle.", "scenario.")):
+                raise ValueError(f"key '{key}' must start with 'vehicle.' or 'scenario.'")
+        return self
+
+    def case_overrides(self) -> list[dict[str, Any]]:
+        """The varied values of every case, in order (dotted keys)."""
+        if self.cases:
+            return [dict(c) for c in self.cases]
+        keys = list(self.grid)
+        lists = [v.values() if isinstance(v, Range) else list(v) for v in self.grid.values()]
+        return [dict(zip(keys, combo, strict=True)) for combo in itertools.product(*lists)]
+
+
+@dataclass
+class Case:
+    """One run of a campaign: what is varied, the full parameter trees and their hash."""
+
+    index: int
+    params: dict[str, Any]  # the varied values (dotted keys)
+    vehicle: dict  # full vehicle tree (JSON-able)
+    scenario: dict  # full scenario tree (JSON-able)
+    param_hash: str
+
+
+def campaign_path(name_or_path: str) -> Path:
+    """A built-in campaign name or a TOML file path."""
+    if name_or_path.endswith(".toml") or "/" in name_or_path:
+        return Path(name_or_path)
+    path = BUILTIN_DIR / f"{name_or_path}.toml"
+    if not path.exists():
+        raise TorsimInputError(
+            f"unknown campaign '{name_or_path}'; expected one of {builtin_campaigns()} or a "
+            "TOML file path",
+            source="campaign",
+        )
+    return path
+
+
+def builtin_campaigns() -> list[str]:
+    return sorted(p.stem for p in BUILTIN_DIR.glob("*.toml"))
+
+
+def load_campaign(name_or_path: str) -> CampaignSpec:
+    path = campaign_path(name_or_path)
+    return validate(CampaignSpec, read_toml(path), source=str(path))
+
+
+def expand_cases(spec: CampaignSpec) -> list[Case]:
+    """Every case with its full, validated parameter trees. Bad keys fail here, before any run."""
+    base_vehicle = load_vehicle(spec.vehicle)
+    base_scenario = load_scenario(spec.scenario)
+    cases = []
+    for index, varied in enumerate(spec.case_overrides()):
+        values = {**spec.set, **varied}
+        veh_over = {
+            k.removeprefix("vehicle."): v for k, v in values.items() if k.startswith("vehicle.")
+        }
+        sc_over = {
+            k.removeprefix("scenario."): v for k, v in values.items() if k.startswith("scenario.")
+        }
+        try:
+            vehicle = with_overrides(base_vehicle, veh_over) if veh_over else base_vehicle
+            scen_data = base_scenario.model_dump(mode="python")
+            for key, value in sc_over.items():
+                set_dotted(scen_data, key, value, source=f"campaign {spec.name}")
+            scenario = validate(Scenario, scen_data, source=f"campaign {spec.name}")
+        except TorsimInputError as exc:
+            raise TorsimInputError(f"case {index} {varied}: {exc}", source=spec.name) from None
+        v_dump, s_dump = vehicle.model_dump(mode="json"), scenario.model_dump(mode="json")
+        cases.append(
+            Case(
+                index=index,
+                params=varied,
+                vehicle=v_dump,
+                scenario=s_dump,
+                param_hash=stable_hash({"vehicle": v_dump, "scenario": s_dump}),
+            )
+        )
+    hashes = [c.param_hash for c in cases]
+    if len(set(hashes)) != len(hashes):
+        raise TorsimInputError("two cases have the same parameters", source=spec.name)
+    return cases

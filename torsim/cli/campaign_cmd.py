@@ -1,0 +1,230 @@
+"""``torsim campaign run|list|status|plot|report`` and ``torsim db query``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from torsim.cli.common import clean_errors, print_json
+from torsim.errors import TorsimInputError
+
+app = typer.Typer(no_args_is_help=True)
+db_app = typer.Typer(no_args_is_help=True)
+DB_HELP = "database: SQLAlchemy URL or SQLite file (default TORSIM_DB or ./torsim.db)"
+
+
+@app.command("run")
+@clean_errors
+def run(
+    campaign: str = typer.Argument(..., help="built-in campaign name or a campaign TOML file"),
+    db: str = typer.Option(None, "--db", help=DB_HELP),
+    workers: int = typer.Option(None, "--workers", help="local worker processes (default: cores)"),
+    scheduler: str = typer.Option(None, "--scheduler", help="Dask scheduler address"),
+    fresh: bool = typer.Option(False, "--fresh", help="delete this campaign's runs first"),
+) -> None:
+    """Run every case of a campaign that is not stored yet; store peak torques and events."""
+    from torsim.campaigns.runner import run_campaign
+    from torsim.campaigns.spec import load_campaign
+    from torsim.db.store import Store
+
+    if workers is not None and workers < 1:
+        raise TorsimInputError(f"must be at least 1, got {workers}", source="--workers")
+    spec = load_campaign(campaign)
+    store = Store(db)
+    console = Console(stderr=True)
+    state = {"failed": 0}
+    with Progress(
+        TextColumn(f"[bold]{spec.name}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("failed: {task.fields[failed]}"),
+        TimeRemainingColumn(),
+        console=console,
+    ) as bar:
+        task = bar.add_task(spec.name, total=None, failed=0)
+
+        def started(todo: int, skipped: int) -> None:
+            bar.update(task, total=todo)
+            if skipped:
+                console.print(f"{skipped} case(s) already stored: skipped")
+
+        def finished(result: dict) -> None:
+            if result["status"] != "done":
+                state["failed"] += 1
+                console.print(
+                    f"case {result['case_index']} failed: {result.get('error', '').splitlines()[0]}"
+                )
+            bar.update(task, advance=1, failed=state["failed"])
+
+        try:
+            report = run_campaign(
+                spec,
+                store,
+                workers=workers,
+                scheduler=scheduler,
+                fresh=fresh,
+                on_start=started,
+                on_result=finished,
+            )
+        except KeyboardInterrupt:
+            console.print("interrupted: finished cases are stored; run again to resume")
+            raise typer.Exit(130) from None
+    Console().print(
+        f"campaign {report.name}: {report.total} cases, {report.skipped} already stored, "
+        f"{report.done} done, {report.failed} failed in {report.wall_time_s:.1f} s "
+        f"-> {store.url}"
+    )
+
+
+@app.command("list")
+def list_campaigns() -> None:
+    """The built-in campaigns, one line each."""
+    from torsim.campaigns.spec import builtin_campaigns, load_campaign
+
+    for name in builtin_campaigns():
+        spec = load_campaign(name)
+        typer.echo(f"{name:16s} {spec.description}")
+
+
+def _open(db: str | None, name: str):
+    from torsim.db.store import Store
+
+    store = Store(db, create=False)
+    if not store.has_campaign(name):
+        raise TorsimInputError(
+            f"no campaign '{name}' in {store.url}; run it first", source="campaign"
+        )
+    return store
+
+
+@app.command("status")
+@clean_errors
+def status(
+    name: str = typer.Argument(...),
+    db: str = typer.Option(None, "--db", help=DB_HELP),
+    as_json: bool = typer.Option(False, "--json"),
+) -> None:
+    """Runs stored for a campaign, by status, against the campaign's number of cases."""
+    from torsim.campaigns.spec import CampaignSpec, expand_cases
+
+    store = _open(db, name)
+    counts = store.status(name)
+    spec = store.query(f"select spec from campaigns where name = '{name.replace(chr(39), '')}'")
+    spec = spec["spec"].iloc[0]
+    total = len(
+        expand_cases(
+            CampaignSpec.model_validate(json.loads(spec) if isinstance(spec, str) else spec)
+        )
+    )
+    stored = sum(counts.values())
+    data = {"campaign": name, "cases": total, **counts, "missing": max(total - stored, 0)}
+    if as_json:
+        print_json(data)
+        return
+    for key, value in data.items():
+        typer.echo(f"{key:10s} {value}")
+
+
+@app.command("report")
+@clean_errors
+def report(
+    name: str = typer.Argument(...),
+    db: str = typer.Option(None, "--db", help=DB_HELP),
+    as_json: bool = typer.Option(False, "--json"),
+) -> None:
+    """The regressions dμ over dv_s and M_t over dt_max from the stored events."""
+    from torsim.analysis import linear_fit
+
+    events = _open(db, name).events(name)
+    events = events[events["d_mu"] < 0] if (events["d_mu"] < 0).any() else events
+    data = {
+        "d_mu_over_d_vs": linear_fit(events["d_vs"], events["d_mu"].abs()),
+        "mt_over_dt_max": linear_fit(events["dt_max"], events["mt_first_max"]),
+        "dt_max_mean_s": float(events["dt_max"].mean()) if len(events) else None,
+        "dt_max_std_s": float(events["dt_max"].std()) if len(events) > 1 else None,
+        "events": int(len(events)),
+    }
+    if as_json:
+        print_json(data)
+        return
+    table = Table(title=f"campaign {name}: regressions over {len(events)} adhesion drops")
+    for col in ("fit", "slope", "intercept", "R²", "n"):
+        table.add_column(col, justify="right")
+    for key in ("d_mu_over_d_vs", "mt_over_dt_max"):
+        f = data[key]
+        table.add_row(
+            key, f"{f['slope']:.4g}", f"{f['intercept']:.4g}", f"{f['r2']:.4f}", str(f["n"])
+        )
+    Console().print(table)
+    if data["dt_max_mean_s"] is not None:
+        Console().print(
+            f"dt_max = {data['dt_max_mean_s'] * 1e3:.2f} ± "
+            f"{(data['dt_max_std_s'] or 0) * 1e3:.2f} ms (mean ± std)"
+        )
+
+
+@app.command("plot")
+@clean_errors
+def plot(
+    name: str = typer.Argument(...),
+    db: str = typer.Option(None, "--db", help=DB_HELP),
+    out: Path = typer.Option(Path("figures"), "--out", help="directory for the PNGs"),
+) -> None:
+    """Figures 14 and 15 (and peak torque over speed) from the database alone."""
+    from torsim import plots
+
+    store = _open(db, name)
+    events = store.events(name)
+    if events.empty:
+        raise TorsimInputError(f"campaign '{name}' has no stored events to plot", source="campaign")
+    drops = events[events["d_mu"] < 0] if (events["d_mu"] < 0).any() else events
+    out = Path(out)
+    written = [
+        plots.plot_dmu_over_dvs(
+            drops, out / f"{name}_fig14_dmu_over_dvs.png", title=f"{name}: adhesion drops"
+        ),
+        plots.plot_mt_over_dtmax(
+            drops, out / f"{name}_fig15_mt_over_dtmax.png", title=f"{name}: adhesion drops"
+        ),
+    ]
+    if events["speed_kmh"].nunique() > 1:
+        written.append(
+            plots.plot_peak_torque_over_speed(
+                events, store.runs(name), out / f"{name}_peak_torque_over_speed.png", title=name
+            )
+        )
+    for path in written:
+        typer.echo(str(path))
+
+
+@db_app.command("query")
+@clean_errors
+def query(
+    sql: str = typer.Argument(..., help="SQL (read-only)"),
+    db: str = typer.Option(None, "--db", help=DB_HELP),
+    fmt: str = typer.Option("table", "--format", help="table | csv | json"),
+) -> None:
+    """Run read-only SQL on the campaign database."""
+    from torsim.db.store import Store
+
+    if fmt not in ("table", "csv", "json"):
+        raise TorsimInputError(
+            f"unknown format '{fmt}'; expected table, csv or json", source="--format"
+        )
+    frame = Store(db, create=False).query(sql)
+    if fmt == "csv":
+        typer.echo(frame.to_csv(index=False), nl=False)
+    elif fmt == "json":
+        typer.echo(frame.to_json(orient="records"))
+    else:
+        table = Table()
+        for col in frame.columns:
+            table.add_column(str(col))
+        for row in frame.itertuples(index=False):
+            table.add_row(*[f"{v:.6g}" if isinstance(v, float) else str(v) for v in row])
+        Console(width=200).print(table)

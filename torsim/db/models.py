@@ -1,0 +1,109 @@
+"""The campaign database: SQLAlchemy 2.0 typed ORM.
+
+Tables and their column names are the public interface users' SQL relies on:
+
+* ``campaigns``: one row per campaign name (its definition as JSON).
+* ``runs``: one row per case — campaign, ``param_hash`` (SHA-256 of the full parameter tree),
+  ``status`` ('done' / 'failed'), ``error``, the varied parameters as JSON (``params``) and, for
+  the commonly varied ones, as columns (``speed_kmh``, ``adhesion_drop``, ``train_mass_t``,
+  ``condition``), timings and versions.
+* ``run_parameters``: every varied parameter of every run as (run_id, name, value, text) —
+  the queryable form for any parameter a campaign varies.
+* ``events``: one row per adhesion change: ``run_id``, ``wheel``, ``time_s``, ``d_mu``, ``d_vs``
+  [m/s], ``dt_max`` [s], ``mt_first_max`` [Nm], ``mt_abs_max`` [Nm], ``frequency_hz``,
+  ``vogel_mt`` [Nm], ``stress_mpa`` and the further metrics of :class:`torsim.analysis.Event`.
+* ``schema_info``: the schema version, checked on open.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+
+from sqlalchemy import JSON, DateTime, Float, ForeignKey, Integer, String, Text, UniqueConstraint
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+SCHEMA_VERSION = 1
+
+
+class Base(DeclarativeBase):
+    pass
+
+
+class SchemaInfo(Base):
+    __tablename__ = "schema_info"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    version: Mapped[int] = mapped_column(Integer)
+
+
+class Campaign(Base):
+    __tablename__ = "campaigns"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(200), unique=True)
+    description: Mapped[str] = mapped_column(Text, default="")
+    spec: Mapped[dict] = mapped_column(JSON)
+    created_at: Mapped[datetime] = mapped_column(DateTime)
+    runs: Mapped[list[Run]] = relationship(back_populates="campaign", cascade="all, delete-orphan")
+
+
+class Run(Base):
+    __tablename__ = "runs"
+    __table_args__ = (UniqueConstraint("campaign_id", "param_hash"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    campaign_id: Mapped[int] = mapped_column(
+        ForeignKey("campaigns.id", ondelete="CASCADE"), index=True
+    )
+    case_index: Mapped[int] = mapped_column(Integer)
+    param_hash: Mapped[str] = mapped_column(String(64))
+    status: Mapped[str] = mapped_column(String(16))
+    error: Mapped[str | None] = mapped_column(Text, nullable=True)
+    params: Mapped[dict] = mapped_column(JSON)
+    speed_kmh: Mapped[float | None] = mapped_column(Float, nullable=True)
+    adhesion_drop: Mapped[float | None] = mapped_column(Float, nullable=True)
+    train_mass_t: Mapped[float | None] = mapped_column(Float, nullable=True)
+    condition: Mapped[str | None] = mapped_column(String(200), nullable=True)
+    speed_end_kmh: Mapped[float | None] = mapped_column(Float, nullable=True)
+    max_total_tangential_force_kn: Mapped[float | None] = mapped_column(Float, nullable=True)
+    axle_torque_peak_nm: Mapped[float | None] = mapped_column(Float, nullable=True)
+    controller_switches: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    wall_time_s: Mapped[float | None] = mapped_column(Float, nullable=True)
+    simulated_s: Mapped[float | None] = mapped_column(Float, nullable=True)
+    torsim_version: Mapped[str] = mapped_column(String(40))
+    exudyn_version: Mapped[str] = mapped_column(String(40))
+    finished_at: Mapped[datetime] = mapped_column(DateTime)
+    campaign: Mapped[Campaign] = relationship(back_populates="runs")
+    events: Mapped[list[EventRow]] = relationship(
+        back_populates="run", cascade="all, delete-orphan"
+    )
+    parameters: Mapped[list[RunParameter]] = relationship(cascade="all, delete-orphan")
+
+
+class RunParameter(Base):
+    __tablename__ = "run_parameters"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"), index=True)
+    name: Mapped[str] = mapped_column(String(200))
+    value: Mapped[float | None] = mapped_column(Float, nullable=True)
+    text: Mapped[str | None] = mapped_column(Text, nullable=True)
+
+
+class EventRow(Base):
+    __tablename__ = "events"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"), index=True)
+    wheel: Mapped[str] = mapped_column(String(8))
+    kind: Mapped[str] = mapped_column(String(16))
+    time_s: Mapped[float] = mapped_column(Float)
+    d_mu: Mapped[float] = mapped_column(Float)
+    d_vs: Mapped[float] = mapped_column(Float)
+    slip_before: Mapped[float] = mapped_column(Float)
+    dt_max: Mapped[float | None] = mapped_column(Float, nullable=True)
+    mt_before: Mapped[float] = mapped_column(Float)
+    mt_first_max: Mapped[float | None] = mapped_column(Float, nullable=True)
+    mt_dynamic: Mapped[float | None] = mapped_column(Float, nullable=True)
+    mt_abs_max: Mapped[float] = mapped_column(Float)
+    frequency_hz: Mapped[float | None] = mapped_column(Float, nullable=True)
+    vogel_mt: Mapped[float] = mapped_column(Float)
+    vogel_ratio: Mapped[float | None] = mapped_column(Float, nullable=True)
+    energy_mt: Mapped[float] = mapped_column(Float)
+    stress_mpa: Mapped[float] = mapped_column(Float)
+    run: Mapped[Run] = relationship(back_populates="events")
