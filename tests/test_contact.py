@@ -162,6 +162,22 @@ def test_scalar_and_vector_paths_agree(patch):
         vec = law.force_array(w, v, c1)
         for i in range(w.size):
             assert abs(law.force(w[i], v[i], c1[i]) - vec[i]) <= 1e-12 * max(1.0, abs(vec[i]))
+            assert abs(law.fast_force(w[i], v[i], c1[i]) - vec[i]) <= 1e-12 * max(1.0, abs(vec[i]))
+            f, _, _ = law.force_and_slopes(w[i], v[i], c1[i])
+            assert abs(f - vec[i]) <= 1e-12 * max(1.0, abs(vec[i]))
+
+
+def test_analytic_slopes_match_finite_differences(patch):
+    for name in ("article", "wet", "dry"):
+        law = PolachLaw(patch, load_condition(name))
+        for w in (-2.0, -0.3, 0.001, 0.05, 0.2, 1.0, 4.0):
+            for v in (0.0, 0.05, 1.0, 10.0, 50.0):
+                _, f_w, f_v = law.force_and_slopes(w, v, 0.8)
+                h = 1e-6
+                n_w = (law.force(w + h, v, 0.8) - law.force(w - h, v, 0.8)) / (2 * h)
+                n_v = (law.force(w, v + h, 0.8) - law.force(w, v - h, 0.8)) / (2 * h)
+                assert f_w == pytest.approx(n_w, rel=1e-5, abs=1.0)
+                assert f_v == pytest.approx(n_v, rel=1e-5, abs=1.0)
 
 
 def test_standstill_regularisation(patch):

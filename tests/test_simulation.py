@@ -111,6 +111,14 @@ def test_step_halving_convergence():
     assert abs(m2 - m1) / m2 < 1e-2
 
 
+def test_analytic_jacobian_gives_the_numerical_result(br120):
+    sc = load_scenario("adhesion_step", [("duration", 0.4)])
+    a = Simulation(br120, sc, analytic_jacobian=True).run().data
+    b = Simulation(br120, sc, analytic_jacobian=False).run().data
+    assert np.allclose(a["axle_torque"], b["axle_torque"], rtol=1e-6, atol=1.0)
+    assert np.allclose(a["slip_velocity_left"], b["slip_velocity_left"], rtol=1e-6, atol=1e-6)
+
+
 def test_pt2_exact_against_scipy(br120):
     motor = PT2Motor(br120.motor, 0.0)
     motor.set_value(0.0, 1000.0)

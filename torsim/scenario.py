@@ -232,6 +232,10 @@ class AdhesionProfile:
         law, factor = items[bisect.bisect_right(bounds, x) - 1]
         return law, factor * factors[bisect.bisect_right(times, t) - 1]
 
+    def is_static(self) -> bool:
+        """True if neither wheel has a section or a step: the same law and C1 everywhere."""
+        return all(len(bounds) == 1 and len(times) == 1 for bounds, _, times, _ in self.wheels)
+
     def changes(self, wheel: int) -> tuple[list[float], list[float]]:
         """(step times [s], section boundary positions [m]) where adhesion changes."""
         bounds, _, times, _ = self.wheels[wheel]

@@ -109,8 +109,15 @@ COLUMNS_DOC = {
 class Simulation:
     """One vehicle on one scenario, solved in Exudyn."""
 
-    def __init__(self, vehicle: Vehicle, scenario: Scenario, controller: Controller | None = None):
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        scenario: Scenario,
+        controller: Controller | None = None,
+        analytic_jacobian: bool = True,
+    ):
         self.vehicle, self.scenario = vehicle, scenario
+        self.analytic_jacobian = analytic_jacobian  # False: Exudyn differentiates numerically
         self.controller = controller or make_controller(vehicle, scenario)
         self.patch = contact_patch(vehicle.wheel)
         v_min = vehicle.contact.v_min
@@ -224,29 +231,64 @@ class Simulation:
             coupled.append(vehicle_node)
         f_roll, c_air, f_grade = resistance_coefficients(veh.train, sc.grade)
         lookup = self.profile.lookup
+        static = self.profile.is_static()
+        fixed = (lookup(0, 0.0, 0.0), lookup(1, 0.0, 0.0))
         hold = sc.hold_speed
         tanh = math.tanh
 
         def coupling_forces(mbs_, t, item, q, q_t):
-            # math only: this runs ~6 times per step
+            # math only: this runs a few times per step
             if hold:
                 speed, x = v0, v0 * t
             else:
                 speed, x = q_t[3], q[3]
-            law_r, c1_r = lookup(0, t, x)
-            law_l, c1_l = lookup(1, t, x)
-            f_r = law_r.force(q_t[1] * r - speed, speed, c1_r)
-            f_l = law_l.force(q_t[2] * r - speed, speed, c1_l)
+            if static:  # no sections, no steps: skip the lookups
+                (law_r, c1_r), (law_l, c1_l) = fixed
+            else:
+                law_r, c1_r = lookup(0, t, x)
+                law_l, c1_l = lookup(1, t, x)
+            f_r = law_r.fast_force(q_t[1] * r - speed, speed, c1_r)
+            f_l = law_l.fast_force(q_t[2] * r - speed, speed, c1_l)
             out = [motor_torque(t), -f_r * r, -f_l * r]
             if not hold:
                 res = f_roll * tanh(speed / 0.01) + c_air * speed * abs(speed) + f_grade
                 out.append(f_r + f_l - res)
             return out
 
+        def coupling_jacobian(mbs_, t, item, q, q_t, f_q, f_qt):
+            # analytic ∂(−f)/∂q_t (the forces do not depend on q but through track sections,
+            # which are piecewise constant): saves the solver's numerical differentiation
+            if hold:
+                speed, x = v0, v0 * t
+            else:
+                speed, x = q_t[3], q[3]
+            if static:
+                (law_r, c1_r), (law_l, c1_l) = fixed
+            else:
+                law_r, c1_r = lookup(0, t, x)
+                law_l, c1_l = lookup(1, t, x)
+            _, fr_w, fr_v = law_r.force_and_slopes(q_t[1] * r - speed, speed, c1_r)
+            _, fl_w, fl_v = law_l.force_and_slopes(q_t[2] * r - speed, speed, c1_l)
+            a, b = f_qt * r * r * fr_w, f_qt * r * r * fl_w
+            jac = [[0.0] * n for _ in range(n)]
+            jac[1][1], jac[2][2] = a, b
+            if not hold:
+                dr, dl = fr_v - fr_w, fl_v - fl_w  # d/dV at fixed ω (w = ω r − V)
+                arg = abs(speed) / 0.01
+                sech2 = 0.0 if arg > 30.0 else 1.0 / math.cosh(arg) ** 2
+                res_v = f_roll / 0.01 * sech2 + 2.0 * c_air * abs(speed)
+                jac[1][3], jac[2][3] = f_qt * r * dr, f_qt * r * dl
+                jac[3][1], jac[3][2] = -f_qt * r * fr_w, -f_qt * r * fl_w
+                jac[3][3] = -f_qt * (dr + dl - res_v)
+            return jac
+
         n = len(coupled)
         mbs.AddObject(
             eii.ObjectGenericODE2(
-                nodeNumbers=coupled, massMatrix=np.zeros((n, n)), forceUserFunction=coupling_forces
+                nodeNumbers=coupled,
+                massMatrix=np.zeros((n, n)),
+                forceUserFunction=coupling_forces,
+                jacobianUserFunction=coupling_jacobian if self.analytic_jacobian else 0,
             )
         )
 
@@ -427,6 +469,9 @@ def solver_settings(duration: float, step: float, output_step: float) -> exu.Sim
     ti.verboseMode = 0
     ti.generalizedAlpha.spectralRadius = SPECTRAL_RADIUS
     ti.adaptiveStep = False  # a Newton failure ends the run as failed (fixed sample grid)
+    # a fresh (analytic) Jacobian every step: the contact's slope changes fast near the adhesion
+    # maximum; a stale one costs more residual iterations and lets Newton's error through
+    ti.newton.modifiedNewtonJacUpdatePerStep = True
     s.solution.file.write = False
     s.solution.sensors.writePeriod = output_step
     s.show.computationTime = False

@@ -303,6 +303,28 @@ class PolachLaw:
         # ε = (2/3) C π a² b s / (Q μ) = (π/4) G a b c11 · s / (Q μ)
         self._eps_coef = math.pi / 4.0 * patch.kalker_stiffness / patch.load
         self._two_q_over_pi = 2.0 * patch.load / math.pi
+        self.fast_force = self._make_fast_force()
+
+    def _make_fast_force(self) -> Callable[[float, float, float], float]:
+        """:meth:`force` as a closure over local constants: the same arithmetic without
+        attribute look-ups, for the per-step user function (falls back when C2/C4/C5 are set)."""
+        if self.c2 is not None or self.c4 is not None or self.c5 is not None:
+            return self.force
+        c = self.condition
+        mu0, ka, ks, a_inf, b = c.mu0, c.k_a, c.k_s, c.polach_a, c.polach_b
+        one_minus_a, vmin2 = 1.0 - a_inf, self.v_min * self.v_min
+        eps_coef, k = self._eps_coef, self._two_q_over_pi
+        exp, sqrt, atan = math.exp, math.sqrt, math.atan
+
+        def fast_force(w: float, v: float, c1: float = 1.0) -> float:
+            mu = mu0 * c1 * (one_minus_a * exp(-b * (w if w >= 0.0 else -w)) + a_inf)
+            if mu <= 0.0:
+                return 0.0
+            eps = eps_coef * w / (sqrt(v * v + vmin2) * mu)
+            ka_eps = ka * eps
+            return k * mu * (ka_eps / (1.0 + ka_eps * ka_eps) + atan(ks * eps))
+
+        return fast_force
 
     def mu(self, slip_velocity: float, c1: float = 1.0, creepage: float = 0.0) -> float:
         """Adhesion coefficient μ [-] at slip velocity [m/s] (eq. 4 and 5)."""
@@ -333,6 +355,33 @@ class PolachLaw:
         return (
             self._two_q_over_pi * mu * (ka_eps / (1.0 + ka_eps * ka_eps) + math.atan(c.k_s * eps))
         )
+
+    def force_and_slopes(
+        self, slip_velocity: float, speed: float, c1: float = 1.0
+    ) -> tuple[float, float, float]:
+        """(F [N], ∂F/∂w [N s/m], ∂F/∂V [N s/m]) analytically (math only; default C2, C4, C5).
+
+        For the implicit solver's Jacobian: with g(ε) = kA ε/(1 + (kA ε)²) + atan(kS ε),
+        F = (2Q/π) μ g(ε), ε = κ s/μ, s = w/V_reg, μ = μ0 C1 ((1 − A) e^(−B|w|) + A).
+        """
+        c = self.condition
+        w, v = slip_velocity, speed
+        v_reg = math.sqrt(v * v + self.v_min * self.v_min)
+        s = w / v_reg
+        decay = (1.0 - c.polach_a) * math.exp(-c.polach_b * abs(w))
+        mu = c.mu0 * c1 * (decay + c.polach_a)
+        if mu <= 0.0:
+            return 0.0, 0.0, 0.0
+        mu_w = -c.mu0 * c1 * c.polach_b * decay * (1.0 if w > 0 else -1.0 if w < 0 else 0.0)
+        eps = self._eps_coef * s / mu
+        ka_eps, ks_eps = c.k_a * eps, c.k_s * eps
+        den = 1.0 + ka_eps * ka_eps
+        g = ka_eps / den + math.atan(ks_eps)
+        g_eps = c.k_a * (1.0 - ka_eps * ka_eps) / (den * den) + c.k_s / (1.0 + ks_eps * ks_eps)
+        eps_w = self._eps_coef * (mu / v_reg - s * mu_w) / (mu * mu)
+        eps_v = -self._eps_coef * s * v / (v_reg * v_reg) / mu
+        k = self._two_q_over_pi
+        return k * mu * g, k * (mu_w * g + mu * g_eps * eps_w), k * mu * g_eps * eps_v
 
     def force_array(self, slip_velocity, speed, c1=1.0) -> np.ndarray:
         """Vectorised :meth:`force` over numpy arrays (broadcasting)."""
