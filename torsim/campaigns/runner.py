@@ -1,7 +1,7 @@
 """Runs a campaign's cases in parallel and stores each as it finishes.
 
-Local processes (``workers``, default the number of cores; spawned, so every worker starts with
-a clean Exudyn) or a Dask cluster (``scheduler`` address). Cases already stored under the same
+Local processes (``workers``, default the number of cores; forked on Linux, see ``_context``)
+or a Dask cluster (``scheduler`` address). Cases already stored under the same
 campaign and parameter hash are skipped, so a campaign that was killed or interrupted resumes
 where it stopped; ``fresh`` deletes the campaign's runs first. The parent process is the only
 writer: each finished case is committed in its own transaction. A case that diverges or raises
@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import sys
 import time
 import traceback
 from collections.abc import Callable
@@ -138,7 +139,7 @@ def _run_local(payloads: list[dict], workers: int, keep: Callable[[dict], None])
         for p in payloads:
             keep(run_case(p))
         return
-    ctx = multiprocessing.get_context("spawn")
+    ctx = _context()
     with ProcessPoolExecutor(max_workers=min(workers, len(payloads)), mp_context=ctx) as pool:
         pending = {pool.submit(run_case, p) for p in payloads}
         try:
@@ -158,6 +159,17 @@ def _run_local(payloads: list[dict], workers: int, keep: Callable[[dict], None])
             for fut in pending:
                 fut.cancel()
             raise
+
+
+def _context():
+    """Worker start method. On Linux, fork: workers start at once with torsim already imported
+    (measured on 2 cores, adhesion_drop: 2 workers 2.1× faster than 1 with fork, 1.4–1.5× with
+    forkserver, ~1.3× with spawn, whose imports cost about a second per worker). The parent
+    holds no Exudyn system and no other thread when the pool forks (the CLI's progress bar does
+    not auto-refresh). Elsewhere spawn, the safe default."""
+    if sys.platform.startswith("linux"):
+        return multiprocessing.get_context("fork")
+    return multiprocessing.get_context("spawn")
 
 
 def _run_dask(payloads: list[dict], address: str, keep: Callable[[dict], None]) -> None:

@@ -38,6 +38,7 @@ def run(
     store = Store(db)
     console = Console(stderr=True)
     state = {"failed": 0}
+    # no auto-refresh thread: worker processes are forked while the bar is shown
     with Progress(
         TextColumn(f"[bold]{spec.name}"),
         BarColumn(),
@@ -45,11 +46,13 @@ def run(
         TextColumn("failed: {task.fields[failed]}"),
         TimeRemainingColumn(),
         console=console,
+        auto_refresh=False,
     ) as bar:
         task = bar.add_task(spec.name, total=None, failed=0)
 
         def started(todo: int, skipped: int) -> None:
             bar.update(task, total=todo)
+            bar.refresh()
             if skipped:
                 console.print(f"{skipped} case(s) already stored: skipped")
 
@@ -60,6 +63,7 @@ def run(
                     f"case {result['case_index']} failed: {result.get('error', '').splitlines()[0]}"
                 )
             bar.update(task, advance=1, failed=state["failed"])
+            bar.refresh()
 
         try:
             report = run_campaign(

@@ -1,0 +1,421 @@
+"""An independent compiled reference of torsim's equations (numba), for B2 and as a check.
+
+The same physics as torsim's Exudyn model — chain of inertias with spring-dampers, Polach's
+creep force with the article's C3, the regularised creepage, train resistance, the PT2 motor
+solved exactly per controller sample, and the reconstructed Schwartz slip control — written
+again from the equations, not from torsim's code, and integrated by a different method:
+Alexander's 2-stage SDIRK (L-stable, 2nd order) with Newton and an analytic Jacobian, at a
+fixed step. Only the parameter values are taken from torsim's parameter set.
+
+State y = [φ_1..φ_n, ω_1..ω_n, x, V] (wheel side), n inertias in chain order.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from numba import njit
+
+from torsim.model.contact import contact_patch, resolve_condition
+from torsim.model.drivetrain import chain_matrices
+
+GAMMA = 1.0 - 1.0 / math.sqrt(2.0)
+
+
+@njit(cache=True)
+def polach(w, v, p):
+    """(F, dF/dw, dF/dV); p = [mu0, kA, kS, A, B, v_min, eps_coef, 2Q/pi, c1]."""
+    mu0, ka, ks, a_inf, b, vmin, ec, k, c1 = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8]
+    vr = math.sqrt(v * v + vmin * vmin)
+    s = w / vr
+    dec = (1.0 - a_inf) * math.exp(-b * abs(w))
+    mu = mu0 * c1 * (dec + a_inf)
+    sgn = 1.0 if w > 0 else (-1.0 if w < 0 else 0.0)
+    mu_w = -mu0 * c1 * b * dec * sgn
+    e = ec * s / mu
+    ke = ka * e
+    g = ke / (1.0 + ke * ke) + math.atan(ks * e)
+    ge = ka * (1.0 - ke * ke) / (1.0 + ke * ke) ** 2 + ks / (1.0 + (ks * e) ** 2)
+    e_w = ec * (mu / vr - s * mu_w) / (mu * mu)
+    e_v = -ec * s * v / (vr * vr) / mu
+    return k * mu * g, k * (mu_w * g + mu * ge * e_w), k * mu * ge * e_v
+
+
+@njit(cache=True)
+def rhs(y, torque, n, jinv, kmat, dmat, im, ir, il, r, mass, pr, pl, res, f, jac, want_jac):
+    """dy/dt into ``f`` and (if ``want_jac``) its Jacobian into ``jac``."""
+    v = y[2 * n + 1]
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc -= kmat[i, j] * y[j] + dmat[i, j] * y[n + j]
+        f[n + i] = acc
+        f[i] = y[n + i]
+    f[n + im] += torque
+    fr, frw, frv = polach(y[n + ir] * r - v, v, pr)
+    fl, flw, flv = polach(y[n + il] * r - v, v, pl)
+    f[n + ir] -= fr * r
+    f[n + il] -= fl * r
+    for i in range(n):
+        f[n + i] *= jinv[i]
+    roll, cair, grade = res[0], res[1], res[2]
+    f[2 * n] = v
+    f[2 * n + 1] = (fr + fl - roll * math.tanh(v / 0.01) - cair * v * abs(v) - grade) / mass
+    if not want_jac:
+        return
+    jac[:, :] = 0.0
+    for i in range(n):
+        jac[i, n + i] = 1.0
+        for j in range(n):
+            jac[n + i, j] = -jinv[i] * kmat[i, j]
+            jac[n + i, n + j] = -jinv[i] * dmat[i, j]
+    jac[n + ir, n + ir] -= jinv[ir] * r * r * frw
+    jac[n + il, n + il] -= jinv[il] * r * r * flw
+    jac[n + ir, 2 * n + 1] -= jinv[ir] * r * (frv - frw)
+    jac[n + il, 2 * n + 1] -= jinv[il] * r * (flv - flw)
+    jac[2 * n, 2 * n + 1] = 1.0
+    arg = abs(v) / 0.01
+    sech2 = 0.0 if arg > 30.0 else 1.0 / math.cosh(arg) ** 2
+    jac[2 * n + 1, n + ir] = r * frw / mass
+    jac[2 * n + 1, n + il] = r * flw / mass
+    jac[2 * n + 1, 2 * n + 1] = (
+        frv - frw + flv - flw - roll / 0.01 * sech2 - 2 * cair * abs(v)
+    ) / mass
+
+
+@njit(cache=True)
+def lu_factor(a, piv):
+    """In-place LU with partial pivoting (small dense matrices)."""
+    m = a.shape[0]
+    for k in range(m):
+        p = k
+        big = abs(a[k, k])
+        for i in range(k + 1, m):
+            if abs(a[i, k]) > big:
+                big, p = abs(a[i, k]), i
+        piv[k] = p
+        if p != k:
+            for j in range(m):
+                a[k, j], a[p, j] = a[p, j], a[k, j]
+        for i in range(k + 1, m):
+            a[i, k] /= a[k, k]
+            lik = a[i, k]
+            for j in range(k + 1, m):
+                a[i, j] -= lik * a[k, j]
+
+
+@njit(cache=True)
+def lu_solve(a, piv, b):
+    """Solve in place with the factors of :func:`lu_factor`."""
+    m = a.shape[0]
+    for k in range(m):
+        p = piv[k]
+        if p != k:
+            b[k], b[p] = b[p], b[k]
+    for i in range(m):
+        for j in range(i):
+            b[i] -= a[i, j] * b[j]
+    for i in range(m - 1, -1, -1):
+        for j in range(i + 1, m):
+            b[i] -= a[i, j] * b[j]
+        b[i] /= a[i, i]
+
+
+@njit(cache=True)
+def stage(
+    z, base, t_m, n, jinv, kmat, dmat, im, ir, il, r, mass, pr, pl, res, gh, f, jac, mat, piv, g
+):
+    """Solve z = base + gh·f(z) by Newton (Jacobian and LU once, at the stage start)."""
+    size = z.shape[0]
+    rhs(z, t_m, n, jinv, kmat, dmat, im, ir, il, r, mass, pr, pl, res, f, jac, True)
+    for i in range(size):
+        for j in range(size):
+            mat[i, j] = -gh * jac[i, j]
+        mat[i, i] += 1.0
+    lu_factor(mat, piv)
+    for _ in range(30):
+        big, scale = 0.0, 1.0
+        for i in range(size):
+            g[i] = base[i] + gh * f[i] - z[i]
+        lu_solve(mat, piv, g)
+        for i in range(size):
+            z[i] += g[i]
+            big = max(big, abs(g[i]))
+            scale = max(scale, abs(z[i]))
+        rhs(z, t_m, n, jinv, kmat, dmat, im, ir, il, r, mass, pr, pl, res, f, jac, False)
+        if big < 1e-12 * scale:
+            return
+
+
+@njit(cache=True)
+def pt2(t, t0, mset, cc, cs, sigma, wd):
+    tau = t - t0
+    return mset + math.exp(-sigma * tau) * (cc * math.cos(wd * tau) + cs * math.sin(wd * tau))
+
+
+@njit(cache=True)
+def simulate(
+    y0,
+    m0,
+    t_end,
+    h,
+    ts,
+    n,
+    jinv,
+    kmat,
+    dmat,
+    im,
+    ir,
+    il,
+    r,
+    mass,
+    pr,
+    pl,
+    res,
+    sigma,
+    wd,
+    ctrl,
+    out_every,
+    axle_k,
+    axle_d,
+):
+    """Integrate; ctrl = [k_p, delta_a, delta_m_wheel, limit, alpha, beta, a_limit].
+    Output columns: t, V, F_R, F_L, M_set, axle torque."""
+    steps = int(round(t_end / h))
+    per_sample = int(round(ts / h))
+    y = y0.copy()
+    nout = steps // out_every + 1
+    out = np.zeros((nout, 6))
+    # PT2 state (exact per sample) and controller state
+    t0, mset, cc, cs = 0.0, m0, 0.0, 0.0
+    k_p, da, dm, lim, alpha, beta, alim = (
+        ctrl[0],
+        ctrl[1],
+        ctrl[2],
+        ctrl[3],
+        ctrl[4],
+        ctrl[5],
+        ctrl[6],
+    )
+    branch, speed_set = 1, y[n + im] + m0 / k_p
+    accel = 0.0
+    stored = 0.0
+    peak = m0
+    smooth = m0
+    prev = y[n + im]
+    switches = 0
+    size = 2 * n + 2
+    f, g, base = np.zeros(size), np.zeros(size), np.zeros(size)
+    z1, z2 = np.zeros(size), np.zeros(size)
+    jac, mat = np.zeros((size, size)), np.zeros((size, size))
+    piv = np.zeros(size, dtype=np.int64)
+    k_out = 0
+    for step in range(steps):
+        t = step * h
+        if step % per_sample == 0:  # controller sample at the start of the step
+            speed = y[n + im]
+            a_meas = r * (speed - prev) / ts
+            accel += alpha * (a_meas - accel)
+            accel = min(max(accel, -alim), alim)
+            a_set = accel + da if branch == 1 else stored - da
+            prev = speed
+            speed_set += a_set / r * ts
+            torque = k_p * (speed_set - speed)
+            if torque > lim:
+                torque = lim
+                speed_set = speed + torque / k_p
+            elif torque < 0.0:
+                torque = 0.0
+                speed_set = speed
+            smooth += beta * (torque - smooth)
+            if branch == 1:
+                if smooth > peak:
+                    peak = smooth
+                    stored = accel
+                elif smooth < peak - dm:
+                    branch = 0
+                    peak = smooth
+                    switches += 1
+            else:
+                if smooth < peak:
+                    peak = smooth
+                if smooth > peak + dm or torque == 0.0:
+                    branch = 1
+                    peak = smooth
+                    switches += 1
+            # PT2: carry M, M' over to the new set value
+            tau = t - t0
+            e = math.exp(-sigma * tau)
+            c, s = math.cos(wd * tau), math.sin(wd * tau)
+            m_now = mset + e * (cc * c + cs * s)
+            rate = e * ((cs * wd - sigma * cc) * c - (cc * wd + sigma * cs) * s)
+            t0, mset = t, torque
+            cc = m_now - torque
+            cs = (rate + sigma * cc) / wd
+        if step % out_every == 0:
+            fr = polach(y[n + ir] * r - y[2 * n + 1], y[2 * n + 1], pr)[0]
+            fl = polach(y[n + il] * r - y[2 * n + 1], y[2 * n + 1], pl)[0]
+            out[k_out, 0], out[k_out, 1] = t, y[2 * n + 1]
+            out[k_out, 2], out[k_out, 3], out[k_out, 4] = fr, fl, mset
+            out[k_out, 5] = axle_k * (y[ir] - y[il]) + axle_d * (y[n + ir] - y[n + il])
+            k_out += 1
+        # SDIRK2: stage 1 at t + γh, stage 2 at t + h (simplified Newton per stage)
+        m1 = pt2(t + GAMMA * h, t0, mset, cc, cs, sigma, wd)
+        z1[:] = y
+        stage(
+            z1,
+            y,
+            m1,
+            n,
+            jinv,
+            kmat,
+            dmat,
+            im,
+            ir,
+            il,
+            r,
+            mass,
+            pr,
+            pl,
+            res,
+            GAMMA * h,
+            f,
+            jac,
+            mat,
+            piv,
+            g,
+        )
+        for i in range(size):
+            base[i] = y[i] + (1.0 - GAMMA) * h * f[i]  # f holds f(z1) after the stage
+        m2 = pt2(t + h, t0, mset, cc, cs, sigma, wd)
+        z2[:] = z1
+        stage(
+            z2,
+            base,
+            m2,
+            n,
+            jinv,
+            kmat,
+            dmat,
+            im,
+            ir,
+            il,
+            r,
+            mass,
+            pr,
+            pl,
+            res,
+            GAMMA * h,
+            f,
+            jac,
+            mat,
+            piv,
+            g,
+        )
+        y[:] = z2
+    return out[:k_out], y, switches
+
+
+def reference_run(vehicle, scenario, step=1e-4, output_step=1e-3):
+    """Run the reference on a torsim Vehicle/Scenario (constant adhesion, vehicle free)."""
+    from torsim.simulation import Simulation  # only for the steady initial state's numbers
+
+    if scenario.hold_speed or scenario.all_sections() or scenario.all_steps():
+        raise ValueError("the reference covers the acceleration-type scenarios only")
+    names, mass_m, kmat, dmat = chain_matrices(vehicle.drivetrain)
+    n = len(names)
+    jinv = 1.0 / np.diag(mass_m)
+    dt = vehicle.drivetrain
+    im, ir, il = names.index(dt.motor), names.index(dt.right_wheel), names.index(dt.left_wheel)
+    patch = contact_patch(vehicle.wheel)
+    cond = resolve_condition(vehicle.contact)
+    eps_coef = math.pi / 4.0 * patch.kalker_stiffness / patch.load
+    p = np.array(
+        [
+            cond.mu0,
+            cond.k_a,
+            cond.k_s,
+            cond.polach_a,
+            cond.polach_b,
+            vehicle.contact.v_min,
+            eps_coef,
+            2 * patch.load / math.pi,
+            1.0,
+        ]
+    )
+    train = vehicle.train
+    weight = train.mass_per_axle * 9.81
+    k_air = (
+        {"passenger": 0.33e-6, "cargo": 0.25e-6}[train.kind] if train.k_air is None else train.k_air
+    )
+    res = np.array(
+        [
+            weight * train.k_roll,
+            weight * k_air * 3.6**2,
+            weight * math.sin(math.atan(scenario.grade)),
+        ]
+    )
+    r = vehicle.wheel.radius
+    v0 = scenario.initial_speed
+    y0 = np.zeros(2 * n + 2)
+    y0[n : 2 * n] = v0 / r
+    y0[2 * n + 1] = v0
+    sim = Simulation(vehicle, scenario)
+    m0 = sim.initial_torque()
+    if m0:
+        raise ValueError("the reference starts unloaded (initial_utilisation = 0)")
+    motor = vehicle.motor
+    sigma = 1.0 / (2 * motor.t_ers)
+    wd = math.sqrt(1.0 / (motor.t_i * motor.t_ers) - sigma**2)
+    c = vehicle.control
+    ctrl = np.array(
+        [
+            c.k_p,
+            c.delta_a,
+            c.delta_m * dt.gear_ratio,
+            scenario.traction_force / train.driven_axles * r,
+            min(1.0, c.sample_time / c.accel_filter_time),
+            1.0 if c.torque_filter_time <= 0 else min(1.0, c.sample_time / c.torque_filter_time),
+            scenario.traction_force / train.mass,
+        ]
+    )
+    axle = dt.springs[dt.axle]
+    start = time.perf_counter()
+    out, y, switches = simulate(
+        y0,
+        m0,
+        scenario.end_time,
+        step,
+        c.sample_time,
+        n,
+        jinv,
+        kmat,
+        dmat,
+        im,
+        ir,
+        il,
+        r,
+        train.mass_per_axle,
+        p,
+        p,
+        res,
+        sigma,
+        wd,
+        ctrl,
+        int(round(output_step / step)),
+        axle.stiffness,
+        axle.damping,
+    )
+    wall = time.perf_counter() - start
+    return {
+        "speed_end_kmh": float(y[2 * n + 1] * 3.6),
+        "max_total_tangential_force_kn": float(
+            (out[:, 2] + out[:, 3]).max() * train.driven_axles / 1e3
+        ),
+        "controller_switches": int(switches),
+        "axle_torque_peak_nm": float(np.abs(out[:, 5]).max()),
+        "wall_time_s": wall,
+        "series": out,
+    }

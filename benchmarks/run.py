@@ -1,0 +1,257 @@
+"""torsim benchmarks B1–B5 (run on demand, not part of the test suite).
+
+    .venv/bin/pip install -e ".[bench,dask]" && .venv/bin/python -m benchmarks.run
+
+B1  acceleration scenario, 20 s simulated, at the converged step: wall time (median of 5 runs)
+    and real-time factor;
+B2  the same equations in an independent compiled reference (benchmarks/reference_numba.py),
+    each at its own converged step: the ratio torsim / reference and how far the results agree;
+B3  the adhesion_drop campaign (20 runs) with 1 and 2 workers: wall time and speed-up;
+B4  peak RSS of one worker running one case, and the database size after wet_intervals;
+B5  Polach force per scalar call (µs), the user-function path and the plain method.
+
+Timings are medians, ratios are taken within the same run. Results are printed as a table and
+written to benchmarks/results/<date>.json with a description of the machine.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import timeit
+from datetime import UTC, datetime
+from pathlib import Path
+
+import exudyn
+
+import torsim
+from torsim.model.contact import PolachLaw, contact_patch, load_condition
+from torsim.model.parameters import load_vehicle
+from torsim.scenario import load_scenario
+from torsim.simulation import Simulation
+
+RESULTS = Path(__file__).parent / "results"
+
+
+def machine() -> dict:
+    cpu = ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "cpu": cpu or platform.processor(),
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "torsim": torsim.__version__,
+        "exudyn": exudyn.config.Version(),
+    }
+
+
+def b1(repeats: int = 5) -> dict:
+    veh, sc = load_vehicle(), load_scenario("acceleration")
+    walls, summary = [], None
+    for _ in range(repeats):
+        result = Simulation(veh, sc).run()
+        walls.append(result.metadata["wall_time_s"])
+        summary = result.summary()
+    wall = statistics.median(walls)
+    return {
+        "wall_s_median": wall,
+        "wall_s_all": walls,
+        "real_time_factor": sc.end_time / wall,
+        "step_s": sc.step_size,
+        "speed_end_kmh": summary["speed_end_kmh"],
+        "axle_torque_peak_nm": summary["axle_torque_peak_nm"],
+        "max_total_tangential_force_kn": summary["max_total_tangential_force_kn"],
+    }
+
+
+def b2(torsim_b1: dict, repeats: int = 5) -> dict:
+    from benchmarks.reference_numba import reference_run
+
+    veh, sc = load_vehicle(), load_scenario("acceleration")
+    reference_run(veh, load_scenario("acceleration", [("duration", 0.01)]))  # JIT compile
+    runs = [reference_run(veh, sc, step=1e-4) for _ in range(repeats)]
+    fine = reference_run(veh, sc, step=5e-5)
+    wall = statistics.median(r["wall_time_s"] for r in runs)
+    ref = runs[0]
+
+    def rel(a, b):
+        return abs(a - b) / abs(b)
+
+    return {
+        "reference_wall_s_median": wall,
+        "reference_step_s": 1e-4,
+        "ratio_torsim_over_reference": torsim_b1["wall_s_median"] / wall,
+        "reference_convergence": {
+            "speed_end_rel": rel(ref["speed_end_kmh"], fine["speed_end_kmh"]),
+            "axle_torque_peak_rel": rel(ref["axle_torque_peak_nm"], fine["axle_torque_peak_nm"]),
+        },
+        "agreement": {
+            "speed_end_rel": rel(torsim_b1["speed_end_kmh"], ref["speed_end_kmh"]),
+            "max_force_rel": rel(
+                torsim_b1["max_total_tangential_force_kn"], ref["max_total_tangential_force_kn"]
+            ),
+            "axle_torque_peak_rel": rel(
+                torsim_b1["axle_torque_peak_nm"], ref["axle_torque_peak_nm"]
+            ),
+        },
+        "reference_speed_end_kmh": ref["speed_end_kmh"],
+        "reference_axle_torque_peak_nm": ref["axle_torque_peak_nm"],
+    }
+
+
+def _campaign_wall(name: str, workers: int) -> tuple[float, Path]:
+    db = Path(tempfile.mkdtemp()) / "bench.db"
+    start = time.perf_counter()
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "torsim.cli.main",
+            "campaign",
+            "run",
+            name,
+            "--db",
+            str(db),
+            "--workers",
+            str(workers),
+        ],
+        check=True,
+        capture_output=True,
+    )
+    return time.perf_counter() - start, db
+
+
+def _runner_wall(workers: int) -> float:
+    """The campaign runner alone (in this process, fresh database): what scales with cores."""
+    from torsim.campaigns.runner import run_campaign
+    from torsim.campaigns.spec import load_campaign
+    from torsim.db.store import Store
+
+    store = Store(str(Path(tempfile.mkdtemp()) / "bench.db"))
+    start = time.perf_counter()
+    report = run_campaign(load_campaign("adhesion_drop"), store, workers=workers)
+    assert report.done == 20, report
+    return time.perf_counter() - start
+
+
+def b3(repeats: int = 3) -> dict:
+    one = [_runner_wall(1) for _ in range(repeats)]
+    two = [_runner_wall(2) for _ in range(repeats)]
+    cli1 = [_campaign_wall("adhesion_drop", 1)[0] for _ in range(repeats)]
+    cli2 = [_campaign_wall("adhesion_drop", 2)[0] for _ in range(repeats)]
+    m1, m2 = statistics.median(one), statistics.median(two)
+    c1, c2 = statistics.median(cli1), statistics.median(cli2)
+    return {
+        "runs": 20,
+        "wall_s_1_worker": m1,
+        "wall_s_2_workers": m2,
+        "speed_up": m1 / m2,
+        "cli_wall_s_1_worker": c1,
+        "cli_wall_s_2_workers": c2,
+        "cli_speed_up": c1 / c2,
+        "note": "runner: run_campaign in-process; cli: whole `torsim campaign run` command "
+        "including interpreter start and imports (~1.5 s fixed)",
+    }
+
+
+def b4() -> dict:
+    code = (
+        "import resource; from torsim.campaigns.runner import run_case;"
+        "from torsim.campaigns.spec import load_campaign, expand_cases;"
+        "from torsim.campaigns.runner import _payload;"
+        "s = load_campaign('acceleration'); c = expand_cases(s)[1];"
+        "r = run_case(_payload(c, s)); assert r['status'] == 'done', r;"
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"
+    )
+    rss_kb = int(
+        subprocess.run(
+            [sys.executable, "-c", code], check=True, capture_output=True, text=True
+        ).stdout.split()[-1]
+    )
+    wall, db = _campaign_wall("wet_intervals", 2)
+    size = sum(p.stat().st_size for p in db.parent.glob(db.name + "*"))
+    return {
+        "worker_peak_rss_mb": rss_kb / 1024,
+        "case": "acceleration, 500 t, 20 s",
+        "wet_intervals_db_mb": size / 2**20,
+        "wet_intervals_wall_s": wall,
+    }
+
+
+def b5(number: int = 200_000) -> dict:
+    veh = load_vehicle()
+    law = PolachLaw(contact_patch(veh.wheel), load_condition("article"))
+    fast = min(timeit.repeat(lambda: law.fast_force(0.1, 5.0, 1.0), number=number, repeat=5))
+    plain = min(timeit.repeat(lambda: law.force(0.1, 5.0, 1.0), number=number, repeat=5))
+    empty = min(timeit.repeat(lambda: None, number=number, repeat=5))
+    return {
+        "fast_force_us": fast / number * 1e6,
+        "force_us": plain / number * 1e6,
+        "lambda_overhead_us": empty / number * 1e6,
+    }
+
+
+def main() -> None:
+    print("torsim benchmarks on", machine()["cpu"], flush=True)
+    results = {"machine": machine(), "date": datetime.now(UTC).isoformat()}
+    results["B1"] = b1()
+    print("B1", json.dumps(results["B1"]), flush=True)
+    results["B2"] = b2(results["B1"])
+    print("B2", json.dumps(results["B2"]), flush=True)
+    results["B3"] = b3()
+    print("B3", json.dumps(results["B3"]), flush=True)
+    results["B4"] = b4()
+    print("B4", json.dumps(results["B4"]), flush=True)
+    results["B5"] = b5()
+    print("B5", json.dumps(results["B5"]), flush=True)
+    RESULTS.mkdir(exist_ok=True)
+    path = RESULTS / f"{datetime.now(UTC):%Y-%m-%d}.json"
+    path.write_text(json.dumps(results, indent=2))
+    r = results
+    rows = [
+        (
+            "B1 acceleration 20 s (median of 5)",
+            f"{r['B1']['wall_s_median']:.2f} s",
+            f"real-time factor {r['B1']['real_time_factor']:.1f}",
+        ),
+        (
+            "B2 compiled reference (median of 5)",
+            f"{r['B2']['reference_wall_s_median']:.2f} s",
+            f"torsim / reference = {r['B2']['ratio_torsim_over_reference']:.1f}",
+        ),
+        (
+            "B3 adhesion_drop runner, 1 → 2 workers",
+            f"{r['B3']['wall_s_1_worker']:.1f} → {r['B3']['wall_s_2_workers']:.1f} s",
+            f"speed-up {r['B3']['speed_up']:.2f} (whole command {r['B3']['cli_speed_up']:.2f})",
+        ),
+        (
+            "B4 one worker peak RSS",
+            f"{r['B4']['worker_peak_rss_mb']:.0f} MB",
+            f"wet_intervals DB {r['B4']['wet_intervals_db_mb']:.2f} MB",
+        ),
+        (
+            "B5 Polach force per scalar call",
+            f"{r['B5']['fast_force_us']:.2f} µs",
+            f"plain method {r['B5']['force_us']:.2f} µs",
+        ),
+    ]
+    for row in rows:
+        print(f"{row[0]:40s} {row[1]:>16s}   {row[2]}")
+    print("written to", path)
+
+
+if __name__ == "__main__":
+    main()
