@@ -335,3 +335,25 @@ def adhesion_step_study(
         if progress is not None:
             progress(drop)
     return pd.DataFrame(rows)
+
+
+def oscillation_growth_rate(
+    t, x, frequency: float, amplitude_max: float = float("inf"), settle: float = 0.1
+) -> float:
+    """Exponential growth rate σ [1/s] of the oscillation of x(t) near ``frequency`` [Hz].
+
+    Band-pass ±20 % around the frequency (Butterworth, zero phase), Hilbert envelope, and a
+    log-linear fit where the envelope is below ``amplitude_max`` (the linear range), leaving out
+    ``settle`` seconds at both ends (filter transients). σ > 0 grows, σ < 0 decays.
+    """
+    from scipy import signal
+
+    t, x = np.asarray(t, float), np.asarray(x, float)
+    nyquist = 0.5 / float(np.median(np.diff(t)))
+    b, a = signal.butter(2, [0.8 * frequency / nyquist, 1.2 * frequency / nyquist], btype="band")
+    envelope = np.abs(signal.hilbert(signal.filtfilt(b, a, x - np.mean(x))))
+    sel = (t > t[0] + settle) & (t < t[-1] - settle) & (envelope < amplitude_max)
+    sel &= envelope > 0
+    if sel.sum() < 10:
+        return float("nan")
+    return float(np.polyfit(t[sel], np.log(envelope[sel]), 1)[0])

@@ -276,3 +276,58 @@ def plot_peak_torque_over_speed(events, runs, path: Path, title: str = "") -> Pa
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, path)
+
+
+def plot_stability(
+    frame, maxima: dict, critical: dict, mode: str, path: Path, title: str = ""
+) -> Path:
+    """Damping ratio of ``mode`` over slip velocity, one curve per speed, the adhesion maximum
+    marked and the zero crossing labelled."""
+    fig, ax = plt.subplots(figsize=(8, 5))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, (kmh, g) in enumerate(frame[frame["mode"] == mode].groupby("speed_kmh")):
+        color = colors[k % len(colors)]
+        g = g.sort_values("slip_velocity")
+        ax.plot(
+            g["slip_velocity"] * 3.6,
+            g["damping_ratio"] * 100,
+            color=color,
+            label=f"V = {kmh:g} km/h",
+        )
+        w_max = maxima[kmh][0]
+        ax.axvline(w_max * 3.6, color=color, ls=":", lw=1)
+        w_c = critical.get(kmh)
+        if w_c is not None:
+            ax.plot(w_c * 3.6, 0, "o", color=color)
+            ax.annotate(
+                f"ζ = 0 at w0 = {w_c * 3.6:.2f} km/h ({w_c:.3f} m/s)",
+                (w_c * 3.6, 0),
+                xytext=(w_c * 3.6 + 1.2, 5.5 - 1.3 * k),
+                fontsize=8,
+                color=color,
+                arrowprops={"arrowstyle": "-", "color": color, "lw": 0.6},
+            )
+    ax.axhline(0, color="k", lw=0.8)
+    ax.set_ylim(-5, 10)
+    ax.set_xlabel("steady slip velocity w0 [km/h]  (dotted: adhesion maximum)")
+    ax.set_ylabel(f"damping ratio of the wheelset mode ({mode}) [%]")
+    ax.set_title(title or "Stability of the wheelset torsion mode over the adhesion curve")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def plot_critical_slip(critical: dict, maxima: dict, path: Path, title: str = "") -> Path:
+    """Critical slip velocity (zero damping of the wheelset mode) over vehicle speed."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    speeds = sorted(critical)
+    crit = [critical[v] * 3.6 if critical[v] is not None else np.nan for v in speeds]
+    ax.plot(speeds, crit, "o-", label="critical slip velocity (ζ = 0)")
+    ax.plot(speeds, [maxima[v][0] * 3.6 for v in speeds], "s--", label="adhesion maximum")
+    ax.set_xlabel("vehicle speed V [km/h]")
+    ax.set_ylabel("slip velocity [km/h]")
+    ax.set_ylim(bottom=0)
+    ax.set_title(title or "Where the wheelset mode becomes unstable")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)

@@ -105,6 +105,13 @@ class Scenario(_Strict):
     initial_utilisation: float = Field(
         0.0, ge=0, lt=1, description="initial torque as a fraction of the adhesion maximum [-]"
     )
+    initial_slip: float | None = Field(
+        None,
+        ge=0,
+        le=5,
+        description="steady slip velocity of both wheels at t = 0 [m/s]; "
+        "sets the initial torque instead of initial_utilisation",
+    )
     grade: float = Field(0.0, ge=-0.1, le=0.1, description="track slope, positive uphill [-]")
     sections: list[Section] = Field(default_factory=list)
     spraying: Spraying | None = None

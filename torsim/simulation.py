@@ -143,6 +143,13 @@ class Simulation:
     def initial_torque(self) -> float:
         """Initial motor torque [Nm]: initial_utilisation × the adhesion maximum at V0, or × the
         driver's traction set value where that is lower (the drive cannot ask for more)."""
+        if self.scenario.initial_slip is not None:
+            w0, v0 = self.scenario.initial_slip, self.scenario.initial_speed
+            forces = [
+                law.force(w0, v0, c1)
+                for law, c1 in (self.profile.lookup(k, 0.0, 0.0) for k in (0, 1))
+            ]
+            return sum(forces) * self.vehicle.wheel.radius
         u = self.scenario.initial_utilisation
         if u == 0.0:
             return 0.0
@@ -168,13 +175,11 @@ class Simulation:
             return sum(law.force(w, v0, c1) for law, c1 in laws) * r - torque
 
         slip = 0.0
-        if torque > 0:
-            w_max = (
-                5.0
-                * np.linspace(0, 1, 2001)[
-                    int(np.argmax([residual(w) for w in 5.0 * np.linspace(0, 1, 2001)]))
-                ]
-            )
+        if self.scenario.initial_slip is not None:  # a given point, either side of the maximum
+            slip = self.scenario.initial_slip
+        elif torque > 0:
+            grid = np.linspace(0.0, 5.0, 2001)
+            w_max = grid[int(np.argmax([residual(w) for w in grid]))]  # the adhesion maximum
             if residual(w_max) < 0:
                 raise TorsimInputError(
                     "initial torque exceeds the adhesion maximum",

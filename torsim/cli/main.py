@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from torsim.cli import campaign_cmd, contact_cmd, model_cmd, simulate_cmd
+from torsim.cli import campaign_cmd, contact_cmd, model_cmd, simulate_cmd, stability_cmd
 
 app = typer.Typer(
     help="torsim — torsional vibration of driven railway wheelsets (Exudyn + Polach + slip "
@@ -16,6 +16,7 @@ app = typer.Typer(
 model_cmd.register(app)
 app.add_typer(contact_cmd.app, name="contact", help="Wheel-rail contact: adhesion curves.")
 app.command("simulate")(simulate_cmd.simulate)
+app.command("stability")(stability_cmd.stability)
 app.add_typer(campaign_cmd.app, name="campaign", help="Parameterised campaigns (test rides).")
 app.add_typer(campaign_cmd.db_app, name="db", help="Query the campaign database.")
 

@@ -1,4 +1,4 @@
-"""Schwartz's slip control (article Section 2.2.2, Table 2) and two simple controllers.
+"""Schwartz's slip control (article Section 2.2.2, Table 2) and three simple controllers.
 
 The article describes the structure but not the block diagram (its Figure 6 is not in the text).
 This is torsim's reconstruction. Every assumption is listed here; physics.md §5 records what was
@@ -179,6 +179,28 @@ class OpenLoop:
         return ()
 
 
+class SpeedHold:
+    """The slip control's rotation-speed P controller with its set value frozen at the start:
+    M_set = M_0 + k_P (ω_set − ω), ω_set = the rotor speed at t = 0. Holds an operating point on
+    either side of the adhesion maximum — what the stability map linearises (its ``control``
+    option), used to check the map against time simulations."""
+
+    state_names: tuple[str, ...] = ()
+
+    def __init__(self, k_p: float, sample_time: float):
+        self.k_p, self.sample_time = k_p, sample_time
+        self.torque0 = self.speed_set = 0.0
+
+    def start(self, m: Measurement, torque: float) -> None:
+        self.torque0, self.speed_set = torque, m.rotor_speed
+
+    def step(self, m: Measurement) -> float:
+        return self.torque0 + self.k_p * (self.speed_set - m.rotor_speed)
+
+    def state(self) -> tuple[float, ...]:
+        return ()
+
+
 def _schwartz(vehicle, scenario) -> SchwartzSlipControl:
     c = vehicle.control
     return SchwartzSlipControl(
@@ -199,3 +221,4 @@ register_controller(
     "constant_torque", lambda v, s: ConstantTorque(v.control.torque, v.control.sample_time)
 )
 register_controller("open_loop", lambda v, s: OpenLoop(v.control.table, v.control.sample_time))
+register_controller("speed_hold", lambda v, s: SpeedHold(v.control.k_p, v.control.sample_time))

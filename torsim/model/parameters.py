@@ -153,7 +153,7 @@ class Motor(_Strict):
 class Control(_Strict):
     """Drive/slip controller, chosen by ``kind``."""
 
-    kind: str = Field("schwartz", description="schwartz | constant_torque | open_loop")
+    kind: str = Field("schwartz", description="schwartz | constant_torque | open_loop | speed_hold")
     sample_time: float = Field(1e-3, gt=0, description="controller sample time [s]")
     delta_a: float = Field(0.275, gt=0, description="Schwartz acceleration offset [m/s^2]")
     delta_m: float = Field(100.0, gt=0, description="Schwartz torque deviation, motor side [Nm]")

@@ -1,0 +1,96 @@
+"""``torsim stability``: damping of the drive-train modes over the adhesion curve."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from torsim.cli.common import clean_errors, parse_floats, parse_sets, print_json
+from torsim.cli.model_cmd import SET_HELP, VEHICLE_HELP
+from torsim.errors import TorsimInputError
+from torsim.model.parameters import load_vehicle
+
+
+def parse_range(text: str) -> np.ndarray:
+    """'A:B:N' → N slip velocities from A to B [m/s]."""
+    try:
+        a, b, n = text.split(":")
+        a, b, n = float(a), float(b), int(n)
+    except ValueError:
+        raise TorsimInputError(
+            f"expected A:B:N (m/s, m/s, count), got '{text}'", source="--slip-range"
+        ) from None
+    if not 0 <= a < b or n < 2:
+        raise TorsimInputError(
+            f"expected 0 <= A < B and N >= 2, got '{text}'", source="--slip-range"
+        )
+    return np.linspace(a, b, n)
+
+
+@clean_errors
+def stability(
+    vehicle: str = typer.Option("br120", "--vehicle", help=VEHICLE_HELP),
+    sets: list[str] = typer.Option(None, "--set", help=SET_HELP),
+    condition: str = typer.Option(None, "--condition", help="adhesion condition name or TOML"),
+    speeds: str = typer.Option("10,20,40,60", "--speeds", help="vehicle speeds, km/h"),
+    slip_range: str = typer.Option("0.005:2.0:200", "--slip-range", help="A:B:N slip, m/s"),
+    no_control: bool = typer.Option(False, "--no-control", help="open loop: no speed P loop"),
+    hold_speed: bool = typer.Option(False, "--hold-speed", help="vehicle speed held constant"),
+    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
+    plot: Path = typer.Option(None, "--plot", help="PNG of ζ over slip (+ _critical.png)"),
+) -> None:
+    """Linearise about each steady operating point; damping of every mode, tracked by shape."""
+    from torsim.stability import adhesion_maximum, critical_slip, stability_map, wheelset_mode
+
+    veh = load_vehicle(vehicle, parse_sets(sets))
+    kmh = parse_floats(speeds, "--speeds")
+    if any(v <= 0 for v in kmh):
+        raise TorsimInputError(
+            "speeds must be > 0 km/h (the contact is linearised at V)", source="--speeds"
+        )
+    frame = stability_map(
+        veh, kmh, parse_range(slip_range), condition, control=not no_control, hold_speed=hold_speed
+    )
+    mode = wheelset_mode(frame)
+    crit = critical_slip(frame, mode)
+    maxima = {v: adhesion_maximum(veh, v, condition) for v in kmh}
+    if plot is not None:
+        from torsim import plots
+
+        plots.plot_stability(frame, maxima, crit, mode, plot)
+        plots.plot_critical_slip(
+            crit, maxima, Path(plot).with_name(Path(plot).stem + "_critical.png")
+        )
+    if as_json:
+        print_json(
+            {
+                "wheelset_mode": mode,
+                "speeds": [
+                    {
+                        "speed_kmh": v,
+                        "adhesion_max_slip_ms": maxima[v][0],
+                        "mu_max": maxima[v][1],
+                        "critical_slip_ms": crit.get(v),
+                    }
+                    for v in kmh
+                ],
+                "points": frame.to_dict(orient="records"),
+            }
+        )
+        return
+    table = Table(title=f"Wheelset torsion mode ({mode}): where its damping crosses zero")
+    for col in ("V \\[km/h]", "adhesion max at w \\[m/s]", "μ_max", "ζ = 0 at w \\[m/s]"):
+        table.add_column(col, justify="right")
+    for v in kmh:
+        c = crit.get(v)
+        table.add_row(
+            f"{v:g}",
+            f"{maxima[v][0]:.3f}",
+            f"{maxima[v][1]:.3f}",
+            "stable over the range" if c is None else f"{c:.3f}",
+        )
+    Console().print(table)

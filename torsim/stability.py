@@ -1,0 +1,229 @@
+"""Stability map: damping of every drive-train mode at each steady operating point of the
+adhesion curve (issue: where does the 50 Hz wheelset mode become unstable?).
+
+At vehicle speed V and a steady slip velocity w0 of both wheels (same rail), the coupled system
+— drive train, both Polach contacts, the vehicle mass (unless the speed is held), the PT2 motor
+and optionally the slip control's rotation-speed P loop — is linearised about the steady
+operating point and its eigenvalues λ give, per mode, the damped frequency Im λ / 2π and the
+damping ratio ζ = −Re λ / |λ|.
+
+Linearised contact: δF_j = ∂F/∂w (r δω_j − δV) + ∂F/∂V δV (analytic slopes of
+``PolachLaw.force_and_slopes``). Beyond the adhesion maximum ∂F/∂w < 0: the contact then acts on
+each wheel as a negative damper r²·|∂F/∂w| — the mechanism of the article's torsional vibration.
+
+Controller option (``control=True``): the rotation-speed controller M_set = k_P (ω_set − ω_rotor)
+with its set value frozen at the operating point, acting continuously through the PT2 — an
+approximation of the sampled (1 ms), switching Schwartz control, which is not linear. Without
+it the motor torque is constant (open loop).
+
+Modes are tracked by mode shape, not by sorting: the elastic modes of the levitating chain are
+the reference at the largest slip of the grid; from there towards smaller slips each mode is
+matched to the eigenvector whose angle part has the largest modal assurance criterion (MAC) with
+the previous point's, by an optimal assignment. Overdamped modes (real λ) report frequency 0
+and ζ ≥ 1.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import scipy.linalg
+from scipy.optimize import linear_sum_assignment
+
+from torsim.model.contact import PolachLaw, contact_patch, resolve_condition
+from torsim.model.drivetrain import chain_matrices
+from torsim.model.parameters import Vehicle
+from torsim.model.resistance import resistance_coefficients
+
+
+def state_matrix(
+    vehicle: Vehicle,
+    law: PolachLaw,
+    speed: float,
+    slip: float,
+    control: bool = True,
+    hold_speed: bool = False,
+) -> tuple[np.ndarray, list[str]]:
+    """Linear state matrix A at (V = ``speed`` [m/s], w0 = ``slip`` [m/s]) and state names.
+
+    States: angles φ and speeds ω of the inertias (wheel side), V (unless held), M and dM/dt.
+    """
+    names, mass, stiff, damp = chain_matrices(vehicle.drivetrain)
+    n = len(names)
+    dt = vehicle.drivetrain
+    im, ir, il = names.index(dt.motor), names.index(dt.right_wheel), names.index(dt.left_wheel)
+    r = vehicle.wheel.radius
+    _, f_w, f_v = law.force_and_slopes(slip, speed)
+    jinv = 1.0 / np.diag(mass)
+    nv = 0 if hold_speed else 1
+    size = 2 * n + nv + 2
+    a = np.zeros((size, size))
+    iv, iM = 2 * n, 2 * n + nv
+    a[:n, n : 2 * n] = np.eye(n)
+    a[n : 2 * n, :n] = -jinv[:, None] * stiff
+    a[n : 2 * n, n : 2 * n] = -jinv[:, None] * damp
+    for j in (ir, il):  # contact on each wheel: −r δF_j
+        a[n + j, n + j] -= jinv[j] * r * r * f_w
+        if not hold_speed:
+            a[n + j, iv] -= jinv[j] * r * (f_v - f_w)
+    a[n + im, iM] += jinv[im]  # motor torque on the rotor
+    if not hold_speed:
+        m = vehicle.train.mass_per_axle
+        f_roll, c_air, _ = resistance_coefficients(vehicle.train)
+        res_v = 2.0 * c_air * abs(speed)  # the rolling term is flat away from standstill
+        for j in (ir, il):
+            a[iv, n + j] += r * f_w / m
+        a[iv, iv] += (2.0 * (f_v - f_w) - res_v) / m
+    t_i, t_e = vehicle.motor.t_i, vehicle.motor.t_ers
+    a[iM, iM + 1] = 1.0
+    a[iM + 1, iM] = -1.0 / (t_i * t_e)
+    a[iM + 1, iM + 1] = -t_i / (t_i * t_e)
+    if control:
+        a[iM + 1, n + im] = -vehicle.control.k_p / (t_i * t_e)
+    labels = [f"phi:{x}" for x in names] + [f"omega:{x}" for x in names]
+    labels += (["V"] if not hold_speed else []) + ["M", "dM"]
+    return a, labels
+
+
+def _mac(u: np.ndarray, v: np.ndarray) -> float:
+    num = abs(np.vdot(u, v)) ** 2
+    den = (np.vdot(u, u).real * np.vdot(v, v).real) or 1.0
+    return float(num / den)
+
+
+def stability_map(
+    vehicle: Vehicle,
+    speeds_kmh,
+    slips,
+    condition: str | None = None,
+    control: bool = True,
+    hold_speed: bool = False,
+) -> pd.DataFrame:
+    """Tracked modes over slip velocity (m/s) for each speed (km/h): one row per
+    (speed, slip, mode) with frequency_hz, damping_ratio, growth_rate [1/s], mu, slope."""
+    patch = contact_patch(vehicle.wheel)
+    law = PolachLaw(patch, resolve_condition(vehicle.contact, condition), vehicle.contact.v_min)
+    names, mass, stiff, _ = chain_matrices(vehicle.drivetrain)
+    n = len(names)
+    w2, vecs = scipy.linalg.eigh(stiff, mass)
+    order = np.argsort(w2)
+    ref_shapes = [vecs[:, k] for k in order[1:]]  # elastic modes, lowest first
+    mode_names = [f"mode {k + 2}" for k in range(len(ref_shapes))]
+    slips = np.sort(np.asarray(slips, float))[::-1]  # from the largest slip down
+    rows = []
+    for kmh in speeds_kmh:
+        speed = kmh / 3.6
+        previous = [s.astype(complex) for s in ref_shapes]
+        for w in slips:
+            a, _ = state_matrix(vehicle, law, speed, w, control, hold_speed)
+            lam, vec = scipy.linalg.eig(a)
+            keep = lam.imag >= -1e-9
+            lam, vec = lam[keep], vec[:, keep]
+            shapes = [vec[:n, k] for k in range(len(lam))]
+            cost = np.array([[1.0 - _mac(p, s) for s in shapes] for p in previous])
+            mode_idx, eig_idx = linear_sum_assignment(cost)
+            mu = law.force(w, speed) / patch.load
+            slope = law.force_and_slopes(w, speed)[1]
+            for m, e in zip(mode_idx, eig_idx, strict=True):
+                lam_e = lam[e]
+                mag = abs(lam_e)
+                rows.append(
+                    {
+                        "speed_kmh": kmh,
+                        "slip_velocity": w,
+                        "mode": mode_names[m],
+                        "reference_frequency_hz": math.sqrt(max(w2[order[m + 1]], 0))
+                        / (2 * math.pi),
+                        "frequency_hz": abs(lam_e.imag) / (2 * math.pi),
+                        "damping_ratio": -lam_e.real / mag if mag > 0 else 0.0,
+                        "growth_rate": lam_e.real,
+                        "mac": 1.0 - cost[m, e],
+                        "mu": mu,
+                        "slope": slope,
+                    }
+                )
+                previous[m] = shapes[e]
+    return pd.DataFrame(rows).sort_values(["speed_kmh", "mode", "slip_velocity"], ignore_index=True)
+
+
+def wheelset_mode(frame: pd.DataFrame) -> str:
+    """The mode whose reference frequency is nearest the wheelset torsion mode (~50 Hz): the
+    one whose levitating shape has the wheels in antiphase (mode 3 of the class 120)."""
+    refs = frame.groupby("mode")["reference_frequency_hz"].first()
+    return str((refs - 50.76).abs().idxmin()) if len(refs) else ""
+
+
+def critical_slip(frame: pd.DataFrame, mode: str | None = None) -> dict[float, float | None]:
+    """Per speed: the smallest slip velocity [m/s] at which ``mode``'s damping crosses zero
+    (linear interpolation), or None if it stays stable over the grid."""
+    mode = mode or wheelset_mode(frame)
+    out = {}
+    for kmh, g in frame[frame["mode"] == mode].groupby("speed_kmh"):
+        g = g.sort_values("slip_velocity")
+        z, w = g["damping_ratio"].to_numpy(), g["slip_velocity"].to_numpy()
+        crossing = None
+        for k in range(1, len(z)):
+            if z[k - 1] > 0 >= z[k]:
+                crossing = float(w[k - 1] + (w[k] - w[k - 1]) * z[k - 1] / (z[k - 1] - z[k]))
+                break
+        out[float(kmh)] = crossing
+    return out
+
+
+def adhesion_maximum(
+    vehicle: Vehicle, speed_kmh: float, condition: str | None = None, w_max: float = 5.0
+) -> tuple[float, float]:
+    """(slip velocity [m/s], μ) of the adhesion maximum at ``speed_kmh``."""
+    law = PolachLaw(
+        contact_patch(vehicle.wheel),
+        resolve_condition(vehicle.contact, condition),
+        vehicle.contact.v_min,
+    )
+    w = np.linspace(0.0, w_max, 20001)
+    f = law.force_array(w, speed_kmh / 3.6)
+    k = int(np.argmax(f))
+    return float(w[k]), float(f[k] / law.patch.load)
+
+
+def exudyn_eigenvalues(
+    vehicle: Vehicle, speed: float, slip: float, condition: str | None = None
+) -> np.ndarray:
+    """Complex eigenvalues [1/s] of the drive train on the linearised contacts, from Exudyn.
+
+    Open loop and held speed: each wheel's contact is the damper r²·∂F/∂w to ground, added as
+    the damping matrix of an ObjectGenericODE2 over the two wheels; Exudyn's complex eigenvalue
+    solver then linearises the whole system itself. The cross-check of :func:`state_matrix`.
+    """
+    import exudyn as exu
+    import exudyn.itemInterface as eii
+
+    from torsim.model.drivetrain import add_drivetrain
+
+    law = PolachLaw(
+        contact_patch(vehicle.wheel),
+        resolve_condition(vehicle.contact, condition),
+        vehicle.contact.v_min,
+    )
+    c = vehicle.wheel.radius**2 * law.force_and_slopes(slip, speed)[1]
+    sc = exu.SystemContainer()
+    mbs = sc.AddSystem()
+    handles = add_drivetrain(mbs, vehicle.drivetrain)
+    wheels = [
+        handles.nodes[vehicle.drivetrain.right_wheel],
+        handles.nodes[vehicle.drivetrain.left_wheel],
+    ]
+    mbs.AddObject(
+        eii.ObjectGenericODE2(
+            nodeNumbers=wheels,
+            massMatrix=np.zeros((2, 2)),
+            stiffnessMatrix=np.zeros((2, 2)),
+            dampingMatrix=np.diag([c, c]),
+        )
+    )
+    mbs.Assemble()
+    lam, _ = exu.solver.ComputeODE2Eigenvalues(
+        mbs, computeComplexEigenvalues=True, useAbsoluteValues=False
+    )
+    return np.asarray(lam)
