@@ -44,8 +44,12 @@ def polach(w, v, p):
 
 
 @njit(cache=True)
-def rhs(y, torque, n, jinv, kmat, dmat, im, ir, il, r, mass, pr, pl, res, f, jac, want_jac):
-    """dy/dt into ``f`` and (if ``want_jac``) its Jacobian into ``jac``."""
+def rhs(y, torque, model, f, jac, want_jac):
+    """dy/dt into ``f`` and (if ``want_jac``) its Jacobian into ``jac``.
+
+    model = (n, 1/J, K, D, rotor, right, left, r, mass, Polach right, Polach left, resistance).
+    """
+    n, jinv, kmat, dmat, im, ir, il, r, mass, pr, pl, res = model
     v = y[2 * n + 1]
     for i in range(n):
         acc = 0.0
@@ -124,12 +128,10 @@ def lu_solve(a, piv, b):
 
 
 @njit(cache=True)
-def stage(
-    z, base, t_m, n, jinv, kmat, dmat, im, ir, il, r, mass, pr, pl, res, gh, f, jac, mat, piv, g
-):
+def stage(z, base, t_m, model, gh, f, jac, mat, piv, g):
     """Solve z = base + gh·f(z) by Newton (Jacobian and LU once, at the stage start)."""
     size = z.shape[0]
-    rhs(z, t_m, n, jinv, kmat, dmat, im, ir, il, r, mass, pr, pl, res, f, jac, True)
+    rhs(z, t_m, model, f, jac, True)
     for i in range(size):
         for j in range(size):
             mat[i, j] = -gh * jac[i, j]
@@ -144,7 +146,7 @@ def stage(
             z[i] += g[i]
             big = max(big, abs(g[i]))
             scale = max(scale, abs(z[i]))
-        rhs(z, t_m, n, jinv, kmat, dmat, im, ir, il, r, mass, pr, pl, res, f, jac, False)
+        rhs(z, t_m, model, f, jac, False)
         if big < 1e-12 * scale:
             return
 
@@ -156,33 +158,10 @@ def pt2(t, t0, mset, cc, cs, sigma, wd):
 
 
 @njit(cache=True)
-def simulate(
-    y0,
-    m0,
-    t_end,
-    h,
-    ts,
-    n,
-    jinv,
-    kmat,
-    dmat,
-    im,
-    ir,
-    il,
-    r,
-    mass,
-    pr,
-    pl,
-    res,
-    sigma,
-    wd,
-    ctrl,
-    out_every,
-    axle_k,
-    axle_d,
-):
+def simulate(y0, m0, t_end, h, ts, model, sigma, wd, ctrl, out_every, axle_k, axle_d):
     """Integrate; ctrl = [k_p, delta_a, delta_m_wheel, limit, alpha, beta, a_limit].
     Output columns: t, V, F_R, F_L, M_set, axle torque."""
+    n, _, _, _, im, ir, il, r, _, pr, pl, _ = model
     steps = int(round(t_end / h))
     per_sample = int(round(ts / h))
     y = y0.copy()
@@ -264,56 +243,12 @@ def simulate(
         # SDIRK2: stage 1 at t + γh, stage 2 at t + h (simplified Newton per stage)
         m1 = pt2(t + GAMMA * h, t0, mset, cc, cs, sigma, wd)
         z1[:] = y
-        stage(
-            z1,
-            y,
-            m1,
-            n,
-            jinv,
-            kmat,
-            dmat,
-            im,
-            ir,
-            il,
-            r,
-            mass,
-            pr,
-            pl,
-            res,
-            GAMMA * h,
-            f,
-            jac,
-            mat,
-            piv,
-            g,
-        )
+        stage(z1, y, m1, model, GAMMA * h, f, jac, mat, piv, g)
         for i in range(size):
             base[i] = y[i] + (1.0 - GAMMA) * h * f[i]  # f holds f(z1) after the stage
         m2 = pt2(t + h, t0, mset, cc, cs, sigma, wd)
         z2[:] = z1
-        stage(
-            z2,
-            base,
-            m2,
-            n,
-            jinv,
-            kmat,
-            dmat,
-            im,
-            ir,
-            il,
-            r,
-            mass,
-            pr,
-            pl,
-            res,
-            GAMMA * h,
-            f,
-            jac,
-            mat,
-            piv,
-            g,
-        )
+        stage(z2, base, m2, model, GAMMA * h, f, jac, mat, piv, g)
         y[:] = z2
     return out[:k_out], y, switches
 
@@ -383,24 +318,14 @@ def reference_run(vehicle, scenario, step=1e-4, output_step=1e-3):
     )
     axle = dt.springs[dt.axle]
     start = time.perf_counter()
+    model = (n, jinv, kmat, dmat, im, ir, il, r, train.mass_per_axle, p, p, res)
     out, y, switches = simulate(
         y0,
         m0,
         scenario.end_time,
         step,
         c.sample_time,
-        n,
-        jinv,
-        kmat,
-        dmat,
-        im,
-        ir,
-        il,
-        r,
-        train.mass_per_axle,
-        p,
-        p,
-        res,
+        model,
         sigma,
         wd,
         ctrl,

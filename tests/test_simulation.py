@@ -134,8 +134,9 @@ def test_pt2_exact_against_scipy(br120):
     assert m_after == pytest.approx(m_before) and rate_after == pytest.approx(rate_before)
 
 
-def test_schwartz_ramp_while_adhering():
-    ctrl = SchwartzSlipControl(
+def schwartz(**kw) -> SchwartzSlipControl:
+    """The class 120 controller (Table 2, wheel side) with the test's changes."""
+    args = dict(
         radius=0.625,
         k_p=13.3e3,
         delta_a=0.275,
@@ -144,6 +145,11 @@ def test_schwartz_ramp_while_adhering():
         sample_time=1e-3,
         accel_filter_time=0.2,
     )
+    return SchwartzSlipControl(**{**args, **kw})
+
+
+def test_schwartz_ramp_while_adhering():
+    ctrl = schwartz()
     ctrl.start(Measurement(0.0, 0.0, 0.0), 0.0)
     a_vehicle, torques = 0.3, []
     for k in range(1, 2001):  # 2 s with the wheel following the vehicle exactly
@@ -155,16 +161,7 @@ def test_schwartz_ramp_while_adhering():
 
 
 def test_schwartz_switches_on_slip_and_back():
-    ctrl = SchwartzSlipControl(
-        radius=0.625,
-        k_p=13.3e3,
-        delta_a=0.275,
-        delta_m_wheel=482.0,
-        torque_limit=46875.0,
-        sample_time=1e-3,
-        accel_filter_time=0.2,
-        torque_filter_time=0.0,
-    )
+    ctrl = schwartz(torque_filter_time=0.0)
     ctrl.start(Measurement(0.0, 10.0, 20e3), 20e3)
     omega = 10.0
     for k in range(1, 400):  # the wheel spins up fast: past the maximum

@@ -28,7 +28,15 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from torsim.errors import TorsimInputError
-from torsim.model.parameters import DATA_DIR, _Strict, read_toml, set_dotted, validate
+from torsim.model.parameters import (
+    DATA_DIR,
+    _Strict,
+    named_toml,
+    names_in,
+    read_toml,
+    set_dotted,
+    validate,
+)
 
 SCENARIO_DIR = DATA_DIR / "scenarios"
 Wheel = Literal["right", "left", "both"]
@@ -166,20 +174,11 @@ class Scenario(_Strict):
 
 def scenario_path(name_or_path: str) -> Path:
     """A built-in scenario name or a TOML file path."""
-    if name_or_path.endswith(".toml") or "/" in name_or_path:
-        return Path(name_or_path)
-    path = SCENARIO_DIR / f"{name_or_path}.toml"
-    if not path.exists():
-        raise TorsimInputError(
-            f"unknown scenario '{name_or_path}'; expected one of {builtin_scenarios()} or a "
-            "TOML file path",
-            source="scenario",
-        )
-    return path
+    return named_toml(name_or_path, SCENARIO_DIR, "scenario", "scenario")
 
 
 def builtin_scenarios() -> list[str]:
-    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+    return names_in(SCENARIO_DIR)
 
 
 def load_scenario(name_or_path: str, overrides: list[tuple[str, object]] = ()) -> Scenario:

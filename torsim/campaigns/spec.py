@@ -34,6 +34,8 @@ from torsim.errors import TorsimInputError
 from torsim.model.parameters import (
     _Strict,
     load_vehicle,
+    named_toml,
+    names_in,
     read_toml,
     set_dotted,
     stable_hash,
@@ -120,20 +122,11 @@ class Case:
 
 def campaign_path(name_or_path: str) -> Path:
     """A built-in campaign name or a TOML file path."""
-    if name_or_path.endswith(".toml") or "/" in name_or_path:
-        return Path(name_or_path)
-    path = BUILTIN_DIR / f"{name_or_path}.toml"
-    if not path.exists():
-        raise TorsimInputError(
-            f"unknown campaign '{name_or_path}'; expected one of {builtin_campaigns()} or a "
-            "TOML file path",
-            source="campaign",
-        )
-    return path
+    return named_toml(name_or_path, BUILTIN_DIR, "campaign", "campaign")
 
 
 def builtin_campaigns() -> list[str]:
-    return sorted(p.stem for p in BUILTIN_DIR.glob("*.toml"))
+    return names_in(BUILTIN_DIR)
 
 
 def load_campaign(name_or_path: str) -> CampaignSpec:

@@ -281,18 +281,31 @@ def describe_validation_error(exc: ValidationError) -> str:
     return "; ".join(parts)
 
 
+def names_in(folder: Path, exclude: tuple[str, ...] = ()) -> list[str]:
+    """Stems of the TOML files shipped in ``folder``."""
+    return sorted(p.stem for p in folder.glob("*.toml") if p.stem not in exclude)
+
+
+def named_toml(
+    name_or_path: str, folder: Path, kind: str, source: str, exclude: tuple[str, ...] = ()
+) -> Path:
+    """A shipped name (a TOML file in ``folder``) or a TOML file path; unknown names are a
+    TorsimInputError listing the shipped ones."""
+    if name_or_path.endswith(".toml") or "/" in name_or_path:
+        return Path(name_or_path)
+    path = folder / f"{name_or_path}.toml"
+    if name_or_path in exclude or not path.exists():
+        raise TorsimInputError(
+            f"unknown {kind} '{name_or_path}'; expected one of {names_in(folder, exclude)} or a "
+            "TOML file path",
+            source=source,
+        )
+    return path
+
+
 def vehicle_path(name_or_path: str) -> Path:
     """Resolve ``--vehicle``: a shipped name (``br120``) or a TOML file path."""
-    shipped = DATA_DIR / f"{name_or_path}.toml"
-    if "/" not in name_or_path and not name_or_path.endswith(".toml"):
-        if shipped.exists():
-            return shipped
-        known = sorted(p.stem for p in DATA_DIR.glob("*.toml") if p.stem != "conditions")
-        raise TorsimInputError(
-            f"unknown vehicle '{name_or_path}'; expected one of {known} or a TOML file path",
-            source="--vehicle",
-        )
-    return Path(name_or_path)
+    return named_toml(name_or_path, DATA_DIR, "vehicle", "--vehicle", exclude=("conditions",))
 
 
 def load_vehicle(name_or_path: str = "br120", overrides: list[tuple[str, Any]] = ()) -> Vehicle:
