@@ -12,7 +12,7 @@ import pytest
 from scipy import signal
 
 from torsim.control.base import Measurement
-from torsim.control.motor import PT2Motor
+from torsim.control.motor import PT2Motor, damping_ratio, natural_frequency
 from torsim.control.slip import OpenLoop, SchwartzSlipControl
 from torsim.model.parameters import load_vehicle
 from torsim.model.resistance import G
@@ -120,6 +120,8 @@ def test_analytic_jacobian_gives_the_numerical_result(br120):
 
 
 def test_pt2_exact_against_scipy(br120):
+    assert damping_ratio(br120.motor) == pytest.approx(1 / math.sqrt(2))  # D of eq. 8
+    assert natural_frequency(br120.motor) == pytest.approx(188.56, rel=1e-4)
     motor = PT2Motor(br120.motor, 0.0)
     motor.set_value(0.0, 1000.0)
     t = np.linspace(0, 0.05, 51)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import typer
@@ -118,13 +117,7 @@ def status(
 
     store = _open(db, name)
     counts = store.status(name)
-    spec = store.query(f"select spec from campaigns where name = '{name.replace(chr(39), '')}'")
-    spec = spec["spec"].iloc[0]
-    total = len(
-        expand_cases(
-            CampaignSpec.model_validate(json.loads(spec) if isinstance(spec, str) else spec)
-        )
-    )
+    total = len(expand_cases(CampaignSpec.model_validate(store.campaign_spec(name))))
     stored = sum(counts.values())
     data = {"campaign": name, "cases": total, **counts, "missing": max(total - stored, 0)}
     if as_json:

@@ -183,14 +183,15 @@ class Store:
 
     # ------------------------------------------------------------------ reading
 
-    def query(self, sql: str) -> pd.DataFrame:
-        """Run read-only SQL; a failing statement is a TorsimInputError with the reason."""
+    def query(self, sql: str, params: dict | None = None) -> pd.DataFrame:
+        """Run read-only SQL (``:name`` placeholders bound from ``params``); a failing statement
+        is a TorsimInputError with the reason."""
         sqlite = self.engine.dialect.name == "sqlite"
         with self.engine.connect() as conn:
             try:
                 if sqlite:
                     conn.exec_driver_sql("PRAGMA query_only = ON")
-                result = conn.execute(text(sql))
+                result = conn.execute(text(sql), params or {})
                 frame = (
                     pd.DataFrame(result.fetchall(), columns=list(result.keys()))
                     if result.returns_rows
@@ -206,6 +207,11 @@ class Store:
                     conn.rollback()
         return frame
 
+    def campaign_spec(self, name: str) -> dict:
+        """The definition stored with campaign ``name``."""
+        with Session(self.engine) as s:
+            return s.scalar(select(Campaign.spec).where(Campaign.name == name))
+
     def has_campaign(self, name: str) -> bool:
         with Session(self.engine) as s:
             return s.scalar(select(Campaign.id).where(Campaign.name == name)) is not None
@@ -214,7 +220,8 @@ class Store:
         """Counts of runs by status for campaign ``name``."""
         frame = self.query(
             "select r.status, count(*) as n from runs r join campaigns c on c.id = r.campaign_id"
-            f" where c.name = '{_quote(name)}' group by r.status"
+            " where c.name = :name group by r.status",
+            {"name": name},
         )
         return dict(zip(frame["status"], frame["n"].astype(int), strict=True)) if len(frame) else {}
 
@@ -223,19 +230,18 @@ class Store:
         return self.query(
             "select e.*, r.speed_kmh, r.adhesion_drop, r.train_mass_t, r.condition, r.params,"
             " r.case_index from events e join runs r on r.id = e.run_id join campaigns c"
-            f" on c.id = r.campaign_id where c.name = '{_quote(name)}' and r.status = 'done'"
-            " order by r.case_index, e.time_s"
+            " on c.id = r.campaign_id where c.name = :name and r.status = 'done'"
+            " order by r.case_index, e.time_s",
+            {"name": name},
         )
 
     def runs(self, name: str) -> pd.DataFrame:
+        """Every run of campaign ``name``."""
         return self.query(
             "select r.* from runs r join campaigns c on c.id = r.campaign_id"
-            f" where c.name = '{_quote(name)}' order by r.case_index"
+            " where c.name = :name order by r.case_index",
+            {"name": name},
         )
-
-
-def _quote(name: str) -> str:
-    return name.replace("'", "''")
 
 
 def _sqlite_pragmas(dbapi_conn, _record) -> None:
