@@ -126,16 +126,23 @@ def test_fastsim_matches_simplified_theory(patch):
     assert np.allclose(f, simplified_theory(patch, s, 0.36), rtol=0.01)
 
 
-def test_fastsim_against_polach_up_to_saturation(patch):
-    # Polach's closed form and the simplified theory differ by up to ~7.4 % in the transition
-    # (e.g. F/μQ = 0.376 vs 0.349 at G a b c11 s/μQ = 0.4): a property of the two formulas, not
-    # of the discretisation (see docs/contact.md). Here: agreement within 8 %, exact at both ends.
+def test_fastsim_within_5_percent_of_polach_up_to_saturation(patch):
+    # Polach's closed form assumes the Hertzian pressure: with it FASTSIM agrees within 1 %
     law = PolachLaw(patch, LINEAR, v_min=1e-9)
     v = 10.0
-    s = np.geomspace(1e-6, 0.03, 40)
-    ratio = fastsim_force(patch, s, 0.36, grid=48) / law.force_array(s * v, v)
-    assert np.all(np.abs(ratio - 1) < 0.08)
+    s = np.geomspace(1e-6, 0.03, 40)  # up to full sliding
+    polach = law.force_array(s * v, v)
+    hertz = fastsim_force(patch, s, 0.36, grid=48, pressure="hertz")
+    assert np.all(np.abs(hertz / polach - 1) < 0.01)
+    # Kalker's parabolic pressure (the simplified theory) differs in the transition by up to
+    # 7.4 % (F/μQ = 0.349 against 0.376 at G a b c11 s/μQ = 0.4) and agrees at both ends
+    parabolic = fastsim_force(patch, s, 0.36, grid=48)
+    ratio = parabolic / polach
+    assert np.all(np.abs(ratio - 1) < 0.08) and np.max(np.abs(ratio - 1)) > 0.05
     assert abs(ratio[0] - 1) < 0.01 and abs(ratio[-1] - 1) < 0.01
+    assert fastsim_force(patch, [1e-6], 0.36, grid=48, pressure="hertz")[0] == pytest.approx(
+        patch.kalker_stiffness * 1e-6, rel=0.02
+    )
 
 
 def test_fig5_equal_initial_slope(patch):

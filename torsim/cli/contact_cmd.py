@@ -45,7 +45,16 @@ def curves(
 
     grid = max_slip * np.linspace(0.0, 1.0, 400) ** 2
     result = [
-        adhesion_curve(name, patch, cond, v, grid, veh.contact.v_min, veh.contact.fastsim_grid)
+        adhesion_curve(
+            name,
+            patch,
+            cond,
+            v,
+            grid,
+            veh.contact.v_min,
+            veh.contact.fastsim_grid,
+            veh.contact.fastsim_pressure,
+        )
         for name in laws
         for v in parse_floats(speeds, "--speeds")
     ]

@@ -430,8 +430,14 @@ def fastsim_force(
     grid: int = 24,
     lateral: float = 0.0,
     reduction: float = 1.0,
+    pressure: str = "parabolic",
 ) -> np.ndarray:
     """Longitudinal force [N] by Kalker's FASTSIM (VSD 11, 1982), vectorised over creepages.
+
+    ``pressure`` is the normal pressure that bounds the traction: ``"parabolic"``, Kalker's
+    p = (2N/πab)(1 − x²/a² − y²/b²) of the simplified theory, or ``"hertz"``, the Hertzian
+    p = (3N/2πab)√(1 − x²/a² − y²/b²) that Polach's closed form assumes (with it FASTSIM and
+    Polach agree within 1 %, with the parabolic one within 7.4 %, see docs/contact.md).
 
     ``grid`` strips across y, ``grid`` elements along x per strip. Constant friction ``mu``
     (no falling branch: FASTSIM saturates where Polach falls, article Fig. 5). Pure longitudinal
@@ -448,7 +454,13 @@ def fastsim_force(
     y = -b + dy * (np.arange(grid) + 0.5)  # strip centres
     ay = a * np.sqrt(np.clip(1 - (y / b) ** 2, 0, None))  # half-length of each strip
     dx = 2 * ay / grid
-    pz0 = 2 * patch.load / (math.pi * a * b)
+    if pressure not in ("parabolic", "hertz"):
+        raise TorsimInputError(
+            f"unknown pressure '{pressure}'; expected parabolic or hertz",
+            key="contact.fastsim_pressure",
+        )
+    hertzian = pressure == "hertz"
+    pz0 = (1.5 if hertzian else 2.0) * patch.load / (math.pi * a * b)
     px = np.zeros((xi.shape[0], grid))
     py = np.zeros_like(px)
     fx = np.zeros(xi.shape[0])
@@ -457,7 +469,8 @@ def fastsim_force(
         x = ay - dx * (k + 0.5)
         px = px - (xi / l1 - spin * y / l3) * step
         py = py - (lateral / l2 + spin * x / l3) * step
-        bound = mu * pz0 * np.clip(1 - (x / a) ** 2 - (y / b) ** 2, 0, None)
+        shape = np.clip(1 - (x / a) ** 2 - (y / b) ** 2, 0, None)
+        bound = mu * pz0 * (np.sqrt(shape) if hertzian else shape)
         mag = np.hypot(px, py)
         scale = np.where(mag > bound, bound / np.where(mag > 0, mag, 1.0), 1.0)
         px, py = px * scale, py * scale
@@ -494,6 +507,7 @@ def adhesion_curve(
     slip_velocity: np.ndarray | None = None,
     v_min: float = 0.1,
     grid: int = 24,
+    pressure: str = "parabolic",
 ) -> AdhesionCurve:
     """Adhesion characteristic μ(w) at vehicle speed ``speed_kmh`` for ``law``.
 
@@ -515,7 +529,9 @@ def adhesion_curve(
     elif law == "kalker":
         force = kalker_linear_force(patch, s, reduction)
     else:
-        force = fastsim_force(patch, s, condition.mu0, grid=grid, reduction=reduction)
+        force = fastsim_force(
+            patch, s, condition.mu0, grid=grid, reduction=reduction, pressure=pressure
+        )
     mu = force / patch.load
     k = int(np.argmax(mu))
     mu_max, w_max = float(mu[k]), float(w[k])

@@ -141,6 +141,9 @@ class Contact(_Strict):
         0.1, gt=0, description="creepage regularisation speed [m/s]: s = w / max(|V|, v_min)"
     )
     fastsim_grid: int = Field(24, ge=4, description="FASTSIM strips and elements per strip")
+    fastsim_pressure: Literal["parabolic", "hertz"] = Field(
+        "parabolic", description="FASTSIM traction bound: Kalker's parabolic or Hertzian pressure"
+    )
 
 
 class Motor(_Strict):
