@@ -19,7 +19,11 @@ Solver: Exudyn's generalized-α (implicit; spectral radius 0.9) at the scenario'
 (default 1e-4 s). Why: the contact is stiff at low speed (eigenvalue ≈ −2.3e4/V 1/s on a wheel),
 which an explicit method could only follow with h ≈ 1e-5 s near standstill, and the 307 Hz mode
 needs ~30 steps per period for accuracy. The step-halving convergence test keeps this choice
-honest (tests/test_simulation.py).
+honest (tests/test_simulation.py): halving 1e-4 s changes v(20 s) of the acceleration run by
+0.008 % and its peak axle torque by 0.03 %. Measured over h = 5e-5 … 2e-4 s, v(20 s) stays
+within 0.1 %, but the peak axle torque scatters by ±2 % (46.1–47.8 kNm): it is set by one
+torsional event in a switching sequence of the slip control that is sensitive to any small
+perturbation (chaotic), not by the discretisation alone. Treat single-run peaks as ±2 %.
 
 Load vehicle (``hold_speed``): the vehicle node is left out and V is prescribed constant
 (x = x0 + V t) — an ideal speed controller of a braking load vehicle behind the locomotive,
