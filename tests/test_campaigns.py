@@ -26,16 +26,16 @@ name = "{name}"
 description = "short adhesion steps for tests"
 scenario = "adhesion_step"
 [set]
-"scenario.duration" = 0.4
+"scenario.duration" = {duration}
 "scenario.output_step" = 2.0e-4
 [grid]
 "scenario.adhesion_drop" = {drops}
 """
 
 
-def small_campaign(tmp_path, name="small", drops="[0.2, 0.5, 0.8]"):
+def small_campaign(tmp_path, name="small", drops="[0.2, 0.5, 0.8]", duration=0.4):
     path = tmp_path / f"{name}.toml"
-    path.write_text(SMALL.format(name=name, drops=drops))
+    path.write_text(SMALL.format(name=name, drops=drops, duration=duration))
     return path
 
 
@@ -121,7 +121,7 @@ def test_adhesion_drop_campaign_cli(tmp_path):
 
 def test_kill_and_resume(tmp_path):
     drops = "[" + ", ".join(f"{0.05 * k:.2f}" for k in range(1, 13)) + "]"
-    spec = small_campaign(tmp_path, "killme", drops)
+    spec = small_campaign(tmp_path, "killme", drops, duration=1.5)  # ~0.4 s per case
     db = tmp_path / "k.db"
     cmd = [
         sys.executable,
@@ -140,8 +140,8 @@ def test_kill_and_resume(tmp_path):
     )
     deadline = time.time() + 120
     done = 0
-    while time.time() < deadline and done < 4:
-        time.sleep(0.2)
+    while time.time() < deadline and done < 3:
+        time.sleep(0.05)
         if db.exists():
             try:
                 con = sqlite3.connect(db)
@@ -149,13 +149,13 @@ def test_kill_and_resume(tmp_path):
                 con.close()
             except sqlite3.OperationalError:
                 pass
-    assert done >= 4 and proc.poll() is None, "runner finished before it could be killed"
+    assert done >= 3 and proc.poll() is None, "runner finished before it could be killed"
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     con = sqlite3.connect(db)
     stored_after_kill = con.execute("select count(*) from runs").fetchone()[0]
     con.close()
-    assert 4 <= stored_after_kill < 12
+    assert 3 <= stored_after_kill < 12
     again = run_cli("campaign", "run", str(spec), "--db", str(db), "--workers", "2")
     assert again.returncode == 0, again.stderr
     con = sqlite3.connect(db)
@@ -259,11 +259,11 @@ def test_campaign_bad_input(tmp_path, case):
     if case == "unknown":
         proc, needles = run_cli("campaign", "run", "no_such", "--db", str(db)), ["no_such"]
     elif case == "toml_key":
-        bad_toml.write_text("speeed = 3\n" + SMALL.format(name="b", drops="[0.5]"))
+        bad_toml.write_text("speeed = 3\n" + SMALL.format(name="b", drops="[0.5]", duration=0.4))
         proc = run_cli("campaign", "run", str(bad_toml), "--db", str(db))
         needles = [str(bad_toml), "speeed", "unknown key"]
     elif case == "empty_grid":
-        bad_toml.write_text(SMALL.format(name="b", drops="[]"))
+        bad_toml.write_text(SMALL.format(name="b", drops="[]", duration=0.4))
         proc = run_cli("campaign", "run", str(bad_toml), "--db", str(db))
         needles = [str(bad_toml), "empty"]
     elif case == "workers":
