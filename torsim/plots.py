@@ -11,6 +11,18 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
+def _finish(
+    fig, ax, path: Path, xlabel: str, ylabel: str, title: str, legend_size: float | None = None
+) -> Path:
+    """Axis labels (with units), title, grid and legend, then save."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=legend_size)
+    return _save(fig, path)
+
+
 def _save(fig, path: Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -77,12 +89,15 @@ def plot_adhesion_curves(curves, path: Path, title: str = "") -> Path:
             )
     ax.set_ylim(0, 1.15 * ymax)
     ax.set_xlim(0, max(c.slip_velocity_ms.max() for c in curves) * 3.6)
-    ax.set_xlabel("slip velocity w = ωr − V [km/h]")
-    ax.set_ylabel("adhesion coefficient μ = F/Q [-]")
-    ax.set_title(f"Adhesion characteristics {title}".strip())
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    return _save(fig, path)
+    return _finish(
+        fig,
+        ax,
+        path,
+        "slip velocity w = ωr − V [km/h]",
+        "adhesion coefficient μ = F/Q [-]",
+        f"Adhesion characteristics {title}".strip(),
+        8,
+    )
 
 
 def _kmh(x):
@@ -96,34 +111,30 @@ def plot_speeds(result, path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(8, 4.5))
     ax.plot(d["time"], _kmh(d["rotor_speed"] * r), label="rotor (ω_rotor · r, via gear ratio)")
     ax.plot(d["time"], _kmh(d["vehicle_speed"]), "--", label="vehicle")
-    ax.set_xlabel("time t [s]")
-    ax.set_ylabel("speed [km/h]")
-    ax.set_title("Rotor and vehicle speed")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    return _save(fig, path)
+    return _finish(fig, ax, path, "time t [s]", "speed [km/h]", "Rotor and vehicle speed")
 
 
 def plot_mu_over_slip(result, path: Path) -> Path:
     """Utilised adhesion μ = F/Q over slip velocity, both wheels (article Fig. 11)."""
     d = result.data
     fig, ax = plt.subplots(figsize=(8, 4.5))
-    for side, style in (("right", "-"), ("left", "-")):
+    for side in ("right", "left"):
         ax.plot(
             _kmh(d[f"slip_velocity_{side}"]),
             d[f"mu_{side}"],
-            style,
             lw=0.7,
-            label=f"{side} wheel",
             alpha=0.8,
+            label=f"{side} wheel",
         )
-    ax.set_xlabel("slip velocity w = ωr − V [km/h]")
-    ax.set_ylabel("adhesion coefficient μ = F/Q [-]")
     ax.set_xlim(left=min(0.0, ax.get_xlim()[0]))
-    ax.set_title("Adhesion coefficient over slip velocity")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    return _save(fig, path)
+    return _finish(
+        fig,
+        ax,
+        path,
+        "slip velocity w = ωr − V [km/h]",
+        "adhesion coefficient μ = F/Q [-]",
+        "Adhesion coefficient over slip velocity",
+    )
 
 
 def plot_forces(result, path: Path) -> Path:
@@ -137,12 +148,9 @@ def plot_forces(result, path: Path) -> Path:
     ax.plot(d["time"], d["force_left"] * n / 1e3, lw=0.6, alpha=0.7, label=f"left wheels ({n} ×)")
     set_value = result.scenario.traction_force / 1e3
     ax.axhline(set_value, color="k", ls=":", label=f"traction set value {set_value:.0f} kN")
-    ax.set_xlabel("time t [s]")
-    ax.set_ylabel("tangential force [kN]")
-    ax.set_title("Transmitted tangential forces")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    return _save(fig, path)
+    return _finish(
+        fig, ax, path, "time t [s]", "tangential force [kN]", "Transmitted tangential forces", 8
+    )
 
 
 def plot_adhesion_step(result, path: Path, wheel: str | None = None) -> Path:
@@ -226,12 +234,15 @@ def plot_dmu_over_dvs(frame, path: Path, fit: dict | None = None, title: str = "
             label=f"|dμ| = {fit['slope']:.3f} s/m · dv_s + {fit['intercept']:.3f}, "
             f"R² = {fit['r2']:.3f}",
         )
-    ax.set_xlabel("change of slip velocity dv_s [m/s]")
-    ax.set_ylabel("change of adhesion coefficient |dμ| [-]")
-    ax.set_title(title or "Adhesion change over slip change")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    return _save(fig, path)
+    return _finish(
+        fig,
+        ax,
+        path,
+        "change of slip velocity dv_s [m/s]",
+        "change of adhesion coefficient |dμ| [-]",
+        title or "Adhesion change over slip change",
+        8,
+    )
 
 
 def plot_mt_over_dtmax(frame, path: Path, title: str = "") -> Path:
@@ -248,12 +259,15 @@ def plot_mt_over_dtmax(frame, path: Path, title: str = "") -> Path:
         label=f"dt_max = {mean:.1f} ± {spread:.1f} ms (mean ± std)",
     )
     ax.set_xlim(0, 1.5 * np.nanmax(dt))
-    ax.set_xlabel("swing-up time to the first relative maximum dt_max [ms]")
-    ax.set_ylabel("dynamic torque at first maximum M_t [kNm]")
-    ax.set_title(title or "Dynamic torque over swing-up time")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    return _save(fig, path)
+    return _finish(
+        fig,
+        ax,
+        path,
+        "swing-up time to the first relative maximum dt_max [ms]",
+        "dynamic torque at first maximum M_t [kNm]",
+        title or "Dynamic torque over swing-up time",
+        8,
+    )
 
 
 def plot_peak_torque_over_speed(events, runs, path: Path, title: str = "") -> Path:
@@ -269,13 +283,16 @@ def plot_peak_torque_over_speed(events, runs, path: Path, title: str = "") -> Pa
     done = runs[runs["status"] == "done"]
     peak = done.groupby("speed_kmh")["axle_torque_peak_nm"].max() / 1e3
     ax.plot(peak.index, peak.to_numpy(), "s-", color="tab:red", label="largest |M_t| per speed")
-    ax.set_xlabel("vehicle speed V [km/h]")
-    ax.set_ylabel("dynamic torque |M_t| [kNm]")
     ax.set_ylim(bottom=0)
-    ax.set_title(f"{title}: peak dynamic torque over speed".strip(": "))
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    return _save(fig, path)
+    return _finish(
+        fig,
+        ax,
+        path,
+        "vehicle speed V [km/h]",
+        "dynamic torque |M_t| [kNm]",
+        f"{title}: peak dynamic torque over speed".strip(": "),
+        8,
+    )
 
 
 def plot_stability(
@@ -309,12 +326,15 @@ def plot_stability(
             )
     ax.axhline(0, color="k", lw=0.8)
     ax.set_ylim(-5, 10)
-    ax.set_xlabel("steady slip velocity w0 [km/h]  (dotted: adhesion maximum)")
-    ax.set_ylabel(f"damping ratio of the wheelset mode ({mode}) [%]")
-    ax.set_title(title or "Stability of the wheelset torsion mode over the adhesion curve")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    return _save(fig, path)
+    return _finish(
+        fig,
+        ax,
+        path,
+        "steady slip velocity w0 [km/h]  (dotted: adhesion maximum)",
+        f"damping ratio of the wheelset mode ({mode}) [%]",
+        title or "Stability of the wheelset torsion mode over the adhesion curve",
+        8,
+    )
 
 
 def plot_critical_slip(critical: dict, maxima: dict, path: Path, title: str = "") -> Path:
@@ -324,10 +344,13 @@ def plot_critical_slip(critical: dict, maxima: dict, path: Path, title: str = ""
     crit = [critical[v] * 3.6 if critical[v] is not None else np.nan for v in speeds]
     ax.plot(speeds, crit, "o-", label="critical slip velocity (ζ = 0)")
     ax.plot(speeds, [maxima[v][0] * 3.6 for v in speeds], "s--", label="adhesion maximum")
-    ax.set_xlabel("vehicle speed V [km/h]")
-    ax.set_ylabel("slip velocity [km/h]")
     ax.set_ylim(bottom=0)
-    ax.set_title(title or "Where the wheelset mode becomes unstable")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    return _save(fig, path)
+    return _finish(
+        fig,
+        ax,
+        path,
+        "vehicle speed V [km/h]",
+        "slip velocity [km/h]",
+        title or "Where the wheelset mode becomes unstable",
+        8,
+    )

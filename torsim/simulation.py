@@ -144,27 +144,31 @@ class Simulation:
 
     # ------------------------------------------------------------------ initial state
 
+    def _initial_laws(self):
+        """(PolachLaw, C1) of each wheel where the run starts."""
+        return [self.profile.lookup(k, 0.0, 0.0) for k in (0, 1)]
+
+    def _adhesion_maximum(self) -> tuple[float, float]:
+        """(common slip velocity [m/s], total force of both wheels [N]) at the adhesion maximum
+        of the starting rail and speed (both wheels at one slip: a statically twisted axle)."""
+        w = np.linspace(0.0, 5.0, 5001)
+        v0 = self.scenario.initial_speed
+        total = sum(law.force_array(w, v0, c1) for law, c1 in self._initial_laws())
+        k = int(np.argmax(total))
+        return float(w[k]), float(total[k])
+
     def initial_torque(self) -> float:
         """Initial motor torque [Nm]: initial_utilisation × the adhesion maximum at V0, or × the
         driver's traction set value where that is lower (the drive cannot ask for more)."""
+        r, v0 = self.vehicle.wheel.radius, self.scenario.initial_speed
         if self.scenario.initial_slip is not None:
-            w0, v0 = self.scenario.initial_slip, self.scenario.initial_speed
-            forces = [
-                law.force(w0, v0, c1)
-                for law, c1 in (self.profile.lookup(k, 0.0, 0.0) for k in (0, 1))
-            ]
-            return sum(forces) * self.vehicle.wheel.radius
+            w0 = self.scenario.initial_slip
+            return sum(law.force(w0, v0, c1) for law, c1 in self._initial_laws()) * r
         u = self.scenario.initial_utilisation
         if u == 0.0:
             return 0.0
-        v0 = self.scenario.initial_speed
-        w = np.linspace(0.0, 5.0, 5001)
-        total = 0.0
-        for wheel in (0, 1):
-            law, c1 = self.profile.lookup(wheel, 0.0, 0.0)
-            total += float(np.max(law.force_array(w, v0, c1)))
         limit = self.scenario.traction_force / self.vehicle.train.driven_axles
-        return u * min(total, limit) * self.vehicle.wheel.radius
+        return u * min(self._adhesion_maximum()[1], limit) * r
 
     def _steady_state(self, torque: float):
         """Angles [rad], common speed [rad/s] and wheel forces [N] carrying ``torque`` steadily.
@@ -173,7 +177,7 @@ class Simulation:
         their forces — are equal; the slip is solved from F_R + F_L = torque / r.
         """
         veh, v0, r = self.vehicle, self.scenario.initial_speed, self.vehicle.wheel.radius
-        laws = [self.profile.lookup(k, 0.0, 0.0) for k in (0, 1)]
+        laws = self._initial_laws()
 
         def residual(w):
             return sum(law.force(w, v0, c1) for law, c1 in laws) * r - torque
@@ -182,8 +186,7 @@ class Simulation:
         if self.scenario.initial_slip is not None:  # a given point, either side of the maximum
             slip = self.scenario.initial_slip
         elif torque > 0:
-            grid = np.linspace(0.0, 5.0, 2001)
-            w_max = grid[int(np.argmax([residual(w) for w in grid]))]  # the adhesion maximum
+            w_max = self._adhesion_maximum()[0]
             if residual(w_max) < 0:
                 raise TorsimInputError(
                     "initial torque exceeds the adhesion maximum",
