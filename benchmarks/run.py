@@ -58,23 +58,59 @@ def machine() -> dict:
     }
 
 
+def _timed_run(veh, sc, **options) -> tuple[float, dict]:
+    """(wall time of the whole ``Simulation(...).run()`` [s], the result's summary)."""
+    start = time.perf_counter()
+    result = Simulation(veh, sc, **options).run()
+    return time.perf_counter() - start, result.summary()
+
+
 def b1(repeats: int = 5) -> dict:
+    """The whole run (set-up, Exudyn's solve, post-processing) and, measured alongside, the
+    baseline: the same model with a fresh Jacobian every Newton step (the former policy)."""
     veh, sc = load_vehicle(), load_scenario("acceleration")
-    walls, summary = [], None
-    for _ in range(repeats):
-        result = Simulation(veh, sc).run()
-        walls.append(result.metadata["wall_time_s"])
-        summary = result.summary()
+    walls, solves, base = [], [], []
+    for _ in range(repeats):  # interleaved, so that a busy spell of the machine hits both
+        wall, summary = _timed_run(veh, sc)
+        walls.append(wall)
+        solves.append(summary["wall_time_s"])
+        base.append(_timed_run(veh, sc, jacobian_every_step=True)[0])
     wall = statistics.median(walls)
+    # converged accuracy, shown in the same run: the step-halving test's comparison
+    _, fine = _timed_run(veh, load_scenario("acceleration", [("step_size", sc.step_size / 2)]))
     return {
         "wall_s_median": wall,
         "wall_s_all": walls,
+        "solve_s_median": statistics.median(solves),
         "real_time_factor": sc.end_time / wall,
+        "baseline_jacobian_every_step_s_median": statistics.median(base),
+        "speed_up_over_baseline": statistics.median(base) / wall,
         "step_s": sc.step_size,
         "speed_end_kmh": summary["speed_end_kmh"],
         "axle_torque_peak_nm": summary["axle_torque_peak_nm"],
         "max_total_tangential_force_kn": summary["max_total_tangential_force_kn"],
+        "step_halving": {
+            "speed_end_rel": _rel(summary["speed_end_kmh"], fine["speed_end_kmh"]),
+            "axle_torque_peak_rel": _rel(
+                summary["axle_torque_peak_nm"], fine["axle_torque_peak_nm"]
+            ),
+        },
     }
+
+
+def _rel(a: float, b: float) -> float:
+    return abs(a - b) / abs(b)
+
+
+def _peak_ensemble(run, perturbations) -> dict:
+    """The peak axle torque over runs whose traction set value differs by 1e-4 relative steps:
+    the acceleration run's peak is set by one event of a switching sequence that such a
+    perturbation reorders (±5 %), so single peaks are compared as a distribution."""
+    peaks = [
+        run(load_scenario("acceleration", [("traction_force", 300e3 * (1 + p))]))
+        for p in perturbations
+    ]
+    return {"median_nm": statistics.median(peaks), "min_nm": min(peaks), "max_nm": max(peaks)}
 
 
 def b2(torsim_b1: dict, repeats: int = 5) -> dict:
@@ -86,26 +122,45 @@ def b2(torsim_b1: dict, repeats: int = 5) -> dict:
     fine = reference_run(veh, sc, step=5e-5)
     wall = statistics.median(r["wall_time_s"] for r in runs)
     ref = runs[0]
-
-    def rel(a, b):
-        return abs(a - b) / abs(b)
-
+    perturbations = [k * 1e-4 for k in range(-4, 5)]
+    ours = _peak_ensemble(lambda s: _timed_run(veh, s)[1]["axle_torque_peak_nm"], perturbations)
+    theirs = _peak_ensemble(
+        lambda s: reference_run(veh, s, step=1e-4)["axle_torque_peak_nm"], perturbations
+    )
+    # before the switching sequences part (the window of tests/test_reference.py): the same
+    # trajectory, compared sample by sample
+    early = load_scenario("acceleration", [("duration", 9.5)])
+    ours_axle = Simulation(veh, early).run().data["axle_torque"].to_numpy()
+    ref_axle = reference_run(veh, early, step=1e-4)["series"][:, 5]
+    n = min(len(ours_axle), len(ref_axle))
+    early_diff = max(abs(a - b) for a, b in zip(ours_axle[:n], ref_axle[:n], strict=True))
+    early_diff /= max(abs(ref_axle[:n]))
     return {
         "reference_wall_s_median": wall,
         "reference_step_s": 1e-4,
+        "reference_method": "SDIRK2 (Alexander), fixed step, Newton with analytic Jacobian",
         "ratio_torsim_over_reference": torsim_b1["wall_s_median"] / wall,
+        "ratio_note": "torsim: whole run() incl. set-up and post-processing; reference: its "
+        "integration loop only",
         "reference_convergence": {
-            "speed_end_rel": rel(ref["speed_end_kmh"], fine["speed_end_kmh"]),
-            "axle_torque_peak_rel": rel(ref["axle_torque_peak_nm"], fine["axle_torque_peak_nm"]),
+            "speed_end_rel": _rel(ref["speed_end_kmh"], fine["speed_end_kmh"]),
+            "axle_torque_peak_rel": _rel(ref["axle_torque_peak_nm"], fine["axle_torque_peak_nm"]),
         },
         "agreement": {
-            "speed_end_rel": rel(torsim_b1["speed_end_kmh"], ref["speed_end_kmh"]),
-            "max_force_rel": rel(
+            "speed_end_rel": _rel(torsim_b1["speed_end_kmh"], ref["speed_end_kmh"]),
+            "max_force_rel": _rel(
                 torsim_b1["max_total_tangential_force_kn"], ref["max_total_tangential_force_kn"]
             ),
-            "axle_torque_peak_rel": rel(
+            "axle_torque_peak_rel": _rel(
                 torsim_b1["axle_torque_peak_nm"], ref["axle_torque_peak_nm"]
             ),
+            "axle_torque_peak_median_rel": _rel(ours["median_nm"], theirs["median_nm"]),
+            "axle_torque_first_9_5_s_max_diff_rel": float(early_diff),
+        },
+        "axle_torque_peak_ensemble": {
+            "traction_perturbations": perturbations,
+            "torsim": ours,
+            "reference": theirs,
         },
         "reference_speed_end_kmh": ref["speed_end_kmh"],
         "reference_axle_torque_peak_nm": ref["axle_torque_peak_nm"],
@@ -221,16 +276,21 @@ def main() -> None:
     path = RESULTS / f"{datetime.now(UTC):%Y-%m-%d}.json"
     path.write_text(json.dumps(results, indent=2))
     r = results
+    agree = r["B2"]["agreement"]
     rows = [
         (
             "B1 acceleration 20 s (median of 5)",
             f"{r['B1']['wall_s_median']:.2f} s",
-            f"real-time factor {r['B1']['real_time_factor']:.1f}",
+            f"real-time factor {r['B1']['real_time_factor']:.1f}; "
+            f"{r['B1']['speed_up_over_baseline']:.2f}× the per-step-Jacobian baseline "
+            f"({r['B1']['baseline_jacobian_every_step_s_median']:.2f} s)",
         ),
         (
             "B2 compiled reference (median of 5)",
             f"{r['B2']['reference_wall_s_median']:.2f} s",
-            f"torsim / reference = {r['B2']['ratio_torsim_over_reference']:.1f}",
+            f"torsim / reference = {r['B2']['ratio_torsim_over_reference']:.1f}; axle torque "
+            f"first 9.5 s within {100 * agree['axle_torque_first_9_5_s_max_diff_rel']:.1f} %, "
+            f"20 s peak medians {100 * agree['axle_torque_peak_median_rel']:.1f} % apart",
         ),
         (
             "B3 adhesion_drop runner, 1 → 2 workers",

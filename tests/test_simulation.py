@@ -119,6 +119,32 @@ def test_analytic_jacobian_gives_the_numerical_result(br120):
     assert np.allclose(a["slip_velocity_left"], b["slip_velocity_left"], rtol=1e-6, atol=1e-6)
 
 
+def test_jacobian_kept_over_steps_gives_the_per_step_result(br120):
+    """The Newton policy (Jacobian renewed on demand) converges to the same solution as a fresh
+    Jacobian every step: both to the residual tolerance, on a drop and on the start from halt."""
+    for name, duration in (("adhesion_step", 0.4), ("acceleration", 2.0)):
+        sc = load_scenario(name, [("duration", duration)])
+        a = Simulation(br120, sc).run().data
+        b = Simulation(br120, sc, jacobian_every_step=True).run().data
+        scale = b["axle_torque"].abs().max()
+        assert np.max(np.abs(a["axle_torque"] - b["axle_torque"])) < 1e-5 * scale
+        assert np.allclose(a["vehicle_speed"], b["vehicle_speed"], rtol=1e-7, atol=1e-7)
+        assert np.allclose(a["motor_torque"], b["motor_torque"], rtol=1e-6, atol=1e-3 * scale)
+
+
+def test_recorded_motor_torque_is_the_pt2_response(br120):
+    """The motor torque column (replayed vectorised) is the PT2's exact response to the
+    recorded set values: re-simulated with scipy's lsim over the zero-order-hold input."""
+    sc = load_scenario("acceleration", [("duration", 0.5), ("output_step", 1e-4)])
+    d = Simulation(br120, sc).run().data
+    num, den = [1.0], [br120.motor.t_i * br120.motor.t_ers, br120.motor.t_i, 1.0]
+    t = d["time"].to_numpy()
+    m0 = d["motor_torque"].iloc[0]
+    # steady start: M(0) = M_set(0) with M'(0) = 0, so the state starts at the DC point
+    _, ref, _ = signal.lsim((num, den), d["m_set"].to_numpy() - m0, t, interp=False)
+    assert np.allclose(d["motor_torque"], ref + m0, atol=1e-6 * d["motor_torque"].abs().max())
+
+
 def test_pt2_exact_against_scipy(br120):
     assert damping_ratio(br120.motor) == pytest.approx(1 / math.sqrt(2))  # D of eq. 8
     assert natural_frequency(br120.motor) == pytest.approx(188.56, rel=1e-4)
@@ -224,3 +250,29 @@ def test_bad_scenario_file(tmp_path):
     path.write_text("name = 'x'\nduration = 1.0\nspeeed_kmh = 20\n")
     assert_clean_error(run_cli("simulate", str(path)), str(path), "speeed_kmh", "unknown key")
     assert_clean_error(run_cli("simulate", "no_such_ride"), "no_such_ride", "acceleration")
+
+
+def test_vectorised_adhesion_lookup_equals_the_scalar_one(br120):
+    """Post-processing's lookup over arrays gives each sample the law and C1 that the user
+    function's scalar lookup gives: sections (adjacent and apart, one per wheel), steps, and
+    samples exactly on a boundary or step time."""
+    sc = Scenario(
+        duration=1.0,
+        sections=[
+            {"start": 2.0, "end": 3.0, "condition": "wet", "mu_factor": 0.8},
+            {"start": 3.0, "end": 4.5, "wheel": "left", "mu_factor": 0.5},
+            {"start": 6.0, "end": 7.0, "wheel": "right", "condition": "dry"},
+        ],
+        steps=[{"time": 0.3, "wheel": "both", "mu_factor": 0.7}, {"time": 0.6, "mu_factor": 0.5}],
+    )
+    profile = Simulation(br120, sc).profile
+    rng = np.random.default_rng(3)
+    x = np.concatenate([rng.uniform(0.0, 8.0, 400), [2.0, 3.0, 4.5, 6.0, 7.0]])
+    t = np.concatenate([rng.uniform(0.0, 1.0, 400), [0.3, 0.6, 0.0, 0.3, 0.6]])
+    for wheel, n_laws in ((0, 3), (1, 2)):  # right: article, wet, dry; left: article, wet
+        laws, index, c1 = profile.lookup_arrays(wheel, t, x)
+        for i in range(x.size):
+            law, factor = profile.lookup(wheel, t[i], x[i])
+            assert laws[index[i]] is law
+            assert c1[i] == pytest.approx(factor, rel=1e-15)
+        assert len({id(laws[i]) for i in index}) == n_laws

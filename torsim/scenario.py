@@ -25,6 +25,7 @@ import math
 from pathlib import Path
 from typing import Literal
 
+import numpy as np
 from pydantic import Field, model_validator
 
 from torsim.errors import TorsimInputError
@@ -237,6 +238,15 @@ class AdhesionProfile:
         bounds, items, times, factors = self.wheels[wheel]
         law, factor = items[bisect.bisect_right(bounds, x) - 1]
         return law, factor * factors[bisect.bisect_right(times, t) - 1]
+
+    def lookup_arrays(self, wheel: int, t: np.ndarray, x: np.ndarray):
+        """:meth:`lookup` over arrays of t [s] and x [m] (post-processing):
+        (laws, index, C1) — the i-th sample's law is ``laws[index[i]]``, its factor ``C1[i]``."""
+        bounds, items, times, factors = self.wheels[wheel]
+        section = np.searchsorted(bounds, x, side="right") - 1
+        step = np.searchsorted(times, t, side="right") - 1
+        c1 = np.array([f for _, f in items])[section] * np.array(factors)[step]
+        return [law for law, _ in items], section, c1
 
     def is_static(self) -> bool:
         """True if neither wheel has a section or a step: the same law and C1 everywhere."""

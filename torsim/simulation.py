@@ -16,14 +16,20 @@ The Exudyn model (all coordinates ODE2, wheel side):
 * the controller in ``preStep``, sampled at its own sample time (zero-order hold).
 
 Solver: Exudyn's generalized-α (implicit; spectral radius 0.9) at the scenario's fixed step
-(default 1e-4 s). Why: the contact is stiff at low speed (eigenvalue ≈ −2.3e4/V 1/s on a wheel),
-which an explicit method could only follow with h ≈ 1e-5 s near standstill, and the 307 Hz mode
-needs ~30 steps per period for accuracy. The step-halving convergence test keeps this choice
-honest (tests/test_simulation.py): halving 1e-4 s changes v(20 s) of the acceleration run by
-0.008 % and its peak axle torque by 0.03 %. Measured over h = 5e-5 … 2e-4 s, v(20 s) stays
-within 0.1 %, but the peak axle torque scatters by ±2 % (46.1–47.8 kNm): it is set by one
-torsional event in a switching sequence of the slip control that is sensitive to any small
-perturbation (chaotic), not by the discretisation alone. Treat single-run peaks as ±2 %.
+(default 1e-4 s), modified Newton with the analytic Jacobian renewed on demand (see
+``solver_settings``). Why: the contact is stiff at low speed (eigenvalue ≈ −2.3e4/V 1/s on a
+wheel), which an explicit method could only follow with h ≈ 1e-5 s near standstill, and the
+307 Hz mode needs ~30 steps per period for accuracy. The step-halving convergence test keeps
+this choice honest (tests/test_simulation.py): halving 1e-4 s changes v(20 s) of the
+acceleration run by 0.004 % and its peak axle torque by 0.3 %.
+
+The peak axle torque of a slip-controlled start is a fragile number: it is set by one torsional
+event in a switching sequence of the slip control, and which event is the largest changes with
+any small perturbation. Measured: changing the traction set value by 1e-4 relative moves the
+peak between 44.1 and 49.0 kNm (v(20 s) by 0.2 %); halving the step once more (5e-5 → 2.5e-5 s)
+moves it by 1.6 %. Treat a single run's peak as ±5 % and compare peaks over perturbed runs
+(benchmarks/, B2, does so); v(20 s), the force maxima and the torsional events of a single
+adhesion change (analysis.py) are well conditioned.
 
 Load vehicle (``hold_speed``): the vehicle node is left out and V is prescribed constant
 (x = x0 + V t) — an ideal speed controller of a braking load vehicle behind the locomotive,
@@ -32,7 +38,6 @@ as on torsional test rides. The tangential forces then act on the drive train on
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 
@@ -45,6 +50,7 @@ from scipy.optimize import brentq
 import torsim
 from torsim.control.base import Controller, Measurement, make_controller
 from torsim.control.motor import PT2Motor
+from torsim.coupling import coupling_functions
 from torsim.errors import TorsimInputError
 from torsim.model.contact import PolachLaw, contact_patch, load_condition, resolve_condition
 from torsim.model.drivetrain import add_drivetrain, chain_matrices
@@ -119,9 +125,11 @@ class Simulation:
         scenario: Scenario,
         controller: Controller | None = None,
         analytic_jacobian: bool = True,
+        jacobian_every_step: bool = False,
     ):
         self.vehicle, self.scenario = vehicle, scenario
         self.analytic_jacobian = analytic_jacobian  # False: Exudyn differentiates numerically
+        self.jacobian_every_step = jacobian_every_step  # True: the former policy (benchmarks)
         self.controller = controller or make_controller(vehicle, scenario)
         self.patch = contact_patch(vehicle.wheel)
         v_min = vehicle.contact.v_min
@@ -242,65 +250,16 @@ class Simulation:
             )
             coupled.append(vehicle_node)
         f_roll, c_air, f_grade = resistance_coefficients(veh.train, sc.grade)
-        lookup = self.profile.lookup
-        static = self.profile.is_static()
-        fixed = (lookup(0, 0.0, 0.0), lookup(1, 0.0, 0.0))
-        hold = sc.hold_speed
-        tanh = math.tanh
-
-        def coupling_forces(mbs_, t, item, q, q_t):
-            # math only: this runs a few times per step
-            if hold:
-                speed, x = v0, v0 * t
-            else:
-                speed, x = q_t[3], q[3]
-            if static:  # no sections, no steps: skip the lookups
-                (law_r, c1_r), (law_l, c1_l) = fixed
-            else:
-                law_r, c1_r = lookup(0, t, x)
-                law_l, c1_l = lookup(1, t, x)
-            f_r = law_r.fast_force(q_t[1] * r - speed, speed, c1_r)
-            f_l = law_l.fast_force(q_t[2] * r - speed, speed, c1_l)
-            out = [motor_torque(t), -f_r * r, -f_l * r]
-            if not hold:
-                res = f_roll * tanh(speed / 0.01) + c_air * speed * abs(speed) + f_grade
-                out.append(f_r + f_l - res)
-            return out
-
-        def coupling_jacobian(mbs_, t, item, q, q_t, f_q, f_qt):
-            # analytic ∂(−f)/∂q_t (the forces do not depend on q but through track sections,
-            # which are piecewise constant): saves the solver's numerical differentiation
-            if hold:
-                speed, x = v0, v0 * t
-            else:
-                speed, x = q_t[3], q[3]
-            if static:
-                (law_r, c1_r), (law_l, c1_l) = fixed
-            else:
-                law_r, c1_r = lookup(0, t, x)
-                law_l, c1_l = lookup(1, t, x)
-            _, fr_w, fr_v = law_r.force_and_slopes(q_t[1] * r - speed, speed, c1_r)
-            _, fl_w, fl_v = law_l.force_and_slopes(q_t[2] * r - speed, speed, c1_l)
-            a, b = f_qt * r * r * fr_w, f_qt * r * r * fl_w
-            jac = [[0.0] * n for _ in range(n)]
-            jac[1][1], jac[2][2] = a, b
-            if not hold:
-                dr, dl = fr_v - fr_w, fl_v - fl_w  # d/dV at fixed ω (w = ω r − V)
-                arg = abs(speed) / 0.01
-                sech2 = 0.0 if arg > 30.0 else 1.0 / math.cosh(arg) ** 2
-                res_v = f_roll / 0.01 * sech2 + 2.0 * c_air * abs(speed)
-                jac[1][3], jac[2][3] = f_qt * r * dr, f_qt * r * dl
-                jac[3][1], jac[3][2] = -f_qt * r * fr_w, -f_qt * r * fl_w
-                jac[3][3] = -f_qt * (dr + dl - res_v)
-            return jac
-
+        coupling = coupling_functions(
+            r, self.profile, motor_torque, (f_roll, c_air, f_grade), v0 if sc.hold_speed else None
+        )
         n = len(coupled)
         mbs.AddObject(
             eii.ObjectGenericODE2(
                 nodeNumbers=coupled,
                 massMatrix=np.zeros((n, n)),
-                forceUserFunction=coupling_forces,
-                jacobianUserFunction=coupling_jacobian if self.analytic_jacobian else 0,
+                forceUserFunction=coupling.forces,
+                jacobianUserFunction=coupling.jacobian if self.analytic_jacobian else 0,
             )
         )
 
@@ -323,7 +282,8 @@ class Simulation:
                 omega = mbs_.GetNodeOutput(rotor_node, coords_t)
                 m_set = ctrl.step(Measurement(t0, omega, motor_torque(t0)))
                 motor.set_value(t0, m_set)
-                records.append((t0, m_set, *ctrl.state()))
+                coupling.invalidate()
+                records.append((t0, m_set, motor.c_cos, motor.c_sin, *ctrl.state()))
             if progress is not None and t >= next_report[0]:
                 next_report[0] += 0.1
                 progress(t)
@@ -348,7 +308,7 @@ class Simulation:
                 )
         mbs.Assemble()
 
-        settings = solver_settings(sc.end_time, h, out_step)
+        settings = solver_settings(sc.end_time, h, out_step, self.jacobian_every_step)
         exu.config.printToConsole = False  # Exudyn's per-run warnings
         wall = time.perf_counter()
         try:
@@ -392,10 +352,10 @@ class Simulation:
         frame = pd.DataFrame(data)
         rec = np.array(records)
         idx = np.clip(np.searchsorted(rec[:, 0], t_out, side="right") - 1, 0, len(rec) - 1)
-        frame["motor_torque"] = _pt2_replay(veh.motor, m0, rec[:, 0], rec[:, 1], t_out)
+        frame["motor_torque"] = motor.torque_array(t_out, *rec[idx, :4].T)
         frame["m_set"] = rec[idx, 1]
         for j, name in enumerate(ctrl.state_names):
-            frame[name] = rec[idx, 2 + j]
+            frame[name] = rec[idx, 4 + j]
         frame["resistance"] = (
             [resistance_force(s, f_roll, c_air, f_grade) for s in speed]
             if not sc.hold_speed
@@ -429,22 +389,20 @@ class Simulation:
 
     def _forces_array(self, wheel, t, x, slip, speed) -> np.ndarray:
         """Contact force per sample, the same laws as the user function (vectorised path)."""
+        laws, index, c1 = self.profile.lookup_arrays(wheel, t, x)
         out = np.empty_like(slip)
-        keys = [self.profile.lookup(wheel, ti, xi) for ti, xi in zip(t, x, strict=True)]
-        laws = {id(k[0]): k[0] for k in keys}
-        law_id = np.array([id(k[0]) for k in keys])
-        c1 = np.array([k[1] for k in keys])
-        for lid, law in laws.items():
-            sel = law_id == lid
-            out[sel] = law.force_array(slip[sel], speed[sel], c1[sel])
+        for i in np.unique(index):
+            sel = index == i
+            out[sel] = laws[i].force_array(slip[sel], speed[sel], c1[sel])
         return out
 
     def _mu_available(self, wheel, t, x, slip) -> np.ndarray:
         """μ0·C1·C3(|w|): the dynamic adhesion coefficient the rail offers (Fig. 13, top)."""
+        laws, index, c1 = self.profile.lookup_arrays(wheel, t, x)
         out = np.empty_like(slip)
-        for i, (ti, xi, wi) in enumerate(zip(t, x, slip, strict=True)):
-            law, c1 = self.profile.lookup(wheel, ti, xi)
-            out[i] = law.mu(wi, c1)
+        for i in np.unique(index):
+            sel = index == i
+            out[sel] = laws[i].mu_array(slip[sel], c1[sel])
         return out
 
     @staticmethod
@@ -459,20 +417,9 @@ class Simulation:
                 raise SimulationFailed(f"{side} wheel ran away: slip velocity {w:.1f} m/s")
 
 
-def _pt2_replay(motor_params, m0, sample_times, set_values, t_out) -> np.ndarray:
-    """Motor torque at the output times, replaying the exact PT2 over the recorded set values."""
-    motor = PT2Motor(motor_params, m0)
-    out = np.empty_like(t_out)
-    k = -1
-    for i, t in enumerate(t_out):
-        while k + 1 < len(sample_times) and sample_times[k + 1] <= t + 1e-12:
-            k += 1
-            motor.set_value(sample_times[k], set_values[k])
-        out[i] = motor.torque(t)
-    return out
-
-
-def solver_settings(duration: float, step: float, output_step: float) -> exu.SimulationSettings:
+def solver_settings(
+    duration: float, step: float, output_step: float, jacobian_every_step: bool = False
+) -> exu.SimulationSettings:
     """Exudyn settings: generalized-α at a fixed step, no files, sensors sampled internally."""
     s = exu.SimulationSettings()
     ti = s.timeIntegration
@@ -481,9 +428,15 @@ def solver_settings(duration: float, step: float, output_step: float) -> exu.Sim
     ti.verboseMode = 0
     ti.generalizedAlpha.spectralRadius = SPECTRAL_RADIUS
     ti.adaptiveStep = False  # a Newton failure ends the run as failed (fixed sample grid)
-    # a fresh (analytic) Jacobian every step: the contact's slope changes fast near the adhesion
-    # maximum; a stale one costs more residual iterations and lets Newton's error through
-    ti.newton.modifiedNewtonJacUpdatePerStep = True
+    # Modified Newton with the (analytic) Jacobian kept over steps; Exudyn renews it when an
+    # iteration does not contract enough. Measured on the acceleration run (benchmarks, B1):
+    # nearly every step then converges in two iterations (3 residual evaluations) and the
+    # Jacobian is renewed in ~10 % of the steps — 25 % less time than renewing it every step
+    # (2.3 residual + 1 Jacobian evaluations, one assembly and factorisation per step). The
+    # tolerance is Exudyn's default either way (residual reduced by 1e-8).
+    ti.newton.modifiedNewtonJacUpdatePerStep = jacobian_every_step
+    if not jacobian_every_step:
+        ti.newton.maxModifiedNewtonIterations = 1  # renew after one iteration that fails
     s.solution.file.write = False
     s.solution.sensors.writePeriod = output_step
     s.show.computationTime = False

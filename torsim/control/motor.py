@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from torsim.model.parameters import Motor
 
 
@@ -55,6 +57,13 @@ class PT2Motor:
         return self.m_set + math.exp(-self.sigma * tau) * (
             self.c_cos * math.cos(wt) + self.c_sin * math.sin(wt)
         )
+
+    def torque_array(self, t, t0, m_set, c_cos, c_sin) -> np.ndarray:
+        """M(t) [Nm] over arrays: t [s] with each sample's start t0 [s], set value [Nm] and
+        coefficients (as held by :meth:`set_value`) — the recorded run, replayed vectorised."""
+        tau = np.asarray(t, float) - t0
+        wt = self.wd * tau
+        return m_set + np.exp(-self.sigma * tau) * (c_cos * np.cos(wt) + c_sin * np.sin(wt))
 
     def state(self, t: float) -> tuple[float, float]:
         """(M [Nm], dM/dt [Nm/s]) at time t."""

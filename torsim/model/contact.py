@@ -304,6 +304,7 @@ class PolachLaw:
         self._eps_coef = math.pi / 4.0 * patch.kalker_stiffness / patch.load
         self._two_q_over_pi = 2.0 * patch.load / math.pi
         self.fast_force = self._make_fast_force()
+        self.fast_slopes = self._make_fast_slopes()
 
     def _make_fast_force(self) -> Callable[[float, float, float], float]:
         """:meth:`force` as a closure over local constants: the same arithmetic without
@@ -325,6 +326,38 @@ class PolachLaw:
             return k * mu * (ka_eps / (1.0 + ka_eps * ka_eps) + atan(ks * eps))
 
         return fast_force
+
+    def _make_fast_slopes(self) -> Callable[[float, float, float], tuple[float, float]]:
+        """(∂F/∂w, ∂F/∂V) of :meth:`force_and_slopes` as a closure over local constants, for the
+        implicit solver's Jacobian user function (one call per step)."""
+        if self.c2 is not None or self.c4 is not None or self.c5 is not None:
+            return lambda w, v, c1=1.0: self.force_and_slopes(w, v, c1)[1:]
+        c = self.condition
+        mu0, ka, ks, a_inf, b = c.mu0, c.k_a, c.k_s, c.polach_a, c.polach_b
+        one_minus_a, vmin2 = 1.0 - a_inf, self.v_min * self.v_min
+        eps_coef, k = self._eps_coef, self._two_q_over_pi
+        exp, sqrt, atan = math.exp, math.sqrt, math.atan
+
+        def fast_slopes(w: float, v: float, c1: float = 1.0) -> tuple[float, float]:
+            v_reg2 = v * v + vmin2
+            v_reg = sqrt(v_reg2)
+            s = w / v_reg
+            scale = mu0 * c1
+            decay = scale * one_minus_a * exp(-b * (w if w >= 0.0 else -w))
+            mu = decay + scale * a_inf
+            if mu <= 0.0:
+                return 0.0, 0.0
+            mu_w = -b * decay if w > 0.0 else b * decay if w < 0.0 else 0.0
+            eps = eps_coef * s / mu
+            ka_eps, ks_eps = ka * eps, ks * eps
+            den = 1.0 + ka_eps * ka_eps
+            g = ka_eps / den + atan(ks_eps)
+            g_eps = ka * (1.0 - ka_eps * ka_eps) / (den * den) + ks / (1.0 + ks_eps * ks_eps)
+            eps_w = eps_coef * (mu / v_reg - s * mu_w) / (mu * mu)
+            eps_v = -eps_coef * s * v / (v_reg2 * mu)
+            return k * (mu_w * g + mu * g_eps * eps_w), k * mu * g_eps * eps_v
+
+        return fast_slopes
 
     def mu(self, slip_velocity: float, c1: float = 1.0, creepage: float = 0.0) -> float:
         """Adhesion coefficient μ [-] at slip velocity [m/s] (eq. 4 and 5)."""
@@ -383,23 +416,30 @@ class PolachLaw:
         k = self._two_q_over_pi
         return k * mu * g, k * (mu_w * g + mu * g_eps * eps_w), k * mu * g_eps * eps_v
 
+    def mu_array(self, slip_velocity, c1=1.0, creepage=0.0) -> np.ndarray:
+        """Vectorised :meth:`mu` over numpy arrays (broadcasting)."""
+        c = self.condition
+        w = np.abs(np.asarray(slip_velocity, float))
+        mu = (
+            c.mu0
+            * np.asarray(c1, float)
+            * ((1.0 - c.polach_a) * np.exp(-c.polach_b * w) + c.polach_a)
+        )
+        if self.c2 is not None:
+            mu = mu * self.c2(0.0)
+        if self.c4 is not None:
+            mu = mu * np.vectorize(self.c4)(w)
+        if self.c5 is not None:
+            mu = mu * np.vectorize(self.c5)(np.abs(creepage))
+        return mu
+
     def force_array(self, slip_velocity, speed, c1=1.0) -> np.ndarray:
         """Vectorised :meth:`force` over numpy arrays (broadcasting)."""
         c = self.condition
         w = np.asarray(slip_velocity, float)
         v = np.asarray(speed, float)
         s = w / np.sqrt(v * v + self.v_min * self.v_min)
-        mu = (
-            c.mu0
-            * np.asarray(c1, float)
-            * ((1.0 - c.polach_a) * np.exp(-c.polach_b * np.abs(w)) + c.polach_a)
-        )
-        if self.c2 is not None:
-            mu = mu * self.c2(0.0)
-        if self.c4 is not None:
-            mu = mu * np.vectorize(self.c4)(np.abs(w))
-        if self.c5 is not None:
-            mu = mu * np.vectorize(self.c5)(np.abs(s))
+        mu = self.mu_array(w, c1, s)
         with np.errstate(divide="ignore", invalid="ignore"):
             eps = np.where(mu > 0, self._eps_coef * s / np.where(mu > 0, mu, 1.0), 0.0)
         ka_eps = c.k_a * eps

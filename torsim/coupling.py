@@ -1,0 +1,120 @@
+"""The user functions of the Exudyn coupling object (``ObjectGenericODE2``, zero mass matrix).
+
+Coordinates, in this order: [rotor, right wheel, left wheel] angles (wheel side) and — unless the
+scenario holds the speed — the vehicle position x [m]. The generalised forces are
+
+    rotor:  M(t)                      (the PT2 motor torque, control/motor.py)
+    wheels: −F_R r, −F_L r            (Polach, model/contact.py; w = ω r − V)
+    vehicle: F_R + F_L − F_res(V)     (model/resistance.py)
+
+and the Jacobian ∂(−f)/∂q_t is analytic (the forces depend on q only through the piecewise
+constant track sections), so Newton needs no numerical differentiation.
+
+Why a per-step cache: Exudyn's implicit solver evaluates these functions a few times per step,
+always at the step's end time t_{n+1}. What depends on time only — the motor torque, the step
+changes of C1 — and the track-section lookup (at the first evaluation's x, i.e. x_{n+1} to within
+Newton's last correction) are computed once per step and reused by the later Newton
+evaluations and the Jacobian. A section boundary is thus seen at the step end, as before; this
+halves the work per evaluation (benchmarks/, B1).
+
+These functions run ~600 000 times in a 20 s run: math only, no numpy, no attribute look-ups.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import NamedTuple
+
+from torsim.model.resistance import V_EPS
+from torsim.scenario import AdhesionProfile
+
+
+class CouplingFunctions(NamedTuple):
+    forces: Callable  # forceUserFunction(mbs, t, item, q, q_t) -> generalised forces
+    jacobian: Callable  # jacobianUserFunction(mbs, t, item, q, q_t, f_q, f_qt) -> matrix
+    invalidate: Callable[[], None]  # call when the motor's set value changes (preStep)
+
+
+def coupling_functions(
+    radius: float,
+    profile: AdhesionProfile,
+    motor_torque: Callable[[float], float],
+    resistance: tuple[float, float, float],
+    hold_speed: float | None = None,
+):
+    """The coupling's user functions for Exudyn and the cache's ``invalidate``.
+
+    radius [m]: wheel radius; ``motor_torque(t)`` [Nm]: the motor's torque at time t (wheel
+    side); resistance: (F_roll [N], c_air [N s²/m²], F_grade [N]) per axle; hold_speed [m/s]:
+    the prescribed vehicle speed of a load vehicle (then three coordinates, no vehicle node).
+    """
+    r, r2 = radius, radius * radius
+    f_roll, c_air, f_grade = resistance
+    hold = hold_speed is not None
+    v0 = hold_speed or 0.0
+    lookup, static = profile.lookup, profile.is_static()
+    tanh, cosh = math.tanh, math.cosh
+
+    def laws(t: float, x: float) -> list:
+        (law_r, c1_r), (law_l, c1_l) = lookup(0, t, x), lookup(1, t, x)
+        return [
+            law_r.fast_force,
+            c1_r,
+            law_l.fast_force,
+            c1_l,
+            law_r.fast_slopes,
+            law_l.fast_slopes,
+        ]
+
+    # [t of the cached step, M(t), force_R, C1_R, force_L, C1_L, slopes_R, slopes_L]
+    cache = [math.nan, 0.0, *laws(0.0, 0.0)]
+
+    def refresh(t: float, x: float) -> None:
+        cache[0], cache[1] = t, motor_torque(t)
+        if not static:
+            cache[2:] = laws(t, x)
+
+    def forces(mbs, t, item, q, q_t):
+        if hold:
+            speed = v0
+            if t != cache[0]:
+                refresh(t, v0 * t)
+        else:
+            speed = q_t[3]
+            if t != cache[0]:
+                refresh(t, q[3])
+        _, torque, force_r, c1_r, force_l, c1_l, _, _ = cache
+        f_r = force_r(q_t[1] * r - speed, speed, c1_r)
+        f_l = force_l(q_t[2] * r - speed, speed, c1_l)
+        if hold:
+            return [torque, -f_r * r, -f_l * r]
+        res = f_roll * tanh(speed / V_EPS) + c_air * speed * abs(speed) + f_grade
+        return [torque, -f_r * r, -f_l * r, f_r + f_l - res]
+
+    def jacobian(mbs, t, item, q, q_t, f_q, f_qt):
+        speed = v0 if hold else q_t[3]
+        if t != cache[0]:
+            refresh(t, v0 * t if hold else q[3])
+        slopes_r, slopes_l, c1_r, c1_l = cache[6], cache[7], cache[3], cache[5]
+        fr_w, fr_v = slopes_r(q_t[1] * r - speed, speed, c1_r)
+        fl_w, fl_v = slopes_l(q_t[2] * r - speed, speed, c1_l)
+        a, b = f_qt * r2 * fr_w, f_qt * r2 * fl_w
+        if hold:
+            return [[0.0, 0.0, 0.0], [0.0, a, 0.0], [0.0, 0.0, b]]
+        dr, dl = fr_v - fr_w, fl_v - fl_w  # d/dV at fixed ω (w = ω r − V)
+        arg = (speed if speed >= 0.0 else -speed) / V_EPS
+        sech2 = 0.0 if arg > 30.0 else 1.0 / cosh(arg) ** 2
+        res_v = f_roll / V_EPS * sech2 + 2.0 * c_air * abs(speed)
+        fr = f_qt * r
+        return [
+            [0.0, 0.0, 0.0, 0.0],
+            [0.0, a, 0.0, fr * dr],
+            [0.0, 0.0, b, fr * dl],
+            [0.0, -fr * fr_w, -fr * fl_w, -f_qt * (dr + dl - res_v)],
+        ]
+
+    def invalidate() -> None:
+        cache[0] = math.nan
+
+    return CouplingFunctions(forces, jacobian, invalidate)
