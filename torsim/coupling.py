@@ -12,10 +12,11 @@ constant track sections), so Newton needs no numerical differentiation.
 
 Why a per-step cache: Exudyn's implicit solver evaluates these functions a few times per step,
 always at the step's end time t_{n+1}. What depends on time only — the motor torque, the step
-changes of C1 — and the track-section lookup (at the first evaluation's x, i.e. x_{n+1} to within
-Newton's last correction) are computed once per step and reused by the later Newton
-evaluations and the Jacobian. A section boundary is thus seen at the step end, as before; this
-halves the work per evaluation (benchmarks/, B1).
+changes of C1 — and the track-section lookup (at the first evaluation's x: the predicted x_{n+1},
+off by Newton's corrections of ~1e-8 m) are computed once per step and reused by the later
+Newton evaluations and the Jacobian. A section boundary is thus seen at the step end, as before;
+the later evaluations are spared the motor's exp/cos/sin and, on a track with sections, two
+bisections (0.2–0.5 µs of ~1 µs each).
 
 These functions run ~600 000 times in a 20 s run: math only, no numpy, no attribute look-ups.
 """

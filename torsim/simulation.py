@@ -25,11 +25,11 @@ acceleration run by 0.004 % and its peak axle torque by 0.3 %.
 
 The peak axle torque of a slip-controlled start is a fragile number: it is set by one torsional
 event in a switching sequence of the slip control, and which event is the largest changes with
-any small perturbation. Measured: changing the traction set value by 1e-4 relative moves the
-peak between 44.1 and 49.0 kNm (v(20 s) by 0.2 %); halving the step once more (5e-5 → 2.5e-5 s)
-moves it by 1.6 %. Treat a single run's peak as ±5 % and compare peaks over perturbed runs
-(benchmarks/, B2, does so); v(20 s), the force maxima and the torsional events of a single
-adhesion change (analysis.py) are well conditioned.
+any small perturbation. Measured: changing the traction set value in steps of 1e-4 relative
+(up to ±5e-4) moves the peak between 44.1 and 49.0 kNm (v(20 s) by up to 0.2 %); halving the
+step once more (5e-5 → 2.5e-5 s) moves it by 1.6 %. Treat a single run's peak as ±5 % and
+compare peaks over perturbed runs (benchmarks/, B2, does so); v(20 s), the force maxima and the
+torsional events of a single adhesion change (analysis.py) are well conditioned.
 
 Load vehicle (``hold_speed``): the vehicle node is left out and V is prescribed constant
 (x = x0 + V t) — an ideal speed controller of a braking load vehicle behind the locomotive,

@@ -329,7 +329,7 @@ class PolachLaw:
 
     def _make_fast_slopes(self) -> Callable[[float, float, float], tuple[float, float]]:
         """(∂F/∂w, ∂F/∂V) of :meth:`force_and_slopes` as a closure over local constants, for the
-        implicit solver's Jacobian user function (one call per step)."""
+        implicit solver's Jacobian user function (called when Exudyn renews its Jacobian)."""
         if self.c2 is not None or self.c4 is not None or self.c5 is not None:
             return lambda w, v, c1=1.0: self.force_and_slopes(w, v, c1)[1:]
         c = self.condition
