@@ -10,7 +10,6 @@ from rich.table import Table
 
 from torsim.cli.common import clean_errors, parse_floats, parse_sets, print_json
 from torsim.errors import TorsimInputError
-from torsim.model.contact import LAWS, adhesion_curve, contact_patch, resolve_condition
 from torsim.model.parameters import load_vehicle
 
 app = typer.Typer(no_args_is_help=True)
@@ -30,6 +29,9 @@ def curves(
     csv: Path = typer.Option(None, "--csv", help="write the curves to this CSV"),
 ) -> None:
     """Adhesion coefficient over slip velocity for each vehicle speed."""
+    # imported here, not at the top: scipy's import costs every other command ~0.4 s
+    from torsim.model.contact import LAWS, adhesion_curve, contact_patch, resolve_condition
+
     veh = load_vehicle(vehicle, parse_sets(sets))
     laws = [x.strip() for x in law.split(",") if x.strip()]
     for name in laws:

@@ -10,7 +10,6 @@ from rich.table import Table
 
 from torsim.cli.common import clean_errors, parse_floats, parse_sets, print_json
 from torsim.errors import TorsimInputError
-from torsim.model.modal import choose_physical, identify_inertias, modal_analysis
 from torsim.model.parameters import load_vehicle
 
 VEHICLE_HELP = "vehicle: a shipped name (br120) or a TOML file path"
@@ -32,6 +31,8 @@ def modal(
     plot: Path = typer.Option(None, "--plot", help="write the mode shapes to this PNG"),
 ) -> None:
     """Eigenfrequencies, damping ratios and mode shapes of the levitating drive train."""
+    from torsim.model.modal import modal_analysis  # here: keeps scipy out of other commands
+
     veh = load_vehicle(vehicle, parse_sets(sets))
     result = modal_analysis(veh.drivetrain)
     if plot is not None:
@@ -70,6 +71,8 @@ def identify(
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
 ) -> None:
     """Fit the inertias (equal wheels) to measured eigenfrequencies; list every exact solution."""
+    from torsim.model.modal import choose_physical, identify_inertias
+
     veh = load_vehicle(vehicle, parse_sets(sets))
     target_hz = parse_floats(targets, "--targets")
     try:
