@@ -10,9 +10,9 @@ The Exudyn model (all coordinates ODE2, wheel side):
   unless the scenario holds the speed (a load vehicle, see below);
 * the coupling: one ``ObjectGenericODE2`` with a zero mass matrix over [rotor, right wheel,
   left wheel, vehicle] whose ``forceUserFunction`` gives the motor torque on the
-  rotor, the two Polach contact forces on wheels and vehicle, and the train resistance. The
-  implicit solver differentiates it numerically, so the stiff contact (slope ∝ 1/V) is in the
-  Newton Jacobian;
+  rotor, the two Polach contact forces on wheels and vehicle, and the train resistance, and
+  whose ``jacobianUserFunction`` gives their analytic derivative (``coupling.py``), so the
+  stiff contact (slope ∝ 1/V) is in the implicit solver's Newton Jacobian;
 * the controller in ``preStep``, sampled at its own sample time (zero-order hold).
 
 Solver: Exudyn's generalized-α (implicit; spectral radius 0.9) at the scenario's fixed step
