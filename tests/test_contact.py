@@ -185,8 +185,6 @@ def test_analytic_slopes_match_finite_differences(patch):
                 n_v = (law.force(w, v + h, 0.8) - law.force(w, v - h, 0.8)) / (2 * h)
                 assert f_w == pytest.approx(n_w, rel=1e-5, abs=1.0)
                 assert f_v == pytest.approx(n_v, rel=1e-5, abs=1.0)
-                # the user-function closure is the same arithmetic
-                assert law.fast_slopes(w, v, 0.8) == pytest.approx((f_w, f_v), rel=1e-12, abs=1e-9)
 
 
 def test_standstill_regularisation(patch):

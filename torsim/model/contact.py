@@ -328,10 +328,13 @@ class PolachLaw:
         return fast_force
 
     def _make_fast_slopes(self) -> Callable[[float, float, float], tuple[float, float]]:
-        """(∂F/∂w, ∂F/∂V) of :meth:`force_and_slopes` as a closure over local constants, for the
-        implicit solver's Jacobian user function (called when Exudyn renews its Jacobian)."""
-        if self.c2 is not None or self.c4 is not None or self.c5 is not None:
-            return lambda w, v, c1=1.0: self.force_and_slopes(w, v, c1)[1:]
+        """(∂F/∂w [N s/m], ∂F/∂V [N s/m]) analytically, as a closure over local constants (math
+        only; default C2, C4, C5) — for the implicit solver's Jacobian user function, called
+        when Exudyn renews its Jacobian.
+
+        With g(ε) = kA ε/(1 + (kA ε)²) + atan(kS ε): F = (2Q/π) μ g(ε), ε = κ s/μ,
+        s = w/V_reg, μ = μ0 C1 ((1 − A) e^(−B|w|) + A).
+        """
         c = self.condition
         mu0, ka, ks, a_inf, b = c.mu0, c.k_a, c.k_s, c.polach_a, c.polach_b
         one_minus_a, vmin2 = 1.0 - a_inf, self.v_min * self.v_min
@@ -392,29 +395,9 @@ class PolachLaw:
     def force_and_slopes(
         self, slip_velocity: float, speed: float, c1: float = 1.0
     ) -> tuple[float, float, float]:
-        """(F [N], ∂F/∂w [N s/m], ∂F/∂V [N s/m]) analytically (math only; default C2, C4, C5).
-
-        For the implicit solver's Jacobian: with g(ε) = kA ε/(1 + (kA ε)²) + atan(kS ε),
-        F = (2Q/π) μ g(ε), ε = κ s/μ, s = w/V_reg, μ = μ0 C1 ((1 − A) e^(−B|w|) + A).
-        """
-        c = self.condition
-        w, v = slip_velocity, speed
-        v_reg = math.sqrt(v * v + self.v_min * self.v_min)
-        s = w / v_reg
-        decay = (1.0 - c.polach_a) * math.exp(-c.polach_b * abs(w))
-        mu = c.mu0 * c1 * (decay + c.polach_a)
-        if mu <= 0.0:
-            return 0.0, 0.0, 0.0
-        mu_w = -c.mu0 * c1 * c.polach_b * decay * (1.0 if w > 0 else -1.0 if w < 0 else 0.0)
-        eps = self._eps_coef * s / mu
-        ka_eps, ks_eps = c.k_a * eps, c.k_s * eps
-        den = 1.0 + ka_eps * ka_eps
-        g = ka_eps / den + math.atan(ks_eps)
-        g_eps = c.k_a * (1.0 - ka_eps * ka_eps) / (den * den) + c.k_s / (1.0 + ks_eps * ks_eps)
-        eps_w = self._eps_coef * (mu / v_reg - s * mu_w) / (mu * mu)
-        eps_v = -self._eps_coef * s * v / (v_reg * v_reg) / mu
-        k = self._two_q_over_pi
-        return k * mu * g, k * (mu_w * g + mu * g_eps * eps_w), k * mu * g_eps * eps_v
+        """(F [N], ∂F/∂w [N s/m], ∂F/∂V [N s/m]); the slopes analytically for the default C2,
+        C4, C5 (see ``fast_slopes``)."""
+        return (self.force(slip_velocity, speed, c1), *self.fast_slopes(slip_velocity, speed, c1))
 
     def mu_array(self, slip_velocity, c1=1.0, creepage=0.0) -> np.ndarray:
         """Vectorised :meth:`mu` over numpy arrays (broadcasting)."""
