@@ -10,6 +10,9 @@ matplotlib.use("Agg")  # never a display: these machines have none
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+SLIP_LABEL = "slip velocity w = ωr − V [km/h]"
+MU_LABEL = "adhesion coefficient μ = F/Q [-]"
+
 
 def _finish(
     fig, ax, path: Path, xlabel: str, ylabel: str, title: str, legend_size: float | None = None
@@ -93,8 +96,8 @@ def plot_adhesion_curves(curves, path: Path, title: str = "") -> Path:
         fig,
         ax,
         path,
-        "slip velocity w = ωr − V [km/h]",
-        "adhesion coefficient μ = F/Q [-]",
+        SLIP_LABEL,
+        MU_LABEL,
         f"Adhesion characteristics {title}".strip(),
         8,
     )
@@ -131,8 +134,8 @@ def plot_mu_over_slip(result, path: Path) -> Path:
         fig,
         ax,
         path,
-        "slip velocity w = ωr − V [km/h]",
-        "adhesion coefficient μ = F/Q [-]",
+        SLIP_LABEL,
+        MU_LABEL,
         "Adhesion coefficient over slip velocity",
     )
 
