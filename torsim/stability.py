@@ -8,7 +8,7 @@ operating point and its eigenvalues λ give, per mode, the damped frequency Im �
 damping ratio ζ = −Re λ / |λ|.
 
 Linearised contact: δF_j = ∂F/∂w (r δω_j − δV) + ∂F/∂V δV (analytic slopes of
-``PolachLaw.force_and_slopes``). Beyond the adhesion maximum ∂F/∂w < 0: the contact then acts on
+``PolachLaw.fast_slopes``). Beyond the adhesion maximum ∂F/∂w < 0: the contact then acts on
 each wheel as a negative damper r²·|∂F/∂w| — the mechanism of the article's torsional vibration.
 
 Controller option (``control=True``): the rotation-speed controller M_set = k_P (ω_set − ω_rotor)
@@ -55,7 +55,7 @@ def state_matrix(
     dt = vehicle.drivetrain
     im, ir, il = names.index(dt.motor), names.index(dt.right_wheel), names.index(dt.left_wheel)
     r = vehicle.wheel.radius
-    _, f_w, f_v = law.force_and_slopes(slip, speed)
+    f_w, f_v = law.fast_slopes(slip, speed)
     jinv = 1.0 / np.diag(mass)
     nv = 0 if hold_speed else 1
     size = 2 * n + nv + 2
@@ -125,7 +125,7 @@ def stability_map(
             cost = np.array([[1.0 - _mac(p, s) for s in shapes] for p in previous])
             mode_idx, eig_idx = linear_sum_assignment(cost)
             mu = law.force(w, speed) / patch.load
-            slope = law.force_and_slopes(w, speed)[1]
+            slope = law.fast_slopes(w, speed)[0]
             for m, e in zip(mode_idx, eig_idx, strict=True):
                 lam_e = lam[e]
                 mag = abs(lam_e)
@@ -206,7 +206,7 @@ def exudyn_eigenvalues(
         resolve_condition(vehicle.contact, condition),
         vehicle.contact.v_min,
     )
-    c = vehicle.wheel.radius**2 * law.force_and_slopes(slip, speed)[1]
+    c = vehicle.wheel.radius**2 * law.fast_slopes(slip, speed)[0]
     sc = exu.SystemContainer()
     mbs = sc.AddSystem()
     handles = add_drivetrain(mbs, vehicle.drivetrain)
