@@ -73,7 +73,7 @@ def test_spec_grid_ranges_and_cases():
         }
     )
     assert [c.params for c in expand_cases(listed)] == listed.cases
-    assert len(expand_cases(load_campaign("wet_intervals"))) == 8
+    assert len(expand_cases(load_campaign("wet_intervals"))) == 32
 
 
 def test_spec_errors(tmp_path):

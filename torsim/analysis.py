@@ -1,6 +1,6 @@
 """Torsional-vibration metrics of a Result: events, swing-up time, Vogel's law, energy estimate.
 
-Definitions (article Section 4, Figs. 13–15; physics.md §6):
+Definitions (article Section 4, Figs. 13–15; Vogel: article eq. 1 and Section 1.1):
 
 * **Event**: a change of the dynamic adhesion coefficient at one wheel — a step in time
   (``scenario.steps``/``adhesion_drop``) or a section boundary passed along the track. Its
@@ -26,6 +26,18 @@ Definitions (article Section 4, Figs. 13–15; physics.md §6):
   equals the mode's damping loss (0: no limit cycle, the operating point is stable), see
   :func:`energy_balance_amplitude`.
 * **Stress**: τ = 16 M / (π d³) for a solid axle of diameter d (``drivetrain.axle_diameter``).
+* **Grouping** (test rides): ``change`` is ``dry->wet`` where the rail's adhesion drops
+  (dμ < 0) and ``wet->dry`` where it rises; ``rails`` is ``both`` where the other wheel's rail
+  changes at the same instant, else ``one``; ``mode`` is the drive train's mode (the article's
+  numbering, Table 3: 1 the rigid mode, 3 the wheelset torsion mode at 50.76 Hz) whose
+  eigenfrequency lies nearest to ``frequency_hz``.
+* **State when the change arrives**: ``amplitude_before_nm`` is half the peak-to-peak M_t over
+  the 20 ms before the event [Nm] — the torsional swing still present (superposition: a change
+  arriving before the last swing has decayed); ``working_point`` is the event wheel's slip
+  velocity before the change over the slip velocity at the adhesion maximum of its rail then
+  [-] (< 1 left of the maximum, 1 at it, > 1 right of it, where the wheelset mode loses its
+  damping, docs/stability.md); ``utilisation`` is the event wheel's tangential force before the
+  change over the adhesion maximum of its rail then [-] (1: the drive at its adhesion limit).
 """
 
 from __future__ import annotations
@@ -63,6 +75,12 @@ class Event:
     vogel_ratio: float
     energy_mt: float
     stress_mpa: float
+    change: str  # "dry->wet" (dμ < 0) or "wet->dry"
+    rails: str  # "one", or "both" when the other rail changes at the same instant
+    mode: int | None  # article's mode number nearest to frequency_hz (3: wheelset torsion)
+    amplitude_before_nm: float
+    working_point: float
+    utilisation: float
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -248,6 +266,11 @@ def torsional_events(result, axle_diameter: float | None = None) -> list[Event]:
             float(d["slip_velocity_left"][late].mean()),
         )
         energy = _energy_estimate(result, wheel, te, slips, modal)
+        mt_pre = torque[before]
+        point = _working_point(result, wheel, before, slip_before)
+        simultaneous = any(
+            abs(o[0] - te) < 1e-9 and o[1] != wheel for o in events[:k] + events[k + 1 :]
+        )
         out.append(
             Event(
                 wheel=wheel,
@@ -266,9 +289,45 @@ def torsional_events(result, axle_diameter: float | None = None) -> list[Event]:
                 vogel_ratio=dyn / vogel if vogel > 0 else float("nan"),
                 energy_mt=energy,
                 stress_mpa=shear_stress_mpa(float(np.max(np.abs(mw))), diameter),
+                change="dry->wet" if d_mu < 0 else "wet->dry",
+                rails="both" if simultaneous else "one",
+                mode=nearest_mode(freq, modal.frequencies_hz),
+                amplitude_before_nm=0.5 * float(np.ptp(mt_pre)),
+                working_point=point[0],
+                utilisation=point[1],
             )
         )
     return out
+
+
+def nearest_mode(frequency: float, mode_frequencies) -> int | None:
+    """The article's number (1-based, 1 = rigid mode) of the mode whose eigenfrequency [Hz]
+    lies nearest to ``frequency`` [Hz]; None if the frequency is not finite."""
+    if not math.isfinite(frequency):
+        return None
+    return int(np.argmin(np.abs(np.asarray(mode_frequencies) - frequency))) + 1
+
+
+def _working_point(
+    result, wheel: str, before: np.ndarray, slip_before: float
+) -> tuple[float, float]:
+    """(slip before the change over the slip at the adhesion maximum of the rail then [-],
+    tangential force before the change over that maximum [-]); NaN without a contact profile."""
+    nan = float("nan")
+    if result.profile is None:
+        return nan, nan
+    d = result.data
+    i = int(np.flatnonzero(before)[-1])  # the last sample before the change
+    t, x = float(d["time"].iloc[i]), float(d["position"].iloc[i])
+    speed = float(d["vehicle_speed"].iloc[i])
+    law, c1 = result.profile.lookup(0 if wheel == "right" else 1, t, x)
+    w = np.linspace(0.0, 3.0, 3001)
+    forces = law.force_array(w, speed, c1)
+    k = int(np.argmax(forces))
+    if k == 0 or forces[k] <= 0:
+        return nan, nan
+    force_before = float(d[f"force_{wheel}"].to_numpy()[before].mean())
+    return slip_before / float(w[k]), force_before / float(forces[k])
 
 
 def _energy_estimate(result, wheel: str, te: float, slips: tuple[float, float], modal) -> float:
@@ -312,6 +371,81 @@ def linear_fit(x, y) -> dict:
     ss_tot = float(np.sum((y - y.mean()) ** 2))
     r2 = 1.0 - float(np.sum(resid**2)) / ss_tot if ss_tot > 0 else 1.0
     return {"slope": float(slope), "intercept": float(intercept), "r2": r2, "n": int(len(x))}
+
+
+@dataclass(frozen=True)
+class EventSelection:
+    """Which events the measured laws (article Figs. 14 and 15) are about.
+
+    The laws describe the response of a wheelset that is **at its adhesion limit** and
+    **torsionally at rest** when the adhesion changes (the article's Section 4 study starts
+    from 97–99 % of the maximum and rules out superposition). An event qualifies when the
+    event wheel transmits at least ``utilisation_min`` of its rail's adhesion maximum, its slip
+    is not right of the maximum (``working_point_max``), and the axle swings by less than
+    ``amplitude_before_max_nm`` when the change arrives (about 5 % of the static axle torque of a
+    class 120 axle at its limit, ~20 kNm). A value that could not be determined (NaN, e.g. a
+    measured ride without a contact model) does not exclude an event.
+    """
+
+    utilisation_min: float = 0.97  # [-]
+    working_point_max: float = 1.0  # [-]
+    amplitude_before_max_nm: float = 1000.0  # [Nm]
+
+    def mask(self, events: pd.DataFrame) -> pd.Series:
+        """True for the rows of ``events`` (the database's columns) that qualify."""
+
+        def unknown_or(col, ok):
+            values = pd.to_numeric(events[col], errors="coerce")
+            return values.isna() | ok(values)
+
+        return (
+            unknown_or("utilisation", lambda v: v >= self.utilisation_min)
+            & unknown_or("working_point", lambda v: v <= self.working_point_max)
+            & unknown_or("amplitude_before_nm", lambda v: v < self.amplitude_before_max_nm)
+        )
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+GROUP_KEYS = ("speed_kmh", "change", "rails", "wheel")
+
+
+def group_report(events: pd.DataFrame, selection: EventSelection | None = None) -> list[dict]:
+    """Per group of ``GROUP_KEYS`` (speed level, kind of change, rails changed, wheel): the
+    fits of |dμ| over dv_s [s/m] and of M_t at the first maximum over dt_max [Nm/s] over the
+    qualifying events (``selection``), their dt_max [s], frequency [Hz] and mode, and over *all*
+    events of the group the peak dynamic torque [Nm] and how many arrived on a swinging axle.
+    ``events``: the database's ``events`` columns plus ``speed_kmh``."""
+    selection = selection or EventSelection()
+    if events.empty:
+        return []
+    superposed = pd.to_numeric(events["amplitude_before_nm"], errors="coerce")
+    superposed = superposed >= selection.amplitude_before_max_nm
+    chosen = selection.mask(events)
+    rows = []
+    for key, group in events.groupby(list(GROUP_KEYS), sort=True):
+        fit = group[chosen.loc[group.index]]
+        d_mu = fit["d_mu"].abs()
+        dt = pd.to_numeric(fit["dt_max"], errors="coerce")
+        modes = pd.to_numeric(fit["mode"], errors="coerce").dropna()
+        rows.append(
+            {
+                **dict(zip(GROUP_KEYS, key, strict=True)),
+                "n_events": int(len(group)),
+                "n_fit": int(len(fit)),
+                "d_mu_over_d_vs": linear_fit(fit["d_vs"], d_mu),
+                "mt_over_dt_max": linear_fit(dt, fit["mt_first_max"]),
+                "d_mu_abs_range": [float(d_mu.min()), float(d_mu.max())] if len(fit) else None,
+                "dt_max_mean_s": float(dt.mean()) if dt.notna().any() else None,
+                "dt_max_std_s": float(dt.std()) if dt.notna().sum() > 1 else None,
+                "frequency_hz_median": float(fit["frequency_hz"].median()) if len(fit) else None,
+                "mode": int(modes.mode().iloc[0]) if len(modes) else None,
+                "peak_torque_nm": float(group["mt_abs_max"].max()),
+                "superposed": int(superposed.loc[group.index].sum()),
+            }
+        )
+    return rows
 
 
 def adhesion_step_study(

@@ -220,72 +220,130 @@ def plot_adhesion_step(result, path: Path, wheel: str | None = None) -> Path:
     return _save(fig, path)
 
 
-def plot_dmu_over_dvs(frame, path: Path, fit: dict | None = None, title: str = "") -> Path:
-    """|dμ| over dv_s with the linear fit and R² (article Fig. 14). ``frame``: events."""
+MARKERS = {("one", 0): "o", ("both", 0): "^", ("both", 1): "v", ("one", 1): "s"}
+
+
+def _groups(frame, selection):
+    """(label, colour, marker, rows, qualifying mask) per speed level, rails changed and wheel:
+    colours by speed (viridis), markers by rails and wheel."""
+    from torsim.analysis import EventSelection
+
+    chosen = (selection or EventSelection()).mask(frame)
+    speeds = sorted(frame["speed_kmh"].dropna().unique())
+    wheels = sorted(frame["wheel"].dropna().unique(), key=lambda w: w != "left")
+    colours = plt.cm.viridis(np.linspace(0.0, 0.85, max(len(speeds), 1)))
+    for speed, colour in zip(speeds, colours, strict=True):
+        for rails in ("one", "both"):
+            for k, wheel in enumerate(wheels):
+                sel = (frame["speed_kmh"] == speed) & (frame["rails"] == rails)
+                rows = frame[sel & (frame["wheel"] == wheel)]
+                if len(rows):
+                    label = f"{speed:g} km/h, {wheel} wheel, {rails} rail{'s' * (rails == 'both')}"
+                    marker = MARKERS.get((rails, min(k, 1)), "D")
+                    yield label, colour, marker, rows, chosen.loc[rows.index].to_numpy()
+
+
+def _zoom(ax, xs, ys):
+    """Axes on the qualifying events (the law); events beyond them are left out of view."""
+    x, y = np.concatenate(xs), np.concatenate(ys)
+    x, y = x[np.isfinite(x)], y[np.isfinite(y)]
+    if len(x):
+        ax.set_xlim(min(0.0, x.min()), 1.15 * x.max())
+        ax.set_ylim(0.0, 1.15 * y.max())
+
+
+def _drops(frame):
+    return frame[frame["d_mu"] < 0]
+
+
+def _scatter_with_fit(ax, x, y, ok, colour, marker, label, unit, fit_scale=1.0):
+    """Qualifying events filled, the others hollow; the fit over the qualifying ones."""
     from torsim.analysis import linear_fit
 
-    x, y = frame["d_vs"].to_numpy(), np.abs(frame["d_mu"].to_numpy())
-    fit = fit or linear_fit(x, y)
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    ax.plot(x, y, "o", label="events")
+    ax.plot(x[ok], y[ok], marker, color=colour, ls="none", ms=6)
+    ax.plot(x[~ok], y[~ok], marker, color=colour, mfc="none", ls="none", ms=5, alpha=0.6)
+    fit = linear_fit(x[ok], y[ok])
     if np.isfinite(fit["slope"]):
-        xx = np.linspace(min(0.0, x.min()), x.max(), 50)
-        ax.plot(
-            xx,
-            fit["slope"] * xx + fit["intercept"],
-            "-",
-            label=f"|dμ| = {fit['slope']:.3f} s/m · dv_s + {fit['intercept']:.3f}, "
-            f"R² = {fit['r2']:.3f}",
-        )
+        xx = np.linspace(np.nanmin(x[ok]), np.nanmax(x[ok]), 20)
+        label += f": {fit['slope'] * fit_scale:.3g} {unit}, R² {fit['r2']:.3f}, n {fit['n']}"
+        ax.plot(xx, fit["slope"] * xx + fit["intercept"], "-", color=colour, lw=1.2, label=label)
+    else:
+        ax.plot([], [], marker, color=colour, ls="none", label=f"{label} (n {fit['n']})")
+
+
+def plot_dmu_over_dvs(frame, path: Path, selection=None, title: str = "") -> Path:
+    """|dμ| over dv_s of the adhesion drops (article Fig. 14), coloured by speed level, marked
+    by wheel and rails changed; filled: the events the law is about
+    (``analysis.EventSelection``: at the adhesion limit, axle at rest), each group with its fit
+    line; hollow: the others (superposed, or not at the limit). The axes show the filled ones.
+    ``frame``: events."""
+    fig, ax = plt.subplots(figsize=(8.5, 5.5))
+    xs, ys = [], []
+    for label, colour, marker, rows, ok in _groups(_drops(frame), selection):
+        x, y = rows["d_vs"].to_numpy(float), rows["d_mu"].abs().to_numpy(float)
+        _scatter_with_fit(ax, x, y, ok, colour, marker, label, "s/m")
+        xs.append(x[ok])
+        ys.append(y[ok])
+    _zoom(ax, xs, ys)
     return _finish(
         fig,
         ax,
         path,
         "change of slip velocity dv_s [m/s]",
         "change of adhesion coefficient |dμ| [-]",
-        title or "Adhesion change over slip change",
-        8,
+        title or "Adhesion drops: |dμ| over dv_s (hollow: superposed or not at the limit)",
+        7,
     )
 
 
-def plot_mt_over_dtmax(frame, path: Path, title: str = "") -> Path:
-    """Dynamic torque at the first relative maximum over the swing-up time (article Fig. 15)."""
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    dt = frame["dt_max"].to_numpy(dtype=float) * 1e3
-    ax.plot(dt, frame["mt_first_max"].to_numpy(dtype=float) / 1e3, "o", label="events")
-    mean, spread = float(np.nanmean(dt)), float(np.nanstd(dt))
-    ax.axvspan(
-        mean - spread,
-        mean + spread,
-        alpha=0.15,
-        color="tab:orange",
-        label=f"dt_max = {mean:.1f} ± {spread:.1f} ms (mean ± std)",
-    )
-    ax.set_xlim(0, 1.5 * np.nanmax(dt))
+def plot_mt_over_dtmax(frame, path: Path, selection=None, title: str = "") -> Path:
+    """Dynamic torque at the first relative maximum over the swing-up time (article Fig. 15)
+    for the adhesion drops, grouped and marked as in :func:`plot_dmu_over_dvs`; each group's
+    fit line and, in its label, its dt_max (mean ± std)."""
+    fig, ax = plt.subplots(figsize=(8.5, 5.5))
+    xs, ys = [], []
+    for label, colour, marker, rows, ok in _groups(_drops(frame), selection):
+        dt = rows["dt_max"].to_numpy(float) * 1e3
+        mt = rows["mt_first_max"].to_numpy(float) / 1e3
+        ok = ok & np.isfinite(dt)
+        spread = f"{np.mean(dt[ok]):.1f} ± {np.std(dt[ok]):.1f} ms" if ok.any() else "—"
+        _scatter_with_fit(ax, dt, mt, ok, colour, marker, f"{label}, {spread}", "kNm/ms")
+        xs.append(dt[ok])
+        ys.append(mt[ok])
+    _zoom(ax, xs, ys)
     return _finish(
         fig,
         ax,
         path,
         "swing-up time to the first relative maximum dt_max [ms]",
         "dynamic torque at first maximum M_t [kNm]",
-        title or "Dynamic torque over swing-up time",
-        8,
+        title or "Adhesion drops: M_t over dt_max (hollow: superposed or not at the limit)",
+        7,
     )
 
 
-def plot_peak_torque_over_speed(events, runs, path: Path, title: str = "") -> Path:
-    """Largest dynamic (axle) torque per event and per run over the vehicle speed."""
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+def plot_peak_torque_over_speed(events, path: Path, title: str = "") -> Path:
+    """Peak dynamic (axle) torque over the vehicle speed, per kind of change and rails changed
+    (all events: the number an axle designer looks for first)."""
+    fig, ax = plt.subplots(figsize=(8, 5))
     ax.plot(
         events["speed_kmh"],
         events["mt_abs_max"] / 1e3,
-        "o",
-        alpha=0.4,
+        ".",
+        color="0.7",
         label="events: largest |M_t| in the window",
     )
-    done = runs[runs["status"] == "done"]
-    peak = done.groupby("speed_kmh")["axle_torque_peak_nm"].max() / 1e3
-    ax.plot(peak.index, peak.to_numpy(), "s-", color="tab:red", label="largest |M_t| per speed")
+    styles = {"dry->wet": ("tab:blue", "rail getting wet"), "wet->dry": ("tab:red", "rail drying")}
+    for (change, rails), group in events.groupby(["change", "rails"]):
+        colour, what = styles.get(change, ("tab:gray", change))
+        peak = group.groupby("speed_kmh")["mt_abs_max"].max() / 1e3
+        ax.plot(
+            peak.index,
+            peak.to_numpy(),
+            "o-" if rails == "one" else "^--",
+            color=colour,
+            label=f"peak, {what}, {rails} rail{'s' * (rails == 'both')}",
+        )
     ax.set_ylim(bottom=0)
     return _finish(
         fig,

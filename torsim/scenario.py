@@ -11,9 +11,12 @@ A scenario is a TOML file (built-in ones in ``torsim/model/data/scenarios/``) va
 * ``adhesion_drop`` (0 … 1) with ``adhesion_drop_time`` and ``adhesion_drop_wheel``: shorthand
   for one step with factor 1 − drop, as in the article's study (Figs. 13–15);
 * ``spraying``: water sprayed on the rail in intervals, as on torsional test rides: ``count``
-  wet sections of ``wet_length`` separated by ``dry_length`` from ``start`` on, each with the
-  named ``condition`` (default ``wet``). With ``hold_speed`` and no ``duration`` the run lasts
-  until the vehicle has passed the last dry gap.
+  wet sections of ``wet_length`` separated by ``dry_length`` from ``start`` [m] on (or from
+  where the vehicle is at ``start_time`` [s]). How wet each rail gets is its ``wetness``
+  level (0 … 1, per rail, see :func:`wetness_factor`), optionally scattered from interval to
+  interval by a seeded random factor (``scatter``, ``seed``); or, instead, every wet section
+  carries a named ``condition``. With ``hold_speed`` and no ``duration`` the run lasts until the
+  vehicle has passed the last dry gap.
 
 Where no section applies, the vehicle's ``contact.condition`` holds with factor 1.
 """
@@ -21,6 +24,7 @@ Where no section applies, the vehicle's ``contact.condition`` holds with factor 
 from __future__ import annotations
 
 import bisect
+import functools
 import math
 from pathlib import Path
 from typing import Literal
@@ -68,32 +72,116 @@ class Step(_Strict):
     mu_factor: float = Field(ge=0, description="factor on μ from this time on [-]")
 
 
+def wetness_factor(wetness: float) -> float:
+    """Input function C1 (article eq. 4) of a rail at wetness level ``wetness`` (0 … 1) [-].
+
+    What a level means: how much of the adhesion loss of a fully wetted rail the sprayed water
+    brings about. Fully wet (1) scales the base rail's dynamic adhesion coefficient μ0·C3 by the
+    ratio of Polach's recommended wet and dry μ0 (0.30 / 0.55 = 0.545; Polach, Wear 258 (2005)
+    992–1000, the ``wet`` and ``dry`` sets of conditions.toml), dry (0) leaves it unchanged, and
+    levels in between interpolate μ0 linearly between the two sets:
+    C1 = 1 − wetness · (1 − μ0_wet / μ0_dry).
+
+    Why C1 on the base rail, not a switch to the wet parameter set: the article models the
+    start of spraying as a unit step of the dynamic adhesion coefficient (Section 4) through C1,
+    and the measured law (Fig. 14) is stated in that coefficient. Polach's wet set also lowers
+    k_A and k_S (the curve's initial slope); changing those along with μ0 would mix a second,
+    unmeasured effect into every level — left for a study of its own.
+    """
+    if not 0.0 <= wetness <= 1.0:
+        raise ValueError(f"wetness must be within 0 … 1, got {wetness}")
+    return 1.0 - wetness * (1.0 - _wet_dry_mu0_ratio())
+
+
+@functools.cache
+def _wet_dry_mu0_ratio() -> float:
+    """μ0 of Polach's wet set over that of his dry set (conditions.toml) [-]."""
+    from torsim.model.contact import load_condition
+
+    return load_condition("wet").mu0 / load_condition("dry").mu0
+
+
 class Spraying(_Strict):
-    """Water sprayed on the rail in intervals along the track (a torsional test ride)."""
+    """Water sprayed on the rail in intervals along the track (a torsional test ride).
+
+    Two ways to say what the water does: ``wetness`` per rail (``{left = 0.6}``: the
+    indirectly driven wheel's rail alone, as in the article's Section 4; ``{left = 0.8,
+    right = 0.4}``: both rails, unequally — the nozzles never wet two rails alike), mapped onto
+    the base rail's adhesion by :func:`wetness_factor`; or a named adhesion ``condition`` on the
+    sprayed sections of ``wheel``. ``scatter`` varies each interval's wetness by a factor drawn
+    uniformly from 1 ± scatter (clipped to 0 … 1), from a generator seeded with ``seed``, so a
+    campaign replays exactly.
+    """
 
     start: float = Field(5.0, ge=0, description="where the first wet section begins [m]")
+    start_time: float | None = Field(
+        None,
+        ge=0,
+        description="instead of start: the first wet section begins where the vehicle is at "
+        "this time [s] (the drive's state when the water arrives is then the same at every "
+        "speed)",
+    )
     wet_length: float = Field(gt=0, description="length of each wet section [m]")
     dry_length: float = Field(gt=0, description="dry gap after each wet section [m]")
     count: int = Field(3, ge=1, le=100, description="number of wet sections [-]")
-    condition: str = Field("wet", description="adhesion condition of the wet sections")
-    wheel: Wheel = Field("both", description="wheel(s) whose rail is sprayed")
+    wetness: dict[Literal["right", "left"], float] = Field(
+        default_factory=lambda: {"left": 1.0},
+        description="wetness level 0 … 1 of each sprayed rail (rails not named stay dry) [-]",
+    )
+    scatter: float = Field(
+        0.0, ge=0, le=1, description="relative random variation of each interval's wetness [-]"
+    )
+    seed: int = Field(0, ge=0, description="seed of the wetness scatter's random generator")
+    condition: str | None = Field(
+        None, description="instead of wetness: a named adhesion condition on the wet sections"
+    )
+    wheel: Wheel = Field("both", description="with condition: the wheel(s) whose rail is sprayed")
 
-    def sections(self) -> list[Section]:
-        period = self.wet_length + self.dry_length
-        return [
-            Section(
-                start=self.start + k * period,
-                end=self.start + k * period + self.wet_length,
-                wheel=self.wheel,
-                condition=self.condition,
+    @model_validator(mode="after")
+    def _levels(self) -> Spraying:
+        for rail, level in self.wetness.items():
+            if not 0.0 <= level <= 1.0:
+                raise ValueError(f"wetness.{rail} must be within 0 … 1, got {level}")
+        return self
+
+    def first_start(self, speed: float) -> float:
+        """Position of the first wet section [m] at vehicle speed ``speed`` [m/s]."""
+        return self.start if self.start_time is None else self.start_time * speed
+
+    def wetness_levels(self) -> dict[str, list[float]]:
+        """Each sprayed rail's wetness level in every interval, scatter applied [-]."""
+        rng = np.random.default_rng(self.seed)
+        draws = rng.uniform(-1.0, 1.0, size=(self.count, 2))  # one per interval and rail
+        return {
+            rail: [
+                float(min(max(level * (1.0 + self.scatter * draws[k, j]), 0.0), 1.0))
+                for k in range(self.count)
+            ]
+            for j, (rail, level) in enumerate(
+                (r, self.wetness[r]) for r in WHEELS if r in self.wetness
             )
-            for k in range(self.count)
+        }
+
+    def sections(self, speed: float) -> list[Section]:
+        """The wet sections along the track at vehicle speed ``speed`` [m/s]."""
+        period = self.wet_length + self.dry_length
+        x0 = self.first_start(speed)
+        spans = [(x0 + k * period, x0 + k * period + self.wet_length) for k in range(self.count)]
+        if self.condition is not None:
+            return [
+                Section(start=a, end=b, wheel=self.wheel, condition=self.condition)
+                for a, b in spans
+            ]
+        return [
+            Section(start=a, end=b, wheel=rail, mu_factor=wetness_factor(level))
+            for rail, levels in self.wetness_levels().items()
+            for (a, b), level in zip(spans, levels, strict=True)
+            if level > 0.0
         ]
 
-    @property
-    def end(self) -> float:
-        """Position after the last dry gap [m]."""
-        return self.start + self.count * (self.wet_length + self.dry_length)
+    def end(self, speed: float) -> float:
+        """Position after the last dry gap [m] at vehicle speed ``speed`` [m/s]."""
+        return self.first_start(speed) + self.count * (self.wet_length + self.dry_length)
 
 
 class Scenario(_Strict):
@@ -141,6 +229,12 @@ class Scenario(_Strict):
             self.spraying is not None and self.hold_speed and self.initial_speed_kmh > 0
         ):
             raise ValueError("duration is required unless a held speed > 0 passes a spraying")
+        if self.spraying is not None and self.spraying.start_time is not None:
+            if not (self.hold_speed and self.initial_speed_kmh > 0):
+                raise ValueError(
+                    "spraying.start_time needs a held speed > 0 (hold_speed = true); "
+                    "give spraying.start [m] otherwise"
+                )
         return self
 
     @property
@@ -153,11 +247,12 @@ class Scenario(_Strict):
         """Simulated time [s]: ``duration``, or until the spraying has been passed."""
         if self.duration is not None:
             return self.duration
-        return self.spraying.end / self.initial_speed
+        return self.spraying.end(self.initial_speed) / self.initial_speed
 
     def all_sections(self) -> list[Section]:
         """The explicit sections plus those of the spraying."""
-        return list(self.sections) + (self.spraying.sections() if self.spraying else [])
+        spraying = self.spraying.sections(self.initial_speed) if self.spraying else []
+        return list(self.sections) + spraying
 
     def all_steps(self) -> list[Step]:
         """The explicit steps plus the one ``adhesion_drop`` stands for, sorted by time."""

@@ -46,6 +46,7 @@ def run_case(payload: dict) -> dict:
             adhesion_drop=scenario.adhesion_drop,
             train_mass_t=vehicle.train.mass / 1e3,
             condition=vehicle.contact.condition,
+            seed=scenario.spraying.seed if scenario.spraying else None,
             simulated_s=scenario.end_time,
         )
         result = Simulation(vehicle, scenario).run()

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
@@ -134,35 +135,58 @@ def report(
     db: str = typer.Option(None, "--db", help=DB_HELP),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
-    """The regressions dμ over dv_s and M_t over dt_max from the stored events."""
-    from torsim.analysis import linear_fit
+    """Per speed level, kind of change, rails and wheel: the fits of |dμ| over dv_s and M_t over
+    dt_max (events at the adhesion limit on a resting axle), dt_max, mode and peak torque."""
+    from torsim.analysis import EventSelection, group_report, linear_fit
 
     events = _open(db, name).events(name)
-    events = events[events["d_mu"] < 0] if (events["d_mu"] < 0).any() else events
+    selection = EventSelection()
+    groups = group_report(events, selection)
+    drops = events[events["d_mu"] < 0] if (events["d_mu"] < 0).any() else events
     data = {
-        "d_mu_over_d_vs": linear_fit(events["d_vs"], events["d_mu"].abs()),
-        "mt_over_dt_max": linear_fit(events["dt_max"], events["mt_first_max"]),
-        "dt_max_mean_s": float(events["dt_max"].mean()) if len(events) else None,
-        "dt_max_std_s": float(events["dt_max"].std()) if len(events) > 1 else None,
-        "events": int(len(events)),
+        "campaign": name,
+        "selection": selection.to_dict(),
+        "groups": groups,
+        # every drop of the campaign in one fit (the article's study has one group only)
+        "d_mu_over_d_vs": linear_fit(drops["d_vs"], drops["d_mu"].abs()),
+        "mt_over_dt_max": linear_fit(drops["dt_max"], drops["mt_first_max"]),
+        "dt_max_mean_s": float(drops["dt_max"].mean()) if len(drops) else None,
+        "dt_max_std_s": float(drops["dt_max"].std()) if len(drops) > 1 else None,
+        "events": int(len(drops)),
     }
     if as_json:
         print_json(data)
         return
-    table = Table(title=f"campaign {name}: regressions over {len(events)} adhesion drops")
-    for col in ("fit", "slope", "intercept", "R²", "n"):
-        table.add_column(col, justify="right")
-    for key in ("d_mu_over_d_vs", "mt_over_dt_max"):
-        f = data[key]
+    table = Table(
+        title=f"campaign {name}: {len(events)} events; fits over events at ≥ "
+        f"{selection.utilisation_min:.0%} of the adhesion maximum on a resting axle"
+    )
+    columns = ("V [km/h]", "change", "rails", "wheel", "fit/all", "|dμ|/dv_s [s/m]", "R²")
+    columns += ("dt_max [ms]", "f [Hz]", "mode", "peak M_t [kNm]", "superposed")
+    for col in columns:
+        table.add_column(escape(col), justify="right")
+    for g in groups:
+        fit = g["d_mu_over_d_vs"]
+        dt = (
+            f"{g['dt_max_mean_s'] * 1e3:.1f} ± {(g['dt_max_std_s'] or 0) * 1e3:.1f}"
+            if g["dt_max_mean_s"] is not None
+            else "—"
+        )
         table.add_row(
-            key, f"{f['slope']:.4g}", f"{f['intercept']:.4g}", f"{f['r2']:.4f}", str(f["n"])
+            f"{g['speed_kmh']:g}",
+            g["change"],
+            g["rails"],
+            g["wheel"],
+            f"{g['n_fit']}/{g['n_events']}",
+            f"{fit['slope']:.3f}",
+            f"{fit['r2']:.3f}",
+            dt,
+            f"{g['frequency_hz_median']:.1f}" if g["frequency_hz_median"] is not None else "—",
+            str(g["mode"] or "—"),
+            f"{g['peak_torque_nm'] / 1e3:.1f}",
+            str(g["superposed"]),
         )
-    Console().print(table)
-    if data["dt_max_mean_s"] is not None:
-        Console().print(
-            f"dt_max = {data['dt_max_mean_s'] * 1e3:.2f} ± "
-            f"{(data['dt_max_std_s'] or 0) * 1e3:.2f} ms (mean ± std)"
-        )
+    Console(width=160).print(table)
 
 
 @app.command("plot")
@@ -172,27 +196,22 @@ def plot(
     db: str = typer.Option(None, "--db", help=DB_HELP),
     out: Path = typer.Option(Path("figures"), "--out", help="directory for the PNGs"),
 ) -> None:
-    """Figures 14 and 15 (and peak torque over speed) from the database alone."""
+    """Figures 14 and 15 by group (and peak torque over speed) from the database alone."""
     from torsim import plots
 
     store = _open(db, name)
     events = store.events(name)
     if events.empty:
         raise TorsimInputError(f"campaign '{name}' has no stored events to plot", source="campaign")
-    drops = events[events["d_mu"] < 0] if (events["d_mu"] < 0).any() else events
     out = Path(out)
     written = [
-        plots.plot_dmu_over_dvs(
-            drops, out / f"{name}_fig14_dmu_over_dvs.png", title=f"{name}: adhesion drops"
-        ),
-        plots.plot_mt_over_dtmax(
-            drops, out / f"{name}_fig15_mt_over_dtmax.png", title=f"{name}: adhesion drops"
-        ),
+        plots.plot_dmu_over_dvs(events, out / f"{name}_fig14_dmu_over_dvs.png"),
+        plots.plot_mt_over_dtmax(events, out / f"{name}_fig15_mt_over_dtmax.png"),
     ]
     if events["speed_kmh"].nunique() > 1:
         written.append(
             plots.plot_peak_torque_over_speed(
-                events, store.runs(name), out / f"{name}_peak_torque_over_speed.png", title=name
+                events, out / f"{name}_peak_torque_over_speed.png", title=name
             )
         )
     for path in written:

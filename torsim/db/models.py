@@ -6,12 +6,17 @@ Tables and their column names are the public interface users' SQL relies on:
 * ``runs``: one row per case — campaign, ``param_hash`` (SHA-256 of the full parameter tree),
   ``status`` ('done' / 'failed'), ``error``, the varied parameters as JSON (``params``) and, for
   the commonly varied ones, as columns (``speed_kmh``, ``adhesion_drop``, ``train_mass_t``,
-  ``condition``), timings and versions.
+  ``condition``; ``seed``, the seed of the spraying's random wetness scatter), timings and
+  versions.
 * ``run_parameters``: every varied parameter of every run as (run_id, name, value, text) —
   the queryable form for any parameter a campaign varies.
 * ``events``: one row per adhesion change: ``run_id``, ``wheel``, ``time_s``, ``d_mu``, ``d_vs``
   [m/s], ``dt_max`` [s], ``mt_first_max`` [Nm], ``mt_abs_max`` [Nm], ``frequency_hz``,
-  ``vogel_mt`` [Nm], ``stress_mpa`` and the further metrics of :class:`torsim.analysis.Event`.
+  ``vogel_mt`` [Nm], ``stress_mpa``, the grouping ``change`` ('dry->wet' / 'wet->dry'),
+  ``rails`` ('one' / 'both'), ``mode`` (article's mode number), the state when the change
+  arrives ``amplitude_before_nm`` [Nm], ``working_point`` and ``utilisation`` [-], and the
+  further metrics of
+  :class:`torsim.analysis.Event`.
 * ``schema_info``: the schema version, checked on open.
 """
 
@@ -22,7 +27,7 @@ from datetime import datetime
 from sqlalchemy import JSON, DateTime, Float, ForeignKey, Integer, String, Text, UniqueConstraint
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 
 class Base(DeclarativeBase):
@@ -61,6 +66,7 @@ class Run(Base):
     adhesion_drop: Mapped[float | None] = mapped_column(Float, nullable=True)
     train_mass_t: Mapped[float | None] = mapped_column(Float, nullable=True)
     condition: Mapped[str | None] = mapped_column(String(200), nullable=True)
+    seed: Mapped[int | None] = mapped_column(Integer, nullable=True)
     speed_end_kmh: Mapped[float | None] = mapped_column(Float, nullable=True)
     max_total_tangential_force_kn: Mapped[float | None] = mapped_column(Float, nullable=True)
     axle_torque_peak_nm: Mapped[float | None] = mapped_column(Float, nullable=True)
@@ -106,4 +112,10 @@ class EventRow(Base):
     vogel_ratio: Mapped[float | None] = mapped_column(Float, nullable=True)
     energy_mt: Mapped[float] = mapped_column(Float)
     stress_mpa: Mapped[float] = mapped_column(Float)
+    change: Mapped[str | None] = mapped_column(String(16), nullable=True)
+    rails: Mapped[str | None] = mapped_column(String(8), nullable=True)
+    mode: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    amplitude_before_nm: Mapped[float | None] = mapped_column(Float, nullable=True)
+    working_point: Mapped[float | None] = mapped_column(Float, nullable=True)
+    utilisation: Mapped[float | None] = mapped_column(Float, nullable=True)
     run: Mapped[Run] = relationship(back_populates="events")

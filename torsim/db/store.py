@@ -151,6 +151,7 @@ class Store:
                 adhesion_drop=result.get("adhesion_drop"),
                 train_mass_t=result.get("train_mass_t"),
                 condition=result.get("condition"),
+                seed=result.get("seed"),
                 speed_end_kmh=summary.get("speed_end_kmh"),
                 max_total_tangential_force_kn=summary.get("max_total_tangential_force_kn"),
                 axle_torque_peak_nm=summary.get("axle_torque_peak_nm"),
