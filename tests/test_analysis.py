@@ -86,7 +86,15 @@ def test_event_metrics_on_synthetic_result(br120):
     assert event.vogel_mt == pytest.approx(
         2 * math.pi * j_w * event.frequency_hz * DVS / 0.625, rel=1e-2
     )
-    assert event.vogel_ratio == pytest.approx(event.mt_dynamic / event.vogel_mt)
+    # Vogel's ratio against the synthetic signal's own numbers: first swing (peak − M0)/2 over
+    # 2π J_W f dv_s / r at the signal's frequency F
+    vogel = 2 * math.pi * j_w * F * DVS / 0.625
+    assert event.vogel_ratio == pytest.approx((peak - M0) / 2 / vogel, rel=2e-2)
+    # grouping and state: a drop on one rail, a 47 Hz signal is mode 3 (50.76 Hz) of the
+    # class 120 chain, and the axle was at rest (constant M0) before it
+    assert (event.change, event.rails, event.mode) == ("dry->wet", "one", 3)
+    assert event.amplitude_before_nm == 0.0
+    assert math.isnan(event.working_point)  # no contact profile: unknown, not guessed
     assert event.mt_abs_max == pytest.approx(peak, rel=1e-3)
     assert event.stress_mpa == pytest.approx(16 * peak / (math.pi * 0.2**3) / 1e6, rel=1e-3)
 
@@ -141,10 +149,21 @@ def test_study_characteristic_swing_up_time(study):
     assert ((study["frequency_hz"] - 50.8).abs() < 3.0).all()
 
 
-def test_study_vogel_beside_every_drop(study):
+def test_study_vogel_conservative_above_about_one_kmh(study):
+    """T11 (article Section 1.1): measured torques follow Vogel only at small slip; from about
+    1 km/h of slip on, Vogel's law is conservative. Simulated: from 0.5 km/h of slip change on,
+    the largest swing after the drop over Vogel's prediction falls steadily with dv_s (the
+    self-excited swing-up saturates while Vogel grows linearly), and it is below 1 for every
+    drop with dv_s above 1.35 km/h."""
     assert (study["vogel_mt"] > 0).all()
-    ratio = study["mt_dynamic"] / study["vogel_mt"]
-    assert np.allclose(ratio, study["vogel_ratio"])
+    swing = (study["mt_abs_max"] - study["mt_before"]) / study["vogel_mt"]
+    order = study["d_vs"].sort_values().index
+    falling = swing.loc[order][study["d_vs"].loc[order] > 0.5 / 3.6]
+    assert len(falling) >= 10 and falling.is_monotonic_decreasing
+    large = study["d_vs"] > 1.35 / 3.6
+    assert large.sum() >= 2 and (swing[large] < 1.0).all()
+    # the first swing alone stays far below Vogel at every slip (docs/analysis.md)
+    assert (study["vogel_ratio"] < 0.2).all()
 
 
 def test_cli_adhesion_step_json():
