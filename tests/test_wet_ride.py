@@ -223,3 +223,24 @@ scenario = "wet_ride"
     assert strip == [
         {k: v for k, v in e.items() if k not in ("id", "run_id")} for e in json.loads(again)
     ]
+    # a second campaign beside it: one report, grouped by campaign, one overlaid figure each
+    other = tmp_path / "other.toml"
+    other.write_text(
+        spec.read_text().replace('"mini_ride"', '"other_ride"').replace("[20.0, 60.0]", "[40.0]")
+    )
+    assert run_cli("campaign", "run", str(other), "--db", str(db)).returncode == 0
+    both = run_cli("campaign", "report", "mini_ride", "other_ride", "--db", str(db), "--json")
+    groups = json.loads(both.stdout)["groups"]
+    assert {(g["campaign"], g["speed_kmh"]) for g in groups} == {
+        ("mini_ride", 20.0),
+        ("mini_ride", 60.0),
+        ("other_ride", 40.0),
+    }
+    figs = tmp_path / "figs"
+    plot = run_cli(
+        "campaign", "plot", "mini_ride", "other_ride", "--db", str(db), "--out", str(figs)
+    )
+    assert plot.returncode == 0, plot.stderr
+    assert (figs / "mini_ride_vs_other_ride_fig14_dmu_over_dvs.png").stat().st_size > 10_000
+    missing = run_cli("campaign", "report", "mini_ride", "nosuch", "--db", str(db))
+    assert missing.returncode == 2 and "nosuch" in missing.stderr

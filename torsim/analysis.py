@@ -411,8 +411,13 @@ class EventSelection:
 GROUP_KEYS = ("speed_kmh", "change", "rails", "wheel")
 
 
-def group_report(events: pd.DataFrame, selection: EventSelection | None = None) -> list[dict]:
-    """Per group of ``GROUP_KEYS`` (speed level, kind of change, rails changed, wheel): the
+def group_report(
+    events: pd.DataFrame,
+    selection: EventSelection | None = None,
+    keys: tuple[str, ...] = GROUP_KEYS,
+) -> list[dict]:
+    """Per group of ``keys`` (default: speed level, kind of change, rails changed, wheel;
+    put ``campaign`` or ``origin`` in front to compare campaigns or measured rides): the
     fits of |dμ| over dv_s [s/m] and of M_t at the first maximum over dt_max [Nm/s] over the
     qualifying events (``selection``), their dt_max [s], frequency [Hz] and mode, and over *all*
     events of the group the peak dynamic torque [Nm] and how many arrived on a swinging axle.
@@ -424,14 +429,14 @@ def group_report(events: pd.DataFrame, selection: EventSelection | None = None) 
     superposed = superposed >= selection.amplitude_before_max_nm
     chosen = selection.mask(events)
     rows = []
-    for key, group in events.groupby(list(GROUP_KEYS), sort=True):
+    for key, group in events.groupby(list(keys), sort=True):
         fit = group[chosen.loc[group.index]]
         d_mu = fit["d_mu"].abs()
         dt = pd.to_numeric(fit["dt_max"], errors="coerce")
         modes = pd.to_numeric(fit["mode"], errors="coerce").dropna()
         rows.append(
             {
-                **dict(zip(GROUP_KEYS, key, strict=True)),
+                **dict(zip(keys, key, strict=True)),
                 "n_events": int(len(group)),
                 "n_fit": int(len(fit)),
                 "d_mu_over_d_vs": linear_fit(fit["d_vs"], d_mu),

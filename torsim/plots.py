@@ -220,27 +220,34 @@ def plot_adhesion_step(result, path: Path, wheel: str | None = None) -> Path:
     return _save(fig, path)
 
 
-MARKERS = {("one", 0): "o", ("both", 0): "^", ("both", 1): "v", ("one", 1): "s"}
+MARKERS = ("o", "^", "v", "s", "D", "P", "X", "*")
 
 
 def _groups(frame, selection):
-    """(label, colour, marker, rows, qualifying mask) per speed level, rails changed and wheel:
-    colours by speed (viridis), markers by rails and wheel."""
+    """(label, colour, marker, rows, qualifying mask) per speed level, campaign (where the
+    frame holds several), rails changed and wheel: colours by speed (viridis), markers by the
+    rest."""
     from torsim.analysis import EventSelection
 
     chosen = (selection or EventSelection()).mask(frame)
     speeds = sorted(frame["speed_kmh"].dropna().unique())
+    campaigns = list(dict.fromkeys(frame["campaign"])) if "campaign" in frame else [None]
     wheels = sorted(frame["wheel"].dropna().unique(), key=lambda w: w != "left")
+    styles = [(c, r, w) for c in campaigns for r in ("one", "both") for w in wheels]
     colours = plt.cm.viridis(np.linspace(0.0, 0.85, max(len(speeds), 1)))
     for speed, colour in zip(speeds, colours, strict=True):
-        for rails in ("one", "both"):
-            for k, wheel in enumerate(wheels):
-                sel = (frame["speed_kmh"] == speed) & (frame["rails"] == rails)
-                rows = frame[sel & (frame["wheel"] == wheel)]
-                if len(rows):
-                    label = f"{speed:g} km/h, {wheel} wheel, {rails} rail{'s' * (rails == 'both')}"
-                    marker = MARKERS.get((rails, min(k, 1)), "D")
-                    yield label, colour, marker, rows, chosen.loc[rows.index].to_numpy()
+        for k, (campaign, rails, wheel) in enumerate(styles):
+            sel = (frame["speed_kmh"] == speed) & (frame["rails"] == rails)
+            sel &= frame["wheel"] == wheel
+            if campaign is not None:
+                sel &= frame["campaign"] == campaign
+            rows = frame[sel]
+            if len(rows):
+                label = f"{speed:g} km/h, {wheel} wheel, {rails} rail{'s' * (rails == 'both')}"
+                if len(campaigns) > 1:
+                    label = f"{campaign}: {label}"
+                marker = MARKERS[k % len(MARKERS)]
+                yield label, colour, marker, rows, chosen.loc[rows.index].to_numpy()
 
 
 def _zoom(ax, xs, ys):
@@ -334,15 +341,20 @@ def plot_peak_torque_over_speed(events, path: Path, title: str = "") -> Path:
         label="events: largest |M_t| in the window",
     )
     styles = {"dry->wet": ("tab:blue", "rail getting wet"), "wet->dry": ("tab:red", "rail drying")}
-    for (change, rails), group in events.groupby(["change", "rails"]):
+    several = "campaign" in events and events["campaign"].nunique() > 1
+    keys = ["campaign", "change", "rails"] if several else ["change", "rails"]
+    for k, (key, group) in enumerate(events.groupby(keys)):
+        change, rails = key[-2:]
         colour, what = styles.get(change, ("tab:gray", change))
         peak = group.groupby("speed_kmh")["mt_abs_max"].max() / 1e3
+        label = f"peak, {what}, {rails} rail{'s' * (rails == 'both')}"
         ax.plot(
             peak.index,
             peak.to_numpy(),
-            "o-" if rails == "one" else "^--",
+            "-" if rails == "one" else "--",
+            marker=MARKERS[k % len(MARKERS)] if several else ("o" if rails == "one" else "^"),
             color=colour,
-            label=f"peak, {what}, {rails} rail{'s' * (rails == 'both')}",
+            label=f"{key[0]}: {label}" if several else label,
         )
     ax.set_ylim(bottom=0)
     return _finish(

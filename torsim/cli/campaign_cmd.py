@@ -128,20 +128,35 @@ def status(
         typer.echo(f"{key:10s} {value}")
 
 
+def _events(db: str | None, names: list[str]):
+    """The stored events of one or more campaigns, with a ``campaign`` column."""
+    import pandas as pd
+
+    frames = []
+    for name in dict.fromkeys(names):
+        events = _open(db, name).events(name)
+        frames.append(events.assign(campaign=name))
+    return pd.concat(frames, ignore_index=True)
+
+
 @app.command("report")
 @clean_errors
 def report(
-    name: str = typer.Argument(...),
+    names: list[str] = typer.Argument(..., help="one campaign, or several to compare"),
     db: str = typer.Option(None, "--db", help=DB_HELP),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
-    """Per speed level, kind of change, rails and wheel: the fits of |dμ| over dv_s and M_t over
-    dt_max (events at the adhesion limit on a resting axle), dt_max, mode and peak torque."""
-    from torsim.analysis import EventSelection, group_report, linear_fit
+    """Per speed level, kind of change, rails and wheel (and campaign, where several are
+    given): the fits of |dμ| over dv_s and M_t over dt_max (events at the adhesion limit on a
+    resting axle), dt_max, mode and peak torque."""
+    from torsim.analysis import GROUP_KEYS, EventSelection, group_report, linear_fit
 
-    events = _open(db, name).events(name)
+    events = _events(db, names)
+    name = " + ".join(dict.fromkeys(names))
+    several = events["campaign"].nunique() > 1
+    keys = ("campaign", *GROUP_KEYS) if several else GROUP_KEYS
     selection = EventSelection()
-    groups = group_report(events, selection)
+    groups = group_report(events, selection, keys)
     drops = events[events["d_mu"] < 0] if (events["d_mu"] < 0).any() else events
     data = {
         "campaign": name,
@@ -161,7 +176,8 @@ def report(
         title=f"campaign {name}: {len(events)} events; fits over events at ≥ "
         f"{selection.utilisation_min:.0%} of the adhesion maximum on a resting axle"
     )
-    columns = ("V [km/h]", "change", "rails", "wheel", "fit/all", "|dμ|/dv_s [s/m]", "R²")
+    columns = ("campaign",) * several + ("V [km/h]", "change", "rails", "wheel", "fit/all")
+    columns += ("|dμ|/dv_s [s/m]", "R²")
     columns += ("dt_max [ms]", "f [Hz]", "mode", "peak M_t [kNm]", "superposed")
     for col in columns:
         table.add_column(escape(col), justify="right")
@@ -173,6 +189,7 @@ def report(
             else "—"
         )
         table.add_row(
+            *((g["campaign"],) if several else ()),
             f"{g['speed_kmh']:g}",
             g["change"],
             g["rails"],
@@ -192,15 +209,16 @@ def report(
 @app.command("plot")
 @clean_errors
 def plot(
-    name: str = typer.Argument(...),
+    names: list[str] = typer.Argument(..., help="one campaign, or several to overlay"),
     db: str = typer.Option(None, "--db", help=DB_HELP),
     out: Path = typer.Option(Path("figures"), "--out", help="directory for the PNGs"),
 ) -> None:
-    """Figures 14 and 15 by group (and peak torque over speed) from the database alone."""
+    """Figures 14 and 15 by group (and peak torque over speed) from the database alone;
+    several campaigns are overlaid in one figure each."""
     from torsim import plots
 
-    store = _open(db, name)
-    events = store.events(name)
+    events = _events(db, names)
+    name = "_vs_".join(dict.fromkeys(names))
     if events.empty:
         raise TorsimInputError(f"campaign '{name}' has no stored events to plot", source="campaign")
     out = Path(out)
