@@ -1,4 +1,4 @@
-"""torsim benchmarks B1–B5 (run on demand, not part of the test suite).
+"""torsim benchmarks B1–B6 (run on demand, not part of the test suite).
 
     .venv/bin/pip install -e ".[bench,dask]" && .venv/bin/python -m benchmarks.run
 
@@ -8,7 +8,10 @@ B2  the same equations in an independent compiled reference (benchmarks/referenc
     each at its own converged step: the ratio torsim / reference and how far the results agree;
 B3  the adhesion_drop campaign (20 runs) with 1 and 2 workers: wall time and speed-up;
 B4  peak RSS of one worker running one case, and the database size after wet_intervals;
-B5  Polach force per scalar call (µs), the user-function path and the plain method.
+B5  Polach force per scalar call (µs), the user-function path and the plain method;
+B6  campaign throughput: the whole `torsim campaign run` command on 2 workers for
+    adhesion_drop and wet_intervals (the main job; target: wet_intervals within 2 minutes),
+    wall time (median of 3) and cases per minute.
 
 Timings are medians, ratios are taken within the same run. Results are printed as a table and
 written to benchmarks/results/<date>.json with a description of the machine.
@@ -31,6 +34,7 @@ from pathlib import Path
 import exudyn
 
 import torsim
+from torsim.campaigns.spec import expand_cases, load_campaign
 from torsim.model.contact import PolachLaw, contact_patch, load_condition
 from torsim.model.parameters import load_vehicle
 from torsim.scenario import load_scenario
@@ -259,6 +263,22 @@ def b5(number: int = 200_000) -> dict:
     }
 
 
+def b6(repeats: int = 3) -> dict:
+    out = {}
+    for name in ("adhesion_drop", "wet_intervals"):
+        walls = [_campaign_wall(name, 2)[0] for _ in range(repeats)]
+        wall = statistics.median(walls)
+        cases = len(expand_cases(load_campaign(name)))
+        out[name] = {
+            "cases": cases,
+            "wall_s_median": wall,
+            "wall_s_all": walls,
+            "cases_per_minute": 60.0 * cases / wall,
+        }
+    out["note"] = "whole command on 2 workers, fresh database, interpreter start included"
+    return out
+
+
 def main() -> None:
     print("torsim benchmarks on", machine()["cpu"], flush=True)
     results = {"machine": machine(), "date": datetime.now(UTC).isoformat()}
@@ -272,6 +292,8 @@ def main() -> None:
     print("B4", json.dumps(results["B4"]), flush=True)
     results["B5"] = b5()
     print("B5", json.dumps(results["B5"]), flush=True)
+    results["B6"] = b6()
+    print("B6", json.dumps(results["B6"]), flush=True)
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / f"{datetime.now(UTC):%Y-%m-%d}.json"
     path.write_text(json.dumps(results, indent=2))
@@ -306,6 +328,12 @@ def main() -> None:
             "B5 Polach force per scalar call",
             f"{r['B5']['fast_force_us']:.2f} µs",
             f"plain method {r['B5']['force_us']:.2f} µs",
+        ),
+        (
+            "B6 wet_intervals, whole command, 2 workers",
+            f"{r['B6']['wet_intervals']['wall_s_median']:.1f} s",
+            f"{r['B6']['wet_intervals']['cases_per_minute']:.0f} cases/min; adhesion_drop "
+            f"{r['B6']['adhesion_drop']['cases_per_minute']:.0f} cases/min",
         ),
     ]
     for row in rows:
