@@ -1,13 +1,25 @@
-"""The user functions of the Exudyn coupling object (``ObjectGenericODE2``, zero mass matrix).
+"""The user functions of the Exudyn coupling object (``ObjectGenericODE2``).
 
-Coordinates, in this order: [rotor, right wheel, left wheel] angles (wheel side) and — unless the
-scenario holds the speed — the vehicle position x [m]. The generalised forces are
+Coordinates, in this order: [rotor, right wheel, left wheel] angles (wheel side), — unless the
+scenario holds the speed — the vehicle position x [m], and — with transient creep — two creep
+coordinates whose *velocities* are the creepage states ξ_R, ξ_L [-]. The generalised forces are
 
     rotor:  M(t)                      (the PT2 motor torque, control/motor.py)
     wheels: −F_R r, −F_L r            (Polach, model/contact.py; w = ω r − V)
     vehicle: F_R + F_L − F_res(V)     (model/resistance.py)
+    creep:  C (w − V_reg ξ)           (transient creep, mass C σ: C σ ξ' = C (w − V_reg ξ))
 
-and the Jacobian ∂(−f)/∂q_t is analytic (the forces depend on q only through the piecewise
+Steady law: F = F(w, V). Transient creep: F = F(ξ, w), the creepage the law sees is the state ξ
+of the first-order relaxation σ ξ' + V_reg ξ = w (docs/contact.md); its steady state
+ξ = w / V_reg is the steady law exactly. Written as a coordinate whose velocity is ξ, with the
+"mass" C σ in this object's mass matrix, the relaxation is an ODE2 equation like the others, so
+Exudyn's generalized-α integrates it and Newton sees it in the same analytic Jacobian (no ODE1
+coordinates, whose coupling to ODE2 user functions Exudyn's implicit solver would only get by
+numerical differentiation). The scale C = G a b c11 [N] makes the creep rows forces of the size
+of the wheel rows: the coupling terms r C (wheel → creep) and r ∂F/∂ξ (creep → wheel) are then
+of one size, which keeps Newton's residual norm balanced.
+
+The Jacobian ∂(−f)/∂q_t is analytic (the forces depend on q only through the piecewise
 constant track sections), so Newton needs no numerical differentiation.
 
 Why a per-step cache: Exudyn's implicit solver evaluates these functions a few times per step,
@@ -31,6 +43,14 @@ from torsim.model.resistance import V_EPS
 from torsim.scenario import AdhesionProfile
 
 
+class CreepRelaxation(NamedTuple):
+    """Transient creep of both wheels: σ ξ' + V_reg ξ = w, V_reg = √(V² + v_min²)."""
+
+    length: float  # relaxation length σ [m]
+    scale: float  # C [N]: the creep rows are multiplied by it (see module docstring)
+    v_min: float  # [m/s], the same regularisation speed as the steady law's
+
+
 class CouplingFunctions(NamedTuple):
     forces: Callable  # forceUserFunction(mbs, t, item, q, q_t) -> generalised forces
     jacobian: Callable  # jacobianUserFunction(mbs, t, item, q, q_t, f_q, f_qt) -> matrix
@@ -43,13 +63,17 @@ def coupling_functions(
     motor_torque: Callable[[float], float],
     resistance: tuple[float, float, float],
     hold_speed: float | None = None,
+    creep: CreepRelaxation | None = None,
 ):
     """The coupling's user functions for Exudyn and the cache's ``invalidate``.
 
     radius [m]: wheel radius; ``motor_torque(t)`` [Nm]: the motor's torque at time t (wheel
     side); resistance: (F_roll [N], c_air [N s²/m²], F_grade [N]) per axle; hold_speed [m/s]:
-    the prescribed vehicle speed of a load vehicle (then three coordinates, no vehicle node).
+    the prescribed vehicle speed of a load vehicle (then no vehicle coordinate); creep: the
+    relaxation of transient creep (then two creep coordinates last), None for the steady law.
     """
+    if creep is not None:
+        return _transient_functions(radius, profile, motor_torque, resistance, hold_speed, creep)
     r, r2 = radius, radius * radius
     f_roll, c_air, f_grade = resistance
     hold = hold_speed is not None
@@ -113,6 +137,96 @@ def coupling_functions(
             [0.0, a, 0.0, fr * dr],
             [0.0, 0.0, b, fr * dl],
             [0.0, -fr * fr_w, -fr * fl_w, -f_qt * (dr + dl - res_v)],
+        ]
+
+    def invalidate() -> None:
+        cache[0] = math.nan
+
+    return CouplingFunctions(forces, jacobian, invalidate)
+
+
+def _transient_functions(radius, profile, motor_torque, resistance, hold_speed, creep):
+    """:func:`coupling_functions` with transient creep: coordinates [rotor, right, left,
+    (vehicle), creep right, creep left]; ξ = the creep coordinates' velocities."""
+    r = radius
+    f_roll, c_air, f_grade = resistance
+    hold = hold_speed is not None
+    v0 = hold_speed or 0.0
+    lookup, static = profile.lookup, profile.is_static()
+    tanh, cosh, sqrt = math.tanh, math.cosh, math.sqrt
+    scale, vmin2 = creep.scale, creep.v_min * creep.v_min
+    jr, jl = (3, 4) if hold else (4, 5)  # indices of the creep coordinates
+
+    def laws(t: float, x: float) -> list:
+        (law_r, c1_r), (law_l, c1_l) = lookup(0, t, x), lookup(1, t, x)
+        return [
+            law_r.fast_creep_force,
+            c1_r,
+            law_l.fast_creep_force,
+            c1_l,
+            law_r.fast_creep_slopes,
+            law_l.fast_creep_slopes,
+        ]
+
+    # [t of the cached step, M(t), force_R, C1_R, force_L, C1_L, slopes_R, slopes_L]
+    cache = [math.nan, 0.0, *laws(0.0, 0.0)]
+
+    def refresh(t: float, x: float) -> None:
+        cache[0], cache[1] = t, motor_torque(t)
+        if not static:
+            cache[2:] = laws(t, x)
+
+    def forces(mbs, t, item, q, q_t):
+        if hold:
+            speed = v0
+            if t != cache[0]:
+                refresh(t, v0 * t)
+        else:
+            speed = q_t[3]
+            if t != cache[0]:
+                refresh(t, q[3])
+        _, torque, force_r, c1_r, force_l, c1_l, _, _ = cache
+        xi_r, xi_l = q_t[jr], q_t[jl]
+        w_r, w_l = q_t[1] * r - speed, q_t[2] * r - speed
+        f_r = force_r(xi_r, w_r, c1_r)
+        f_l = force_l(xi_l, w_l, c1_l)
+        v_reg = sqrt(speed * speed + vmin2)
+        relax_r = scale * (w_r - v_reg * xi_r)
+        relax_l = scale * (w_l - v_reg * xi_l)
+        if hold:
+            return [torque, -f_r * r, -f_l * r, relax_r, relax_l]
+        res = f_roll * tanh(speed / V_EPS) + c_air * speed * abs(speed) + f_grade
+        return [torque, -f_r * r, -f_l * r, f_r + f_l - res, relax_r, relax_l]
+
+    def jacobian(mbs, t, item, q, q_t, f_q, f_qt):
+        speed = v0 if hold else q_t[3]
+        if t != cache[0]:
+            refresh(t, v0 * t if hold else q[3])
+        slopes_r, slopes_l, c1_r, c1_l = cache[6], cache[7], cache[3], cache[5]
+        xi_r, xi_l = q_t[jr], q_t[jl]
+        fr_xi, fr_w = slopes_r(xi_r, q_t[1] * r - speed, c1_r)
+        fl_xi, fl_w = slopes_l(xi_l, q_t[2] * r - speed, c1_l)
+        v_reg = sqrt(speed * speed + vmin2)
+        k, kr, kv = f_qt, f_qt * r, f_qt * scale  # −∂f/∂q_t times f_qt, row by row below
+        if hold:
+            return [
+                [0.0, 0.0, 0.0, 0.0, 0.0],
+                [0.0, kr * r * fr_w, 0.0, kr * fr_xi, 0.0],
+                [0.0, 0.0, kr * r * fl_w, 0.0, kr * fl_xi],
+                [0.0, -kv * r, 0.0, kv * v_reg, 0.0],
+                [0.0, 0.0, -kv * r, 0.0, kv * v_reg],
+            ]
+        arg = (speed if speed >= 0.0 else -speed) / V_EPS
+        sech2 = 0.0 if arg > 30.0 else 1.0 / cosh(arg) ** 2
+        res_v = f_roll / V_EPS * sech2 + 2.0 * c_air * abs(speed)
+        dvreg = speed / v_reg  # ∂V_reg/∂V
+        return [
+            [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [0.0, kr * r * fr_w, 0.0, -kr * fr_w, kr * fr_xi, 0.0],
+            [0.0, 0.0, kr * r * fl_w, -kr * fl_w, 0.0, kr * fl_xi],
+            [0.0, -kr * fr_w, -kr * fl_w, k * (fr_w + fl_w + res_v), -k * fr_xi, -k * fl_xi],
+            [0.0, -kv * r, 0.0, kv * (1.0 + dvreg * xi_r), kv * v_reg, 0.0],
+            [0.0, 0.0, -kv * r, kv * (1.0 + dvreg * xi_l), 0.0, kv * v_reg],
         ]
 
     def invalidate() -> None:

@@ -38,6 +38,7 @@ as on torsional test rides. The tangential forces then act on the drive train on
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -50,9 +51,15 @@ from scipy.optimize import brentq
 import torsim
 from torsim.control.base import Controller, Measurement, make_controller
 from torsim.control.motor import PT2Motor
-from torsim.coupling import coupling_functions
+from torsim.coupling import CreepRelaxation, coupling_functions
 from torsim.errors import TorsimInputError
-from torsim.model.contact import PolachLaw, contact_patch, load_condition, resolve_condition
+from torsim.model.contact import (
+    PolachLaw,
+    contact_patch,
+    load_condition,
+    regularised_speed,
+    resolve_condition,
+)
 from torsim.model.drivetrain import add_drivetrain, chain_matrices
 from torsim.model.parameters import Vehicle, stable_hash
 from torsim.model.resistance import resistance_coefficients, resistance_force
@@ -60,6 +67,7 @@ from torsim.scenario import AdhesionProfile, Scenario
 
 SPECTRAL_RADIUS = 0.9
 RUNAWAY_SLIP = 20.0  # [m/s] a wheel slipping faster than this has run away: the run failed
+MIN_STEP_FRACTION = 2.0**-10  # smallest step the step reduction may reach, × the nominal step
 
 
 class SimulationFailed(RuntimeError):
@@ -133,6 +141,10 @@ class Simulation:
         self.controller = controller or make_controller(vehicle, scenario)
         self.patch = contact_patch(vehicle.wheel)
         v_min = vehicle.contact.v_min
+        self.creep = None  # the steady law; with transient creep its relaxation (coupling.py)
+        if vehicle.contact.transient:
+            length = vehicle.contact.relaxation_length or self.patch.relaxation_length
+            self.creep = CreepRelaxation(length, self.patch.kalker_stiffness, v_min)
         self.default_law = PolachLaw(self.patch, resolve_condition(vehicle.contact), v_min)
         self._laws: dict[str, PolachLaw] = {}
         self.profile = AdhesionProfile(
@@ -249,41 +261,85 @@ class Simulation:
                 )
             )
             coupled.append(vehicle_node)
+        creep_nodes = []
+        mass = [0.0] * len(coupled)
+        if self.creep is not None:  # the creepage states: velocities of two creep coordinates
+            v_reg = regularised_speed(v0, veh.contact.v_min)
+            for side in ("right", "left"):
+                creep_nodes.append(
+                    mbs.AddNode(
+                        eii.Node1D(
+                            name=f"creep_{side}",
+                            referenceCoordinates=[0.0],
+                            initialVelocities=[(omega0 * r - v0) / v_reg],  # steady: w / V_reg
+                        )
+                    )
+                )
+            coupled += creep_nodes
+            mass += [self.creep.scale * self.creep.length] * 2
         f_roll, c_air, f_grade = resistance_coefficients(veh.train, sc.grade)
         coupling = coupling_functions(
-            r, self.profile, motor_torque, (f_roll, c_air, f_grade), v0 if sc.hold_speed else None
+            r,
+            self.profile,
+            motor_torque,
+            (f_roll, c_air, f_grade),
+            v0 if sc.hold_speed else None,
+            self.creep,
         )
-        n = len(coupled)
         mbs.AddObject(
             eii.ObjectGenericODE2(
                 nodeNumbers=coupled,
-                massMatrix=np.zeros((n, n)),
+                massMatrix=np.diag(mass),
                 forceUserFunction=coupling.forces,
                 jacobianUserFunction=coupling.jacobian if self.analytic_jacobian else 0,
             )
         )
 
-        # controller, sampled at the start of every control period (zero-order hold)
+        # controller, sampled on its own time grid t_k = k T_s (zero-order hold), by time: at the
+        # first step that starts at or after t_k. On the nominal step grid that step starts at
+        # t_k exactly; after a step reduction (below) the grid may be offset by a fraction of h,
+        # and the rotor speed is then taken back to t_k with its acceleration (an error of
+        # O(δ² ω''), δ < h). A step that Exudyn retries with half the step after a Newton
+        # failure starts at the same time: it is counted, and the sample is not taken twice.
         ctrl = self.controller
         rotor_node = dt.nodes[veh.drivetrain.motor]
+        wheel_nodes = (dt.nodes[veh.drivetrain.right_wheel], dt.nodes[veh.drivetrain.left_wheel])
         records: list[tuple] = []
         ctrl.start(Measurement(0.0, omega0, m0), m0)
-        n_per_sample = int(round(ctrl.sample_time / h))
-        counter = [0]
+        t_s = ctrl.sample_time
+        state = {"sample": 0, "t0": -math.inf, "reductions": 0, "runaway": None}
         next_report = [0.1]
         coords_t = exu.OutputVariableType.Coordinates_t
+        coords_tt = exu.OutputVariableType.Coordinates_tt
         coords = exu.OutputVariableType.Coordinates
+        start_of_step = exu.ConfigurationType.StartOfStep
+        tol = 1e-6 * h
+        get_time, node_output = mbs.systemData.GetTime, mbs.GetNodeOutput
+
+        def speed_now() -> float:
+            return v0 if vehicle_node is None else node_output(vehicle_node, coords_t)
 
         def pre_step(mbs_, t):
-            k = counter[0]
-            counter[0] = k + 1
-            if k % n_per_sample == 0:
-                t0 = k * h  # start of this step: the state Exudyn holds now
-                omega = mbs_.GetNodeOutput(rotor_node, coords_t)
-                m_set = ctrl.step(Measurement(t0, omega, motor_torque(t0)))
-                motor.set_value(t0, m_set)
+            t0 = get_time(start_of_step)
+            if t0 == state["t0"]:
+                state["reductions"] += 1  # the step from t0 failed and is retried shorter
+            state["t0"] = t0
+            t_k = state["sample"] * t_s
+            if t0 >= t_k - tol:
+                state["sample"] += 1
+                omega = node_output(rotor_node, coords_t)
+                if t0 - t_k > tol:
+                    omega -= (t0 - t_k) * node_output(rotor_node, coords_tt)
+                m_set = ctrl.step(Measurement(t_k, omega, motor_torque(t_k)))
+                motor.set_value(t_k, m_set)
                 coupling.invalidate()
-                records.append((t0, m_set, motor.c_cos, motor.c_sin, *ctrl.state()))
+                records.append((t_k, m_set, motor.c_cos, motor.c_sin, *ctrl.state()))
+                speed = speed_now()
+                for side, node in zip(("right", "left"), wheel_nodes, strict=True):
+                    slip = node_output(node, coords_t) * r - speed
+                    if abs(slip) > RUNAWAY_SLIP:
+                        state["runaway"] = (side, t0, slip)
+                        return False  # stop: reported as a run-away below
             if progress is not None and t >= next_report[0]:
                 next_report[0] += 0.1
                 progress(t)
@@ -295,6 +351,8 @@ class Simulation:
         sensor_nodes = {f"node:{k}": v for k, v in dt.nodes.items()}
         if vehicle_node is not None:
             sensor_nodes["vehicle"] = vehicle_node
+        for side, node in zip(("right", "left"), creep_nodes, strict=False):
+            sensor_nodes[f"creep_{side}"] = node
         sensors = {}
         for key, node in sensor_nodes.items():
             for var, tag in ((coords, "q"), (coords_t, "v")):
@@ -314,12 +372,23 @@ class Simulation:
         try:
             ok = exu.SolveDynamic(mbs, settings, solverType=exu.DynamicSolverType.GeneralizedAlpha)
         except Exception as exc:  # Exudyn raises on Newton failure or user-function errors
-            raise SimulationFailed(f"solver stopped: {exc}".strip()) from None
+            ok, error = False, str(exc).strip()
+        else:
+            error = "Newton failed at the smallest step"
         finally:
             exu.config.printToConsole = True
         wall = time.perf_counter() - wall
+        if state["runaway"] is not None:
+            side, t_run, slip = state["runaway"]
+            raise SimulationFailed(
+                f"{side} wheel ran away at t = {t_run:.3f} s: slip velocity {slip:.1f} m/s "
+                f"(above {RUNAWAY_SLIP:.0f} m/s; the torque exceeds what the rail can carry)"
+            )
         if not ok:
-            raise SimulationFailed("solver did not converge (Newton failure)")
+            raise SimulationFailed(
+                f"solver stopped at t = {state['t0']:.4f} s after {state['reductions']} step "
+                f"reductions down to {h * MIN_STEP_FRACTION:.1e} s: {error}"
+            )
 
         def series(key, tag):
             return mbs.GetSensorStoredData(sensors[(key, tag)])
@@ -341,8 +410,12 @@ class Simulation:
             data[f"wheel_speed_{side}"] = v[wname]
             slip = v[wname] * r - speed
             data[f"slip_velocity_{side}"] = slip
-            data[f"creepage_{side}"] = slip / np.sqrt(speed**2 + veh.contact.v_min**2)
-            force = self._forces_array(wheel, t_out, data["position"], slip, speed)
+            if self.creep is None:
+                creepage = slip / np.sqrt(speed**2 + veh.contact.v_min**2)
+            else:
+                creepage = series(f"creep_{side}", "v")[:, 1]
+            data[f"creepage_{side}"] = creepage
+            force = self._forces_array(wheel, t_out, data["position"], slip, creepage)
             data[f"force_{side}"] = force
             data[f"mu_{side}"] = force / self.patch.load
             data[f"mu_available_{side}"] = self._mu_available(wheel, t_out, data["position"], slip)
@@ -377,6 +450,11 @@ class Simulation:
                 "step_size": h,
                 "output_step": out_step,
                 "steps": int(round(sc.end_time / h)),
+                "step_reductions": state["reductions"],
+            },
+            "contact": {
+                "transient": self.creep is not None,
+                "relaxation_length_m": None if self.creep is None else self.creep.length,
             },
             "controller": type(ctrl).__name__,
             "sample_time": ctrl.sample_time,
@@ -387,13 +465,13 @@ class Simulation:
         changes = {side: self.profile.changes(k) for k, side in enumerate(("right", "left"))}
         return Result(frame, metadata, veh, sc, changes, self.profile)
 
-    def _forces_array(self, wheel, t, x, slip, speed) -> np.ndarray:
+    def _forces_array(self, wheel, t, x, slip, creepage) -> np.ndarray:
         """Contact force per sample, the same laws as the user function (vectorised path)."""
         laws, index, c1 = self.profile.lookup_arrays(wheel, t, x)
         out = np.empty_like(slip)
         for i in np.unique(index):
             sel = index == i
-            out[sel] = laws[i].force_array(slip[sel], speed[sel], c1[sel])
+            out[sel] = laws[i].creep_force_array(creepage[sel], slip[sel], c1[sel])
         return out
 
     def _mu_available(self, wheel, t, x, slip) -> np.ndarray:
@@ -427,7 +505,12 @@ def solver_settings(
     ti.numberOfSteps = int(round(duration / step))
     ti.verboseMode = 0
     ti.generalizedAlpha.spectralRadius = SPECTRAL_RADIUS
-    ti.adaptiveStep = False  # a Newton failure ends the run as failed (fixed sample grid)
+    # Where Newton fails (a stiff moment: a wheel passing the adhesion limit at standstill),
+    # Exudyn retries the step with half the size, down to MIN_STEP_FRACTION × h, and doubles it
+    # again after 10 steps that converge until it is back at h. The controller's samples are
+    # taken by time (Simulation.run), so they keep their own grid.
+    ti.adaptiveStep = True
+    ti.minimumStepSize = step * MIN_STEP_FRACTION
     # Modified Newton with the (analytic) Jacobian kept over steps; Exudyn renews it when an
     # iteration does not contract enough. Measured on the acceleration run (benchmarks, B1):
     # nearly every step then converges in two iterations (3 residual evaluations) and the

@@ -153,6 +153,7 @@ class ContactPatch:
     c11: float
     c22: float
     c23: float
+    poisson: float = 0.28  # ν [-], for the tangential stiffness
 
     @property
     def a(self) -> float:
@@ -172,6 +173,21 @@ class ContactPatch:
         return self.shear_modulus * self.a * self.b * self.c11
 
     @property
+    def tangential_stiffness(self) -> float:
+        """k_t = 4 G a_e / (2 − ν) [N/m], a_e = √(ab): Mindlin's tangential stiffness of a
+        circular contact between two bodies of the same steel (Mindlin, J. Appl. Mech. 16, 1949;
+        Johnson, Contact Mechanics, 1985, § 7.2), taken for the ellipse at its mean radius."""
+        g, a_e = self.shear_modulus, math.sqrt(self.a * self.b)
+        return 4.0 * g * a_e / (2.0 - self.poisson)
+
+    @property
+    def relaxation_length(self) -> float:
+        """σ = G a b c11 / k_t [m]: the rolling distance over which the creep force settles
+        (Pacejka, Tire and Vehicle Dynamics, 3rd ed. 2012, ch. 7: slip stiffness over the
+        tangential stiffness; Kalker 1990 § 4: of the order of the contact length 2a)."""
+        return self.kalker_stiffness / self.tangential_stiffness
+
+    @property
     def shear_stiffness_c(self) -> float:
         """Polach's contact shear stiffness C = 3/8 · G/a · c11 [N/m³]."""
         return 3.0 / 8.0 * self.shear_modulus / self.a * self.c11
@@ -189,7 +205,9 @@ def contact_patch(wheel: Wheel, load: float | None = None) -> ContactPatch:
     )
     c11, c22, c23 = kalker_coefficients(hertz.a, hertz.b, wheel.poisson)
     shear = wheel.youngs_modulus / (2 * (1 + wheel.poisson))
-    return ContactPatch(hertz=hertz, shear_modulus=shear, c11=c11, c22=c22, c23=c23)
+    return ContactPatch(
+        hertz=hertz, shear_modulus=shear, c11=c11, c22=c22, c23=c23, poisson=wheel.poisson
+    )
 
 
 # ----------------------------------------------------------------------------- conditions
@@ -305,6 +323,7 @@ class PolachLaw:
         self._two_q_over_pi = 2.0 * patch.load / math.pi
         self.fast_force = self._make_fast_force()
         self.fast_slopes = self._make_fast_slopes()
+        self.fast_creep_force, self.fast_creep_slopes = self._make_fast_creep()
 
     def _make_fast_force(self) -> Callable[[float, float, float], float]:
         """:meth:`force` as a closure over local constants: the same arithmetic without
@@ -362,6 +381,44 @@ class PolachLaw:
 
         return fast_slopes
 
+    def _make_fast_creep(self):
+        """Polach's force from a creepage *state* ξ (transient creep, docs/contact.md) and the
+        slip velocity w, which sets μ through C3: (force(ξ, w, c1) [N],
+        slopes(ξ, w, c1) = (∂F/∂ξ [N], ∂F/∂w at fixed ξ [N s/m])); math only, default C2, C4,
+        C5. With ξ = w / V_reg (the steady state) force(ξ, w) is :meth:`force`.
+
+        F = (2Q/π) μ g(ε), ε = κ ξ/μ: ∂F/∂ξ = (2Q/π) κ g'(ε) and, as μ enters ε too,
+        ∂F/∂w = (2Q/π) μ_w (g − ε g').
+        """
+        c = self.condition
+        mu0, ka, ks, a_inf, b = c.mu0, c.k_a, c.k_s, c.polach_a, c.polach_b
+        one_minus_a = 1.0 - a_inf
+        eps_coef, k = self._eps_coef, self._two_q_over_pi
+        exp, atan = math.exp, math.atan
+
+        def creep_force(xi: float, w: float, c1: float = 1.0) -> float:
+            mu = mu0 * c1 * (one_minus_a * exp(-b * (w if w >= 0.0 else -w)) + a_inf)
+            if mu <= 0.0:
+                return 0.0
+            ka_eps = ka * eps_coef * xi / mu
+            return k * mu * (ka_eps / (1.0 + ka_eps * ka_eps) + atan(ks * eps_coef * xi / mu))
+
+        def creep_slopes(xi: float, w: float, c1: float = 1.0) -> tuple[float, float]:
+            scale = mu0 * c1
+            decay = scale * one_minus_a * exp(-b * (w if w >= 0.0 else -w))
+            mu = decay + scale * a_inf
+            if mu <= 0.0:
+                return 0.0, 0.0
+            mu_w = -b * decay if w > 0.0 else b * decay if w < 0.0 else 0.0
+            eps = eps_coef * xi / mu
+            ka_eps, ks_eps = ka * eps, ks * eps
+            den = 1.0 + ka_eps * ka_eps
+            g = ka_eps / den + atan(ks_eps)
+            g_eps = ka * (1.0 - ka_eps * ka_eps) / (den * den) + ks / (1.0 + ks_eps * ks_eps)
+            return k * g_eps * eps_coef, k * mu_w * (g - eps * g_eps)
+
+        return creep_force, creep_slopes
+
     def mu(self, slip_velocity: float, c1: float = 1.0, creepage: float = 0.0) -> float:
         """Adhesion coefficient μ [-] at slip velocity [m/s] (eq. 4 and 5)."""
         c = self.condition
@@ -418,10 +475,16 @@ class PolachLaw:
 
     def force_array(self, slip_velocity, speed, c1=1.0) -> np.ndarray:
         """Vectorised :meth:`force` over numpy arrays (broadcasting)."""
-        c = self.condition
         w = np.asarray(slip_velocity, float)
         v = np.asarray(speed, float)
-        s = w / np.sqrt(v * v + self.v_min * self.v_min)
+        return self.creep_force_array(w / np.sqrt(v * v + self.v_min * self.v_min), w, c1)
+
+    def creep_force_array(self, creepage, slip_velocity, c1=1.0) -> np.ndarray:
+        """Force [N] from creepage s [-] and slip velocity w [m/s] (which sets μ), vectorised:
+        the steady law with s = w / V_reg, the transient one with the creepage state."""
+        c = self.condition
+        w = np.asarray(slip_velocity, float)
+        s = np.asarray(creepage, float)
         mu = self.mu_array(w, c1, s)
         with np.errstate(divide="ignore", invalid="ignore"):
             eps = np.where(mu > 0, self._eps_coef * s / np.where(mu > 0, mu, 1.0), 0.0)

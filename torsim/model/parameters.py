@@ -140,6 +140,16 @@ class Contact(_Strict):
     v_min: float = Field(
         0.1, gt=0, description="creepage regularisation speed [m/s]: s = w / max(|V|, v_min)"
     )
+    transient: bool = Field(
+        True,
+        description="transient (relaxation) creep: the creepages are states that follow the "
+        "steady creepage over the relaxation length (docs/contact.md)",
+    )
+    relaxation_length: float | None = Field(
+        None,
+        gt=0,
+        description="override of the relaxation length [m]; default G a b c11 / k_t of the patch",
+    )
     fastsim_grid: int = Field(24, ge=4, description="FASTSIM strips and elements per strip")
     fastsim_pressure: Literal["parabolic", "hertz"] = Field(
         "parabolic", description="FASTSIM traction bound: Kalker's parabolic or Hertzian pressure"
