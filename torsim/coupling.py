@@ -9,9 +9,11 @@ coordinates whose *velocities* are the creepage states ξ_R, ξ_L [-]. The gener
     vehicle: F_R + F_L − F_res(V)     (model/resistance.py)
     creep:  C (w − V_reg ξ)           (transient creep, mass C σ: C σ ξ' = C (w − V_reg ξ))
 
-Steady law: F = F(w, V). Transient creep: F = F(ξ, w), the creepage the law sees is the state ξ
-of the first-order relaxation σ ξ' + V_reg ξ = w (docs/contact.md); its steady state
-ξ = w / V_reg is the steady law exactly. Written as a coordinate whose velocity is ξ, with the
+Steady law: F = F(w, V). Transient creep: the steady law in series with the patch's tangential
+spring (docs/contact.md): the creepage the law sees is the state ξ of the relaxation
+σ ξ' + V_reg ξ = w, and its slip velocity (C3's falling friction) is the patch's, V_reg ξ — the
+wheel's slip w minus the spring's deflection rate σ ξ'. The steady state ξ = w / V_reg is the
+steady law exactly. Written as a coordinate whose velocity is ξ, with the
 "mass" C σ in this object's mass matrix, the relaxation is an ODE2 equation like the others, so
 Exudyn's generalized-α integrates it and Newton sees it in the same analytic Jacobian (no ODE1
 coordinates, whose coupling to ODE2 user functions Exudyn's implicit solver would only get by
@@ -187,12 +189,12 @@ def _transient_functions(radius, profile, motor_torque, resistance, hold_speed, 
                 refresh(t, q[3])
         _, torque, force_r, c1_r, force_l, c1_l, _, _ = cache
         xi_r, xi_l = q_t[jr], q_t[jl]
-        w_r, w_l = q_t[1] * r - speed, q_t[2] * r - speed
-        f_r = force_r(xi_r, w_r, c1_r)
-        f_l = force_l(xi_l, w_l, c1_l)
         v_reg = sqrt(speed * speed + vmin2)
-        relax_r = scale * (w_r - v_reg * xi_r)
-        relax_l = scale * (w_l - v_reg * xi_l)
+        slide_r, slide_l = v_reg * xi_r, v_reg * xi_l  # the patch's slip velocity V_reg ξ
+        f_r = force_r(xi_r, slide_r, c1_r)
+        f_l = force_l(xi_l, slide_l, c1_l)
+        relax_r = scale * (q_t[1] * r - speed - slide_r)
+        relax_l = scale * (q_t[2] * r - speed - slide_l)
         if hold:
             return [torque, -f_r * r, -f_l * r, relax_r, relax_l]
         res = f_roll * tanh(speed / V_EPS) + c_air * speed * abs(speed) + f_grade
@@ -204,27 +206,30 @@ def _transient_functions(radius, profile, motor_torque, resistance, hold_speed, 
             refresh(t, v0 * t if hold else q[3])
         slopes_r, slopes_l, c1_r, c1_l = cache[6], cache[7], cache[3], cache[5]
         xi_r, xi_l = q_t[jr], q_t[jl]
-        fr_xi, fr_w = slopes_r(xi_r, q_t[1] * r - speed, c1_r)
-        fl_xi, fl_w = slopes_l(xi_l, q_t[2] * r - speed, c1_l)
         v_reg = sqrt(speed * speed + vmin2)
+        fr_xi, fr_w = slopes_r(xi_r, v_reg * xi_r, c1_r)
+        fl_xi, fl_w = slopes_l(xi_l, v_reg * xi_l, c1_l)
+        # F = F(ξ, V_reg ξ): total derivatives in ξ and in V (through V_reg)
+        dvreg = speed / v_reg  # ∂V_reg/∂V
+        dr_xi, dl_xi = fr_xi + fr_w * v_reg, fl_xi + fl_w * v_reg
+        dr_v, dl_v = fr_w * xi_r * dvreg, fl_w * xi_l * dvreg
         k, kr, kv = f_qt, f_qt * r, f_qt * scale  # −∂f/∂q_t times f_qt, row by row below
         if hold:
             return [
                 [0.0, 0.0, 0.0, 0.0, 0.0],
-                [0.0, kr * r * fr_w, 0.0, kr * fr_xi, 0.0],
-                [0.0, 0.0, kr * r * fl_w, 0.0, kr * fl_xi],
+                [0.0, 0.0, 0.0, kr * dr_xi, 0.0],
+                [0.0, 0.0, 0.0, 0.0, kr * dl_xi],
                 [0.0, -kv * r, 0.0, kv * v_reg, 0.0],
                 [0.0, 0.0, -kv * r, 0.0, kv * v_reg],
             ]
         arg = (speed if speed >= 0.0 else -speed) / V_EPS
         sech2 = 0.0 if arg > 30.0 else 1.0 / cosh(arg) ** 2
         res_v = f_roll / V_EPS * sech2 + 2.0 * c_air * abs(speed)
-        dvreg = speed / v_reg  # ∂V_reg/∂V
         return [
             [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-            [0.0, kr * r * fr_w, 0.0, -kr * fr_w, kr * fr_xi, 0.0],
-            [0.0, 0.0, kr * r * fl_w, -kr * fl_w, 0.0, kr * fl_xi],
-            [0.0, -kr * fr_w, -kr * fl_w, k * (fr_w + fl_w + res_v), -k * fr_xi, -k * fl_xi],
+            [0.0, 0.0, 0.0, kr * dr_v, kr * dr_xi, 0.0],
+            [0.0, 0.0, 0.0, kr * dl_v, 0.0, kr * dl_xi],
+            [0.0, 0.0, 0.0, -k * (dr_v + dl_v - res_v), -k * dr_xi, -k * dl_xi],
             [0.0, -kv * r, 0.0, kv * (1.0 + dvreg * xi_r), kv * v_reg, 0.0],
             [0.0, 0.0, -kv * r, kv * (1.0 + dvreg * xi_l), 0.0, kv * v_reg],
         ]

@@ -415,7 +415,8 @@ class Simulation:
             else:
                 creepage = series(f"creep_{side}", "v")[:, 1]
             data[f"creepage_{side}"] = creepage
-            force = self._forces_array(wheel, t_out, data["position"], slip, creepage)
+            slide = creepage * np.sqrt(speed**2 + veh.contact.v_min**2)  # the patch's slip
+            force = self._forces_array(wheel, t_out, data["position"], slide, creepage)
             data[f"force_{side}"] = force
             data[f"mu_{side}"] = force / self.patch.load
             data[f"mu_available_{side}"] = self._mu_available(wheel, t_out, data["position"], slip)

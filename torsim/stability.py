@@ -11,6 +11,14 @@ Linearised contact: δF_j = ∂F/∂w (r δω_j − δV) + ∂F/∂V δV (analyt
 ``PolachLaw.fast_slopes``). Beyond the adhesion maximum ∂F/∂w < 0: the contact then acts on
 each wheel as a negative damper r²·|∂F/∂w| — the mechanism of the article's torsional vibration.
 
+Transient creep (``relaxation_length`` σ given, the vehicle's ``contact.transient``): each
+wheel's creepage is a state, σ δξ' = r δω − δV − V_reg δξ − (V/V_reg) ξ0 δV with ξ0 = w0/V_reg,
+and F = F(ξ, V_reg ξ) — the steady law at the patch's creepage and slip velocity (coupling.py):
+δF = dF/dξ δξ + ∂F/∂V δV. The contact is then a spring r²·(dF/dξ)/σ in series with the
+steady law's damper r²·(dF/dξ)/V_reg: at the wheelset mode's 50 Hz and low speed (ωσ/V ≳ 1) the
+spring takes over, the contact damps — or, right of the maximum, excites — the mode less and
+stiffens it. With σ → 0 this is the steady matrix.
+
 Controller option (``control=True``): the rotation-speed controller M_set = k_P (ω_set − ω_rotor)
 with its set value frozen at the operating point, acting continuously through the PT2 — an
 approximation of the sampled (1 ms), switching Schwartz control, which is not linear. Without
@@ -32,7 +40,7 @@ import pandas as pd
 import scipy.linalg
 from scipy.optimize import linear_sum_assignment
 
-from torsim.model.contact import PolachLaw, contact_patch, resolve_condition
+from torsim.model.contact import PolachLaw, contact_patch, regularised_speed, resolve_condition
 from torsim.model.drivetrain import chain_matrices
 from torsim.model.parameters import Vehicle
 from torsim.model.resistance import resistance_coefficients
@@ -45,37 +53,57 @@ def state_matrix(
     slip: float,
     control: bool = True,
     hold_speed: bool = False,
+    relaxation_length: float | None = None,
 ) -> tuple[np.ndarray, list[str]]:
     """Linear state matrix A at (V = ``speed`` [m/s], w0 = ``slip`` [m/s]) and state names.
 
-    States: angles φ and speeds ω of the inertias (wheel side), V (unless held), M and dM/dt.
+    States: angles φ and speeds ω of the inertias (wheel side), V (unless held), the creepages
+    ξ_R, ξ_L (with transient creep: ``relaxation_length`` σ [m]), M and dM/dt.
     """
     names, mass, stiff, damp = chain_matrices(vehicle.drivetrain)
     n = len(names)
     dt = vehicle.drivetrain
     im, ir, il = names.index(dt.motor), names.index(dt.right_wheel), names.index(dt.left_wheel)
     r = vehicle.wheel.radius
-    f_w, f_v = law.fast_slopes(slip, speed)
     jinv = 1.0 / np.diag(mass)
     nv = 0 if hold_speed else 1
-    size = 2 * n + nv + 2
+    nc = 0 if relaxation_length is None else 2
+    size = 2 * n + nv + nc + 2
     a = np.zeros((size, size))
-    iv, iM = 2 * n, 2 * n + nv
+    iv, iM = 2 * n, 2 * n + nv + nc
     a[:n, n : 2 * n] = np.eye(n)
     a[n : 2 * n, :n] = -jinv[:, None] * stiff
     a[n : 2 * n, n : 2 * n] = -jinv[:, None] * damp
+    # δF_j = dF_dw (r δω_j) + dF_dv δV + dF_dxi δξ_j, per wheel
+    if relaxation_length is None:
+        f_w, f_v = law.fast_slopes(slip, speed)
+        dF_dw, dF_dv, dF_dxi = f_w, f_v - f_w, 0.0
+    else:
+        sigma, v_reg = relaxation_length, regularised_speed(speed, law.v_min)
+        xi0 = slip / v_reg
+        f_xi, f_w = law.fast_creep_slopes(xi0, slip)  # F = F(ξ, V_reg ξ), see coupling.py
+        dF_dw, dF_dv, dF_dxi = 0.0, f_w * xi0 * speed / v_reg, f_xi + f_w * v_reg
+        for k, j in enumerate((ir, il)):  # σ δξ' = r δω − δV − V_reg δξ − (V/V_reg) ξ0 δV
+            ic = 2 * n + nv + k
+            a[ic, n + j] = r / sigma
+            a[ic, ic] = -v_reg / sigma
+            if not hold_speed:
+                a[ic, iv] = -(1.0 + speed / v_reg * xi0) / sigma
+            a[n + j, ic] -= jinv[j] * r * dF_dxi
+            if not hold_speed:
+                a[iv, ic] += dF_dxi / vehicle.train.mass_per_axle
     for j in (ir, il):  # contact on each wheel: −r δF_j
-        a[n + j, n + j] -= jinv[j] * r * r * f_w
+        a[n + j, n + j] -= jinv[j] * r * r * dF_dw
         if not hold_speed:
-            a[n + j, iv] -= jinv[j] * r * (f_v - f_w)
+            a[n + j, iv] -= jinv[j] * r * dF_dv
     a[n + im, iM] += jinv[im]  # motor torque on the rotor
     if not hold_speed:
         m = vehicle.train.mass_per_axle
         f_roll, c_air, _ = resistance_coefficients(vehicle.train)
         res_v = 2.0 * c_air * abs(speed)  # the rolling term is flat away from standstill
         for j in (ir, il):
-            a[iv, n + j] += r * f_w / m
-        a[iv, iv] += (2.0 * (f_v - f_w) - res_v) / m
+            a[iv, n + j] += r * dF_dw / m
+        a[iv, iv] += (2.0 * dF_dv - res_v) / m
     t_i, t_e = vehicle.motor.t_i, vehicle.motor.t_ers
     a[iM, iM + 1] = 1.0
     a[iM + 1, iM] = -1.0 / (t_i * t_e)
@@ -83,8 +111,15 @@ def state_matrix(
     if control:
         a[iM + 1, n + im] = -vehicle.control.k_p / (t_i * t_e)
     labels = [f"phi:{x}" for x in names] + [f"omega:{x}" for x in names]
-    labels += (["V"] if not hold_speed else []) + ["M", "dM"]
+    labels += (["V"] if not hold_speed else []) + (["xi:right", "xi:left"] if nc else [])
+    labels += ["M", "dM"]
     return a, labels
+
+
+def relaxation_length(vehicle: Vehicle, patch, transient: bool | None = None) -> float | None:
+    """σ [m] of the vehicle's transient creep, or None for the steady law."""
+    on = vehicle.contact.transient if transient is None else transient
+    return (vehicle.contact.relaxation_length or patch.relaxation_length) if on else None
 
 
 def _mac(u: np.ndarray, v: np.ndarray) -> float:
@@ -100,10 +135,13 @@ def stability_map(
     condition: str | None = None,
     control: bool = True,
     hold_speed: bool = False,
+    transient: bool | None = None,
 ) -> pd.DataFrame:
     """Tracked modes over slip velocity (m/s) for each speed (km/h): one row per
-    (speed, slip, mode) with frequency_hz, damping_ratio, growth_rate [1/s], mu, slope."""
+    (speed, slip, mode) with frequency_hz, damping_ratio, growth_rate [1/s], mu, slope.
+    ``transient``: with the creep states (default: the vehicle's ``contact.transient``)."""
     patch = contact_patch(vehicle.wheel)
+    sigma = relaxation_length(vehicle, patch, transient)
     law = PolachLaw(patch, resolve_condition(vehicle.contact, condition), vehicle.contact.v_min)
     names, mass, stiff, _ = chain_matrices(vehicle.drivetrain)
     n = len(names)
@@ -117,7 +155,7 @@ def stability_map(
         speed = kmh / 3.6
         previous = [s.astype(complex) for s in ref_shapes]
         for w in slips:
-            a, _ = state_matrix(vehicle, law, speed, w, control, hold_speed)
+            a, _ = state_matrix(vehicle, law, speed, w, control, hold_speed, sigma)
             lam, vec = scipy.linalg.eig(a)
             keep = lam.imag >= -1e-9
             lam, vec = lam[keep], vec[:, keep]

@@ -141,7 +141,7 @@ class Contact(_Strict):
         0.1, gt=0, description="creepage regularisation speed [m/s]: s = w / max(|V|, v_min)"
     )
     transient: bool = Field(
-        True,
+        False,
         description="transient (relaxation) creep: the creepages are states that follow the "
         "steady creepage over the relaxation length (docs/contact.md)",
     )
