@@ -13,9 +13,9 @@ from scipy import signal
 
 from torsim.control.base import Measurement
 from torsim.control.motor import PT2Motor, damping_ratio, natural_frequency
-from torsim.control.slip import OpenLoop, SchwartzSlipControl
+from torsim.control.slip import ConstantTorque, OpenLoop, SchwartzSlipControl
 from torsim.model.parameters import load_vehicle
-from torsim.model.resistance import G
+from torsim.model.resistance import G, resistance_coefficients
 from torsim.scenario import Scenario, load_scenario
 from torsim.simulation import Simulation
 
@@ -276,3 +276,151 @@ def test_vectorised_adhesion_lookup_equals_the_scalar_one(br120):
             assert laws[index[i]] is law
             assert c1[i] == pytest.approx(factor, rel=1e-15)
         assert len({id(laws[i]) for i in index}) == n_laws
+
+
+# ---------------------------------------------------------------- starting from halt (issue 14)
+
+
+def momentum_balance_speed(vehicle, torque: float, t: float) -> float:
+    """Closed-form v(t) [m/s] of an open-loop start from halt at constant wheel torque [Nm].
+
+    The axle's share of the train with the rotating inertias reflected to the rim,
+    m_eff = m + ΣJ/r², pulled by F = M/r against rolling resistance R = m g k_roll and air
+    c V²:  m_eff dV/dt = F − R − c V²  ⇒  V(t) = √((F − R)/c) · tanh(√((F − R) c) · t' / m_eff),
+    with t' = t − T_I: the PT2 motor's torque impulse falls short of the step by M·T_I.
+    """
+    m = vehicle.train.mass_per_axle
+    r = vehicle.wheel.radius
+    m_eff = m + sum(vehicle.drivetrain.reflected_inertias().values()) / r**2
+    f_roll, c_air, _ = resistance_coefficients(vehicle.train)
+    drive = torque / r - f_roll
+    return math.sqrt(drive / c_air) * math.tanh(
+        math.sqrt(drive * c_air) * (t - vehicle.motor.t_i) / m_eff
+    )
+
+
+@pytest.mark.parametrize("transient", [False, True])
+@pytest.mark.parametrize("torque", [10e3, 20e3, 30e3, 35e3])
+def test_open_loop_start_from_halt_follows_the_momentum_balance(torque, transient):
+    """Full open-loop torque on a standing train, 10 s at the default step: every start runs
+    (the step is reduced where Newton fails, at the adhesion limit at standstill) and lands on
+    the momentum balance."""
+    veh = load_vehicle(
+        "br120",
+        [
+            ("control.kind", "constant_torque"),
+            ("control.torque", torque),
+            ("contact.transient", transient),
+        ],
+    )
+    sc = load_scenario("acceleration", [("duration", 10.0), ("output_step", 1e-2)])
+    result = Simulation(veh, sc).run()
+    v_end = result.data["vehicle_speed"].iloc[-1]
+    assert v_end == pytest.approx(momentum_balance_speed(veh, torque, 10.0), rel=5e-3)
+    assert result.metadata["solver"]["step_reductions"] >= 0
+    assert result.metadata["contact"]["transient"] is transient
+
+
+def test_wind_up_spreads_over_both_wheels_by_rolling():
+    """At standstill the axle is statically indeterminate: the contacts are far stiffer than
+    the axle, so the directly driven (right) wheel carries nearly all the torque. Rolling
+    spreads it: F_R − F_L decays over the rolled distance with the length
+    L = σ + r² C/(2 k_axle) (docs/contact.md) — on this set ~0.26 m, i.e. the first ~2 s of
+    a start, not a time constant. Checked on a 10 kNm start (linear range of the contact)."""
+    veh = load_vehicle("br120", [("control.kind", "constant_torque"), ("control.torque", 10e3)])
+    d = Simulation(veh, load_scenario("acceleration", [("duration", 5.0)])).run().data
+    patch = Simulation(veh, load_scenario("acceleration")).patch
+    r, k_axle = veh.wheel.radius, veh.drivetrain.springs["wheelset_axle"].stiffness
+    slope = 0.5 * (0.72 + 0.36) * patch.kalker_stiffness  # Polach's initial slope, article rail
+    length = r**2 * slope / (2 * k_axle)
+    x = d["position"].to_numpy()
+    split = ((d["force_right"] - d["force_left"]) / (d["force_right"] + d["force_left"])).to_numpy()
+    sel = (x > 0.2) & (x < 1.0)
+    fitted = -1.0 / np.polyfit(x[sel], np.log(np.abs(split[sel])), 1)[0]
+    assert fitted == pytest.approx(length, rel=0.25)
+    assert split[np.searchsorted(x, 0.02)] > 0.5  # right wheel carries most at the start
+    assert abs(split[np.searchsorted(x, 1.2)]) < 0.01
+
+
+def test_torque_above_the_rail_limit_runs_away_as_physics():
+    """60 kNm exceeds what both wheels can carry (2 μ Q ≈ 74 kN ≈ 46 kNm at standstill): the
+    run ends as a run-away naming the wheel, the time and the slip; exit code of a failed run,
+    one line, no traceback."""
+    proc = run_cli(
+        "simulate",
+        "acceleration",
+        "--set",
+        "control.kind=constant_torque",
+        "--set",
+        "control.torque=60000",
+        "--set",
+        "scenario.duration=10",
+    )
+    assert proc.returncode == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    (line,) = [x for x in proc.stderr.splitlines() if x.strip()]
+    assert "wheel ran away at t = " in line and "slip velocity" in line
+    assert "right" in line or "left" in line
+    assert "solver" not in line
+
+
+def test_step_is_reduced_where_newton_fails_and_samples_stay_on_their_grid():
+    """The steady law at standstill, 30 kNm: Newton fails at the adhesion limit at the nominal
+    step (the contact's slope ∝ 1/v_min). The run goes on with reduced steps, counts them, and
+    the controller is still sampled exactly on its 1 ms grid; the result agrees with a run at a
+    quarter of the step, where no reduction is needed."""
+    veh = load_vehicle("br120", [("control.kind", "constant_torque"), ("control.torque", 30e3)])
+
+    class Recording(ConstantTorque):
+        def __init__(self):
+            super().__init__(30e3, 1e-3)
+            self.times = []
+
+        def step(self, m):
+            self.times.append(m.time)
+            return super().step(m)
+
+    runs = []
+    for h in (1e-4, 2.5e-5):
+        sc = load_scenario("acceleration", [("duration", 1.0), ("step_size", h)])
+        ctrl = Recording()
+        runs.append((Simulation(veh, sc, controller=ctrl).run(), ctrl.times))
+    (coarse, times), (fine, _) = runs
+    assert coarse.metadata["solver"]["step_reductions"] > 0
+    assert fine.metadata["solver"]["step_reductions"] == 0
+    k = np.arange(len(times))
+    assert len(times) == 1000 and np.allclose(times, k * 1e-3, rtol=0, atol=1e-12)
+    v1, v2 = coarse.data["vehicle_speed"].iloc[-1], fine.data["vehicle_speed"].iloc[-1]
+    assert v1 == pytest.approx(v2, rel=2e-3)
+
+
+def test_transient_creep_steady_state_is_the_steady_law():
+    """Held speed, constant torque at 97 % of the adhesion maximum, started in steady state:
+    with transient creep the state stays where the steady law puts it — creepage w/V_reg,
+    forces equal to the steady law's — to the solver's tolerance."""
+    results = {}
+    for transient in (False, True):
+        veh = load_vehicle(
+            "br120", [("control.kind", "constant_torque"), ("contact.transient", transient)]
+        )
+        sc = Scenario(
+            duration=0.2, initial_speed_kmh=20.0, hold_speed=True, initial_utilisation=0.97
+        )
+        sim = Simulation(veh, sc)
+        sim.controller.torque = sim.initial_torque()
+        results[transient] = sim.run().data
+    a, b = results[False], results[True]
+    assert np.allclose(b["creepage_right"], a["creepage_right"], rtol=1e-6)
+    assert np.allclose(b["force_left"], a["force_left"], rtol=1e-6)
+    assert np.ptp(b["force_right"]) < 1e-6 * b["force_right"].mean()
+
+
+def test_transient_analytic_jacobian_gives_the_numerical_result():
+    veh = load_vehicle("br120", [("contact.transient", True)])
+    for name, duration in (("adhesion_step", 0.4), ("acceleration", 0.5)):
+        sc = load_scenario(name, [("duration", duration)])
+        a = Simulation(veh, sc, analytic_jacobian=True).run().data
+        b = Simulation(veh, sc, analytic_jacobian=False).run().data
+        scale = b["axle_torque"].abs().max()
+        assert np.max(np.abs(a["axle_torque"] - b["axle_torque"])) < 1e-5 * scale
+        assert np.allclose(a["creepage_left"], b["creepage_left"], rtol=1e-5, atol=1e-9)

@@ -54,21 +54,28 @@ def test_right_of_maximum_damping_falls_and_crosses_zero(br120, map20):
     assert (g[g["slip_velocity"] > w_c + 0.02]["damping_ratio"] < 0).all()
 
 
-def test_analytic_state_matrix_matches_exudyn(br120):
-    law = PolachLaw(
-        contact_patch(br120.wheel), resolve_condition(br120.contact), br120.contact.v_min
-    )
+@pytest.mark.parametrize("transient", [False, True])
+def test_analytic_state_matrix_matches_exudyn(br120, transient):
+    patch = contact_patch(br120.wheel)
+    law = PolachLaw(patch, resolve_condition(br120.contact), br120.contact.v_min)
+    sigma = patch.relaxation_length if transient else None
     for slip in (0.1, 0.4):
-        a, labels = state_matrix(br120, law, 20 / 3.6, slip, control=False, hold_speed=True)
+        a, labels = state_matrix(
+            br120, law, 20 / 3.6, slip, control=False, hold_speed=True, relaxation_length=sigma
+        )
         assert labels[-2:] == ["M", "dM"]
+        assert ("xi:right" in labels) is transient
         ours = np.sort_complex(scipy.linalg.eigvals(a[:-2, :-2]))  # PT2 decoupled in open loop
-        theirs = np.sort_complex(exudyn_eigenvalues(br120, 20 / 3.6, slip))
-        assert np.allclose(ours, theirs, rtol=1e-8, atol=1e-6)
+        theirs = exudyn_eigenvalues(br120, 20 / 3.6, slip, relaxation_length=sigma)
+        if transient:  # the creep coordinates' positions: two eigenvalues 0 in Exudyn
+            theirs = np.delete(theirs, np.argsort(np.abs(theirs))[:2])
+        assert np.allclose(ours, np.sort_complex(theirs), rtol=1e-8, atol=1e-6)
 
 
+@pytest.mark.parametrize("transient", [False, True])
 @pytest.mark.parametrize("slip", [0.15, 0.4])
-def test_time_simulation_follows_the_map(slip):
-    veh = load_vehicle("br120", [("control.kind", "speed_hold")])
+def test_time_simulation_follows_the_map(slip, transient):
+    veh = load_vehicle("br120", [("control.kind", "speed_hold"), ("contact.transient", transient)])
     frame = stability_map(veh, [20.0], np.append(SLIPS, slip), hold_speed=True)
     row = frame[(frame["mode"] == "mode 3") & np.isclose(frame["slip_velocity"], slip)]
     predicted = float(row["growth_rate"].iloc[0])

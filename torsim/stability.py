@@ -226,13 +226,22 @@ def adhesion_maximum(
 
 
 def exudyn_eigenvalues(
-    vehicle: Vehicle, speed: float, slip: float, condition: str | None = None
+    vehicle: Vehicle,
+    speed: float,
+    slip: float,
+    condition: str | None = None,
+    relaxation_length: float | None = None,
 ) -> np.ndarray:
     """Complex eigenvalues [1/s] of the drive train on the linearised contacts, from Exudyn.
 
-    Open loop and held speed: each wheel's contact is the damper r²·∂F/∂w to ground, added as
-    the damping matrix of an ObjectGenericODE2 over the two wheels; Exudyn's complex eigenvalue
-    solver then linearises the whole system itself. The cross-check of :func:`state_matrix`.
+    Open loop and held speed. Steady law: each wheel's contact is the damper r²·∂F/∂w to
+    ground, added as the damping matrix of an ObjectGenericODE2 over the two wheels. Transient
+    creep (``relaxation_length`` σ [m]): as in the simulation (coupling.py), two creep
+    coordinates whose velocities are ξ_R, ξ_L, mass C σ, and the linearised coupling as a
+    (non-symmetric) damping matrix over [wheels, creep coordinates]: C σ δξ' = C (r δω − V_reg δξ),
+    J δω' = … − r (dF/dξ) δξ. Exudyn's complex eigenvalue solver then linearises the whole system
+    itself (the creep coordinates' positions add two zero eigenvalues). The cross-check of
+    :func:`state_matrix`.
     """
     import exudyn as exu
     import exudyn.itemInterface as eii
@@ -244,7 +253,7 @@ def exudyn_eigenvalues(
         resolve_condition(vehicle.contact, condition),
         vehicle.contact.v_min,
     )
-    c = vehicle.wheel.radius**2 * law.fast_slopes(slip, speed)[0]
+    r = vehicle.wheel.radius
     sc = exu.SystemContainer()
     mbs = sc.AddSystem()
     handles = add_drivetrain(mbs, vehicle.drivetrain)
@@ -252,12 +261,29 @@ def exudyn_eigenvalues(
         handles.nodes[vehicle.drivetrain.right_wheel],
         handles.nodes[vehicle.drivetrain.left_wheel],
     ]
+    if relaxation_length is None:
+        c = r**2 * law.fast_slopes(slip, speed)[0]
+        mass, damping = np.zeros((2, 2)), np.diag([c, c])
+    else:
+        v_reg = regularised_speed(speed, law.v_min)
+        xi0 = slip / v_reg
+        f_xi, f_w = law.fast_creep_slopes(xi0, slip)
+        dF_dxi = f_xi + f_w * v_reg
+        scale = law.patch.kalker_stiffness
+        wheels += [mbs.AddNode(eii.Node1D(referenceCoordinates=[0.0])) for _ in range(2)]
+        mass = np.diag([0.0, 0.0, scale * relaxation_length, scale * relaxation_length])
+        damping = np.zeros((4, 4))  # generalised force = −damping · q_t
+        for j in (0, 1):
+            damping[j, 2 + j] = r * dF_dxi
+            damping[2 + j, j] = -scale * r
+            damping[2 + j, 2 + j] = scale * v_reg
+    n = len(wheels)
     mbs.AddObject(
         eii.ObjectGenericODE2(
             nodeNumbers=wheels,
-            massMatrix=np.zeros((2, 2)),
-            stiffnessMatrix=np.zeros((2, 2)),
-            dampingMatrix=np.diag([c, c]),
+            massMatrix=mass,
+            stiffnessMatrix=np.zeros((n, n)),
+            dampingMatrix=damping,
         )
     )
     mbs.Assemble()
