@@ -3,7 +3,8 @@
     .venv/bin/pip install -e ".[bench,dask]" && .venv/bin/python -m benchmarks.run
 
 B1  acceleration scenario, 20 s simulated, at the converged step: wall time (median of 5 runs)
-    and real-time factor;
+    and real-time factor; beside it, in the same loop, the run with transient creep
+    (``contact.transient = true``) and the former Newton policy;
 B2  the same equations in an independent compiled reference (benchmarks/reference_numba.py),
     each at its own converged step: the ratio torsim / reference and how far the results agree;
 B3  the adhesion_drop campaign (20 runs) with 1 and 2 workers: wall time and speed-up;
@@ -69,12 +70,15 @@ def b1(repeats: int = 5) -> dict:
     """The whole run (set-up, Exudyn's solve, post-processing) and, measured alongside, the
     baseline: the same model with a fresh Jacobian every Newton step (the former policy)."""
     veh, sc = load_vehicle(), load_scenario("acceleration")
-    walls, solves, base = [], [], []
-    for _ in range(repeats):  # interleaved, so that a busy spell of the machine hits both
+    transient = load_vehicle("br120", [("contact.transient", True)])
+    walls, solves, base, creep = [], [], [], []
+    for _ in range(repeats):  # interleaved, so that a busy spell of the machine hits all
         wall, summary = _timed_run(veh, sc)
         walls.append(wall)
         solves.append(summary["wall_time_s"])
         base.append(_timed_run(veh, sc, jacobian_every_step=True)[0])
+        creep_wall, creep_summary = _timed_run(transient, sc)
+        creep.append(creep_wall)
     wall = statistics.median(walls)
     # converged accuracy, shown in the same run: the step-halving test's comparison
     _, fine = _timed_run(veh, load_scenario("acceleration", [("step_size", sc.step_size / 2)]))
@@ -85,6 +89,15 @@ def b1(repeats: int = 5) -> dict:
         "real_time_factor": sc.end_time / wall,
         "baseline_jacobian_every_step_s_median": statistics.median(base),
         "speed_up_over_baseline": statistics.median(base) / wall,
+        "transient_creep": {  # the same run with contact.transient = true (issue 14)
+            "wall_s_median": statistics.median(creep),
+            "wall_s_all": creep,
+            "ratio_to_steady": statistics.median(creep) / wall,
+            "speed_end_kmh": creep_summary["speed_end_kmh"],
+            "max_total_tangential_force_kn": creep_summary["max_total_tangential_force_kn"],
+            "controller_switches": creep_summary["controller_switches"],
+            "axle_torque_peak_nm": creep_summary["axle_torque_peak_nm"],
+        },
         "step_s": sc.step_size,
         "speed_end_kmh": summary["speed_end_kmh"],
         "axle_torque_peak_nm": summary["axle_torque_peak_nm"],
@@ -264,6 +277,8 @@ def main() -> None:
     results = {"machine": machine(), "date": datetime.now(UTC).isoformat()}
     results["B1"] = b1()
     print("B1", json.dumps(results["B1"]), flush=True)
+    if sys.argv[1:] == ["B1"]:  # python -m benchmarks.run B1: the acceleration runs only
+        return
     results["B2"] = b2(results["B1"])
     print("B2", json.dumps(results["B2"]), flush=True)
     results["B3"] = b3()
@@ -284,6 +299,14 @@ def main() -> None:
             f"real-time factor {r['B1']['real_time_factor']:.1f}; "
             f"{r['B1']['speed_up_over_baseline']:.2f}× the per-step-Jacobian baseline "
             f"({r['B1']['baseline_jacobian_every_step_s_median']:.2f} s)",
+        ),
+        (
+            "B1 same run, transient creep",
+            f"{r['B1']['transient_creep']['wall_s_median']:.2f} s",
+            f"{r['B1']['transient_creep']['ratio_to_steady']:.2f}× the steady law; "
+            f"v(20 s) {r['B1']['transient_creep']['speed_end_kmh']:.1f} km/h, "
+            f"{r['B1']['transient_creep']['max_total_tangential_force_kn']:.1f} kN, "
+            f"{r['B1']['transient_creep']['controller_switches']} switches",
         ),
         (
             "B2 compiled reference (median of 5)",

@@ -424,3 +424,39 @@ def test_transient_analytic_jacobian_gives_the_numerical_result():
         scale = b["axle_torque"].abs().max()
         assert np.max(np.abs(a["axle_torque"] - b["axle_torque"])) < 1e-5 * scale
         assert np.allclose(a["creepage_left"], b["creepage_left"], rtol=1e-5, atol=1e-9)
+
+
+def test_start_from_halt_campaign_fails_only_for_physical_reasons(tmp_path):
+    """The built-in campaign, cut to its corners (to keep the suite fast): below the rail's
+    limit a start is done; above it, failed as a named wheel's run-away — never a solver
+    message. The full campaign: ``torsim campaign run start_from_halt``."""
+    import sqlite3
+    import tomllib
+
+    from torsim.campaigns.spec import campaign_path
+
+    spec = tomllib.loads(campaign_path("start_from_halt").read_text())
+    torques = spec["grid"]["vehicle.control.torque"]
+    assert min(torques) == 10e3 and max(torques) == 60e3
+    assert set(spec["grid"]["vehicle.contact.condition"]) == {"article", "dry", "wet"}
+    lines = campaign_path("start_from_halt").read_text().split("[grid]")[0]
+    lines = lines.replace('"scenario.duration" = 3.0', '"scenario.duration" = 2.0')
+    path = tmp_path / "corners.toml"
+    path.write_text(
+        lines + '[grid]\n"vehicle.control.torque" = [10.0e3, 60.0e3]\n'
+        '"vehicle.contact.condition" = ["article", "wet"]\n'
+        '"vehicle.contact.transient" = [false, true]\n'
+    )
+    db = tmp_path / "runs.db"
+    proc = run_cli("campaign", "run", str(path), "--db", f"sqlite:///{db}", "--workers", "2")
+    assert proc.returncode == 0, proc.stderr
+    with sqlite3.connect(db) as con:
+        rows = con.execute("select status, error, params from runs").fetchall()
+    assert len(rows) == 8
+    for status, error, params in rows:
+        torque = json.loads(params)["vehicle.control.torque"]
+        if torque < 20e3:
+            assert status == "done", error
+        else:  # 60 kNm exceeds 2 μ0 Q r on both rails
+            assert status == "failed"
+            assert "wheel ran away at t = " in error and "solver" not in error, error

@@ -13,15 +13,24 @@ The Exudyn model (all coordinates ODE2, wheel side):
   rotor, the two Polach contact forces on wheels and vehicle, and the train resistance, and
   whose ``jacobianUserFunction`` gives their analytic derivative (``coupling.py``), so the
   stiff contact (slope ∝ 1/V) is in the implicit solver's Newton Jacobian;
-* the controller in ``preStep``, sampled at its own sample time (zero-order hold).
+* with transient creep (``contact.transient``, docs/contact.md): two creep coordinates in the
+  coupling object whose velocities are the creepages of the wheels (``coupling.py``);
+* the controller in ``preStep``, sampled by time on its own grid (zero-order hold).
 
-Solver: Exudyn's generalized-α (implicit; spectral radius 0.9) at the scenario's fixed step
+Solver: Exudyn's generalized-α (implicit; spectral radius 0.9) at the scenario's step
 (default 1e-4 s), modified Newton with the analytic Jacobian renewed on demand (see
-``solver_settings``). Why: the contact is stiff at low speed (eigenvalue ≈ −2.3e4/V 1/s on a
-wheel), which an explicit method could only follow with h ≈ 1e-5 s near standstill, and the
-307 Hz mode needs ~30 steps per period for accuracy. The step-halving convergence test keeps
-this choice honest (tests/test_simulation.py): halving 1e-4 s changes v(20 s) of the
-acceleration run by 0.004 % and its peak axle torque by 0.3 %.
+``solver_settings``). Where Newton fails — a wheel passing the adhesion limit at standstill,
+where the steady law's slope ∝ 1/v_min — the step is halved and retried and, after 10 steps that
+converge, doubled again until it is back at the nominal one; ``Result.metadata["solver"]
+["step_reductions"]`` counts the retries. A run fails only if the step would fall below
+h/1024, or for a physical reason: a wheel running away (slip > 20 m/s; the message names the
+wheel, the time and the slip) or a non-finite state.
+
+Why implicit: the contact is stiff at low speed (eigenvalue ≈ −2.3e4/V 1/s on a wheel), which an
+explicit method could only follow with h ≈ 1e-5 s near standstill, and the 307 Hz mode needs ~30
+steps per period for accuracy. The step-halving convergence test keeps this choice honest
+(tests/test_simulation.py): halving 1e-4 s changes v(20 s) of the acceleration run by 0.004 %
+and its peak axle torque by 0.3 %.
 
 The peak axle torque of a slip-controlled start is a fragile number: it is set by one torsional
 event in a switching sequence of the slip control, and which event is the largest changes with
@@ -425,7 +434,10 @@ class Simulation:
         data["axle_torque"] = data[f"torque_{dtp.axle}"]
         frame = pd.DataFrame(data)
         rec = np.array(records)
-        idx = np.clip(np.searchsorted(rec[:, 0], t_out, side="right") - 1, 0, len(rec) - 1)
+        # each output sample gets the controller sample in force at its time; a sample instant
+        # k·T_s and Exudyn's accumulated time of the same instant may differ by rounding
+        idx = np.searchsorted(rec[:, 0], t_out + tol, side="right") - 1
+        idx = np.clip(idx, 0, len(rec) - 1)
         frame["motor_torque"] = motor.torque_array(t_out, *rec[idx, :4].T)
         frame["m_set"] = rec[idx, 1]
         for j, name in enumerate(ctrl.state_names):
