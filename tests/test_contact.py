@@ -254,3 +254,40 @@ def test_cli_curves_json_and_plot(tmp_path):
 )
 def test_cli_bad_contact_input(args, needles):
     assert_clean_error(run_cli("contact", "curves", *args), *needles)
+
+
+# ----------------------------------------------------------------------------- transient creep
+
+
+def test_relaxation_length_of_the_class_120_patch(patch):
+    """σ = G a b c11 / k_t with Mindlin's k_t = 4 G √(ab)/(2 − ν): G cancels, so
+    σ = c11 (2 − ν) √(ab) / 4 — about 14 mm, 1.6 a (physics.md's worked case)."""
+    assert patch.tangential_stiffness == pytest.approx(1.26e9, rel=0.01)
+    expected = patch.c11 * (2.0 - 0.28) * math.sqrt(patch.a * patch.b) / 4.0
+    assert patch.relaxation_length == pytest.approx(expected, rel=1e-12)
+    assert 0.012 < patch.relaxation_length < 0.016
+    assert patch.relaxation_length / patch.a == pytest.approx(1.6, abs=0.1)
+
+
+@pytest.mark.parametrize("condition", ["article", "dry", "wet"])
+def test_transient_force_in_steady_state_is_the_steady_law(patch, condition):
+    """With the creepage state at its steady value ξ = w/V_reg and the patch's slip V_reg ξ,
+    the transient path gives Polach's steady force, and its slopes are the derivatives of it
+    (central differences), and their sum along the steady state is the steady ∂F/∂w."""
+    law = PolachLaw(patch, load_condition(condition), 0.1)
+    rng = np.random.default_rng(14)
+    for w, v in zip(rng.uniform(-3, 3, 40), rng.uniform(0, 60, 40), strict=True):
+        v_reg = math.hypot(v, 0.1)
+        xi = w / v_reg
+        assert law.fast_creep_force(xi, w) == pytest.approx(law.force(w, v), rel=1e-12)
+        f_xi, f_w = law.fast_creep_slopes(xi, w)
+        h = 1e-6 * max(abs(xi), 1e-6)
+        num_xi = (law.fast_creep_force(xi + h, w) - law.fast_creep_force(xi - h, w)) / (2 * h)
+        num_w = (law.fast_creep_force(xi, w + 1e-7) - law.fast_creep_force(xi, w - 1e-7)) / 2e-7
+        assert f_xi == pytest.approx(num_xi, rel=1e-5, abs=1e-3)
+        assert f_w == pytest.approx(num_w, rel=1e-5, abs=1e-3)
+        assert f_xi / v_reg + f_w == pytest.approx(law.fast_slopes(w, v)[0], rel=1e-9, abs=1e-6)
+    xi = np.linspace(-0.05, 0.05, 101)
+    w = 5.0 * xi
+    expected = [law.fast_creep_force(a, b) for a, b in zip(xi, w, strict=True)]
+    assert np.allclose(law.creep_force_array(xi, w), expected, rtol=1e-12, atol=1e-9)
