@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 from scipy import signal
 
+from torsim.analysis import torsional_events
 from torsim.control.base import Measurement
 from torsim.control.motor import PT2Motor, damping_ratio, natural_frequency
 from torsim.control.slip import ConstantTorque, OpenLoop, SchwartzSlipControl
@@ -460,3 +461,21 @@ def test_start_from_halt_campaign_fails_only_for_physical_reasons(tmp_path):
         else:  # 60 kNm exceeds 2 μ0 Q r on both rails
             assert status == "failed"
             assert "wheel ran away at t = " in error and "solver" not in error, error
+
+
+@pytest.mark.parametrize("drop", [0.35, 1.0])
+def test_transient_creep_hardly_changes_the_adhesion_drop_swing_up(drop):
+    """The article's Section 4 case at 20 km/h: transient creep (σ/V = 2.5 ms, an eighth of the
+    50.8 Hz period) changes dt_max by < 3 % and the axle torque at the first maximum by < 3 % of
+    the pre-event torque (docs/contact.md: as a fraction of M_t itself the change grows for large
+    drops, because M_t itself falls towards zero)."""
+    events = {}
+    for transient in (False, True):
+        veh = load_vehicle("br120", [("contact.transient", transient)])
+        sc = load_scenario("adhesion_step", [("adhesion_drop", drop), ("duration", 0.45)])
+        events[transient] = torsional_events(Simulation(veh, sc).run())[0]
+    steady, relaxed = events[False], events[True]
+    assert relaxed.dt_max == pytest.approx(steady.dt_max, rel=0.03)
+    assert abs(relaxed.mt_first_max - steady.mt_first_max) < 0.03 * steady.mt_before
+    swing = steady.mt_first_max - steady.mt_before
+    assert relaxed.mt_first_max - relaxed.mt_before == pytest.approx(swing, rel=0.03)

@@ -15,9 +15,11 @@ spring (docs/contact.md): the creepage the law sees is the state ξ of the relax
 wheel's slip w minus the spring's deflection rate σ ξ'. The steady state ξ = w / V_reg is the
 steady law exactly. Written as a coordinate whose velocity is ξ, with the
 "mass" C σ in this object's mass matrix, the relaxation is an ODE2 equation like the others, so
-Exudyn's generalized-α integrates it and Newton sees it in the same analytic Jacobian (no ODE1
-coordinates, whose coupling to ODE2 user functions Exudyn's implicit solver would only get by
-numerical differentiation). The scale C = G a b c11 [N] makes the creep rows forces of the size
+Exudyn's generalized-α integrates it and Newton sees it in the same analytic Jacobian. (ODE1
+coordinates — ``NodeGenericODE1`` with an ``ObjectGenericODE1`` — would live in a second object:
+this object's user functions see only its own ODE2 coordinates, so ξ would have to be read
+from the system state and the coupling terms would be missing from this Jacobian.)
+The scale C = G a b c11 [N] makes the creep rows forces of the size
 of the wheel rows: the coupling terms r C (wheel → creep) and r ∂F/∂ξ (creep → wheel) are then
 of one size, which keeps Newton's residual norm balanced.
 

@@ -107,6 +107,7 @@ class Result:
                 float(d["slip_velocity_left"].iloc[-1]),
             ],
             "axle_torque_peak_nm": float(d["axle_torque"].abs().max()),
+            "step_reductions": self.metadata["solver"]["step_reductions"],
             "wall_time_s": self.metadata["wall_time_s"],
         }
 
