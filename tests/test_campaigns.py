@@ -232,10 +232,10 @@ def test_failed_case_is_stored_and_campaign_goes_on(tmp_path):
             "name": "fails",
             "scenario": "adhesion_step",
             "set": {"scenario.duration": 0.3},
-            # the second case cannot run (a sample time that is no multiple of the step):
+            # the second case diverges: 1 MNm on the rotor, 40 times what the rail can take
             "cases": [
                 {"scenario.adhesion_drop": 0.3},
-                {"scenario.adhesion_drop": 0.3, "vehicle.control.sample_time": 3.3e-4},
+                {"vehicle.control.kind": "constant_torque", "vehicle.control.torque": 1e6},
             ],
         }
     )
@@ -244,7 +244,7 @@ def test_failed_case_is_stored_and_campaign_goes_on(tmp_path):
     assert (report.done, report.failed) == (1, 1)
     runs = store.runs("fails")
     failed = runs[runs["status"] == "failed"]
-    assert "whole multiple" in failed["error"].iloc[0]
+    assert "ran away" in failed["error"].iloc[0]
 
 
 @pytest.mark.parametrize(

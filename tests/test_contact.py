@@ -247,7 +247,7 @@ def test_cli_curves_json_and_plot(tmp_path):
     [
         (["--law", "hertz"], ["hertz", "polach"]),
         (["--condition", "moist"], ["moist", "article"]),
-        (["--set", "wheel.load=-5"], ["wheel.load", "greater than 0"]),
+        (["--set", "wheel.load=-5"], ["wheel.load", "greater than or equal to 1000", "[N]"]),
         (["--set", "contact.k_s=0.9"], ["k_s <= k_a"]),
         (["--speeds", "ten"], ["--speeds"]),
     ],

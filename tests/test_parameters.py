@@ -46,7 +46,7 @@ BAD_FILES = {
     ),
     "negative stiffness": (
         BR120_TEXT.replace("stiffness = 7.06e6", "stiffness = -7.06e6"),
-        ["drivetrain.springs.wheelset_axle.stiffness", "greater than 0"],
+        ["drivetrain.springs.wheelset_axle.stiffness", "greater than or equal to 1000", "[Nm/rad]"],
     ),
     "missing inertia": (
         BR120_TEXT.replace("[drivetrain.inertias.left_wheel]\ninertia = 159.999\n", ""),

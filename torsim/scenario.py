@@ -31,6 +31,7 @@ from pydantic import Field, model_validator
 from torsim.errors import TorsimInputError
 from torsim.model.parameters import (
     DATA_DIR,
+    ConditionName,
     _Strict,
     named_toml,
     names_in,
@@ -40,6 +41,13 @@ from torsim.model.parameters import (
 )
 
 SCENARIO_DIR = DATA_DIR / "scenarios"
+# Limits on what cannot finish (checked when a scenario is validated, before any run):
+# 10 million integration steps is 1000 s simulated at the default 1e-4 s — about 90 s of wall
+# time on the reference machine (README, B1); one output sample costs ~0.5 kB in the Exudyn
+# sensors and the Result, so 1 million samples is ~0.5 GB.
+MAX_STEPS = 10_000_000
+MAX_OUTPUT_SAMPLES = 1_000_000
+TRACK = 1e7  # [m] bound on track positions (10 000 km): keeps sums of positions exact enough
 Wheel = Literal["right", "left", "both"]
 WHEELS = ("right", "left")
 
@@ -47,11 +55,13 @@ WHEELS = ("right", "left")
 class Section(_Strict):
     """An adhesion section of the track between ``start`` and ``end`` [m]."""
 
-    start: float = Field(description="start position along the track [m]")
-    end: float = Field(description="end position along the track [m]")
+    start: float = Field(ge=-TRACK, le=TRACK, description="start position along the track [m]")
+    end: float = Field(ge=-TRACK, le=TRACK, description="end position along the track [m]")
     wheel: Wheel = Field("both", description="wheel(s) it applies to")
-    condition: str | None = Field(None, description="adhesion condition name or TOML file")
-    mu_factor: float = Field(1.0, ge=0, description="factor on μ (input function C1) [-]")
+    condition: ConditionName | None = Field(
+        None, description="adhesion condition name or TOML file"
+    )
+    mu_factor: float = Field(1.0, ge=0, le=10, description="factor on μ (input function C1) [-]")
 
     @model_validator(mode="after")
     def _ordered(self) -> Section:
@@ -63,20 +73,33 @@ class Section(_Strict):
 class Step(_Strict):
     """A unit step of μ at ``time``: μ of ``wheel`` is multiplied by ``mu_factor`` from then on."""
 
-    time: float = Field(ge=0, description="time of the step [s]")
+    time: float = Field(ge=0, le=1e6, description="time of the step [s]")
     wheel: Wheel = Field("left", description="wheel(s) it applies to")
-    mu_factor: float = Field(ge=0, description="factor on μ from this time on [-]")
+    mu_factor: float = Field(ge=0, le=10, description="factor on μ from this time on [-]")
 
 
 class Spraying(_Strict):
     """Water sprayed on the rail in intervals along the track (a torsional test ride)."""
 
-    start: float = Field(5.0, ge=0, description="where the first wet section begins [m]")
-    wet_length: float = Field(gt=0, description="length of each wet section [m]")
-    dry_length: float = Field(gt=0, description="dry gap after each wet section [m]")
+    start: float = Field(5.0, ge=0, le=TRACK, description="where the first wet section begins [m]")
+    wet_length: float = Field(gt=0, le=TRACK, description="length of each wet section [m]")
+    dry_length: float = Field(gt=0, le=TRACK, description="dry gap after each wet section [m]")
     count: int = Field(3, ge=1, le=100, description="number of wet sections [-]")
-    condition: str = Field("wet", description="adhesion condition of the wet sections")
+    condition: ConditionName = Field("wet", description="adhesion condition of the wet sections")
     wheel: Wheel = Field("both", description="wheel(s) whose rail is sprayed")
+
+    @model_validator(mode="after")
+    def _sections_not_empty(self) -> Spraying:
+        # a length far below the positions' rounding (e.g. 1e-9 m at 1e7 m) gives end == start
+        period = self.wet_length + self.dry_length
+        for k in range(self.count):
+            start = self.start + k * period
+            if not start + self.wet_length > start:
+                raise ValueError(
+                    f"wet section {k + 1} at {start} m has no length: wet_length "
+                    f"({self.wet_length} m) is lost in rounding"
+                )
+        return self
 
     def sections(self) -> list[Section]:
         period = self.wet_length + self.dry_length
@@ -102,14 +125,14 @@ class Scenario(_Strict):
     name: str = "custom"
     description: str = ""
     duration: float | None = Field(
-        None, gt=0, description="simulated time [s]; none = to the end of the spraying"
+        None, gt=0, le=1e6, description="simulated time [s]; none = to the end of the spraying"
     )
-    initial_speed_kmh: float = Field(0.0, ge=0, description="vehicle speed at t = 0 [km/h]")
+    initial_speed_kmh: float = Field(0.0, ge=0, le=600, description="vehicle speed at t = 0 [km/h]")
     hold_speed: bool = Field(
         False, description="a load vehicle holds the vehicle speed constant (test ride)"
     )
     traction_force: float = Field(
-        300e3, gt=0, description="driver's traction set value for the locomotive [N]"
+        300e3, gt=0, le=1e7, description="driver's traction set value for the locomotive [N]"
     )
     initial_utilisation: float = Field(
         0.0, ge=0, lt=1, description="initial torque as a fraction of the adhesion maximum [-]"
@@ -128,11 +151,11 @@ class Scenario(_Strict):
     adhesion_drop: float | None = Field(
         None, ge=0, le=1, description="drop of μ as a fraction (0 … 1) at adhesion_drop_time"
     )
-    adhesion_drop_time: float = Field(1.0, ge=0, description="time of the drop [s]")
+    adhesion_drop_time: float = Field(1.0, ge=0, le=1e6, description="time of the drop [s]")
     adhesion_drop_wheel: Wheel = Field("left", description="wheel whose μ drops")
-    step_size: float = Field(1e-4, gt=0, le=1e-3, description="integration step [s]")
+    step_size: float = Field(1e-4, ge=1e-7, le=1e-3, description="integration step [s]")
     output_step: float | None = Field(
-        None, gt=0, description="sample period of the Result [s]; none = every step"
+        None, gt=0, le=1e3, description="sample period of the Result [s]; none = every step"
     )
 
     @model_validator(mode="after")
@@ -141,6 +164,19 @@ class Scenario(_Strict):
             self.spraying is not None and self.hold_speed and self.initial_speed_kmh > 0
         ):
             raise ValueError("duration is required unless a held speed > 0 passes a spraying")
+        steps = self.end_time / self.step_size
+        if steps > MAX_STEPS:
+            raise ValueError(
+                f"{self.end_time:g} s at step_size {self.step_size:g} s is {steps:.3g} steps, "
+                f"more than the limit of {MAX_STEPS:.0e}: shorten the run or enlarge the step"
+            )
+        samples = self.end_time / max(self.output_step or self.step_size, self.step_size)
+        if samples > MAX_OUTPUT_SAMPLES:
+            raise ValueError(
+                f"{self.end_time:g} s sampled every {self.output_step or self.step_size:g} s is "
+                f"{samples:.3g} output samples, more than the limit of {MAX_OUTPUT_SAMPLES:.0e}: "
+                "set a larger output_step"
+            )
         return self
 
     @property

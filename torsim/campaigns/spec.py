@@ -18,6 +18,13 @@ A campaign is a TOML file (built-in ones in ``torsim/campaigns/builtin/``)::
 or, instead of ``[grid]``, an explicit list of cases: ``[[cases]]`` tables of the same keys.
 Every key is a dotted path into the vehicle (``vehicle.…``) or scenario (``scenario.…``) tree.
 Each case is identified by the SHA-256 of its full parameter tree (vehicle + scenario).
+A range of integers (``{ start = 1, stop = 5, step = 1 }``) gives integers, any other range floats.
+
+Every case is checked before anything runs or is stored (:func:`expand_cases`): its parameter
+trees are validated and a simulation is set up for it (conditions resolved, the controller
+built, the step checked against the controller's sample time), so a grid holding a case that
+cannot run is refused as a whole. A campaign may hold at most ``MAX_CASES`` cases; the count
+is the product of the grid's lengths, computed before anything is expanded.
 """
 
 from __future__ import annotations
@@ -28,7 +35,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, PrivateAttr, field_validator, model_validator
 
 from torsim.errors import TorsimInputError
 from torsim.model.parameters import (
@@ -46,19 +53,29 @@ from torsim.scenario import Scenario, load_scenario
 
 BUILTIN_DIR = Path(__file__).parent / "builtin"
 METRICS = ("summary", "events")
+# 100 000 cases of ~1–2 s each are a day on a 2-core machine: beyond that, split the campaign
+MAX_CASES = 100_000
 
 
 class Range(_Strict):
     """An inclusive range ``start, start + step, … ≤ stop``."""
 
-    start: float
-    stop: float
-    step: float = Field(gt=0)
+    start: int | float = Field(description="first value")
+    stop: int | float = Field(description="last value, inclusive")
+    step: int | float = Field(gt=0, description="increment, > 0")
 
-    def values(self) -> list[float]:
-        n = int(math.floor((self.stop - self.start) / self.step + 1e-9)) + 1
+    def count(self) -> int:
+        """Number of values, computed without building them."""
+        return int(math.floor((self.stop - self.start) / self.step + 1e-9)) + 1
+
+    def values(self) -> list[float] | list[int]:
+        n = self.count()
         if n < 1:
             raise ValueError(f"empty range {self.start} … {self.stop}")
+        if n > MAX_CASES:
+            raise ValueError(f"range of {n} values, more than the limit of {MAX_CASES} cases")
+        if all(isinstance(v, int) for v in (self.start, self.stop, self.step)):
+            return [self.start + k * self.step for k in range(n)]
         return [round(self.start + k * self.step, 12) for k in range(n)]
 
 
@@ -76,6 +93,7 @@ class CampaignSpec(_Strict):
     set: dict[str, Any] = Field(default_factory=dict)
     grid: dict[str, GridValue] = Field(default_factory=dict)
     cases: list[dict[str, Any]] = Field(default_factory=list)
+    _source: str = PrivateAttr("")  # the file it was read from, for messages
 
     @field_validator("metrics")
     @classmethod
@@ -91,10 +109,18 @@ class CampaignSpec(_Strict):
             raise ValueError("give either [grid] or [[cases]], not both")
         if not self.grid and not self.cases:
             raise ValueError("the campaign varies nothing: [grid] and [[cases]] are empty")
+        count = 1
         for key, value in self.grid.items():
-            values = value.values() if isinstance(value, Range) else value
-            if len(values) == 0:
+            n = value.count() if isinstance(value, Range) else len(value)
+            if n < 1:
                 raise ValueError(f"grid.{key} is empty")
+            count *= n
+        count = max(count, len(self.cases))
+        if count > MAX_CASES:
+            raise ValueError(
+                f"the campaign has {count:.3g} cases, more than the limit of {MAX_CASES}; "
+                "split it into smaller campaigns"
+            )
         for key in [*self.set, *self.grid, *(k for c in self.cases for k in c)]:
             if not key.startswith(("vehicle.", "scenario.")):
                 raise ValueError(f"key '{key}' must start with 'vehicle.' or 'scenario.'")
@@ -131,11 +157,26 @@ def builtin_campaigns() -> list[str]:
 
 def load_campaign(name_or_path: str) -> CampaignSpec:
     path = campaign_path(name_or_path)
-    return validate(CampaignSpec, read_toml(path), source=str(path))
+    spec = validate(CampaignSpec, read_toml(path), source=str(path))
+    spec._source = str(path)
+    return spec
 
 
-def expand_cases(spec: CampaignSpec) -> list[Case]:
-    """Every case with its full, validated parameter trees. Bad keys fail here, before any run."""
+def _case_error(spec: CampaignSpec, index: int, varied: dict, tree: str, exc: TorsimInputError):
+    """One message for a case that cannot run: the campaign file, the case, the key, why."""
+    where = ": ".join(p for p in (tree, exc.key, exc.detail) if p)
+    return TorsimInputError(f"case {index} {varied}: {where}", source=spec._source or spec.name)
+
+
+def expand_cases(spec: CampaignSpec, check_runnable: bool = True) -> list[Case]:
+    """Every case with its full, validated parameter trees. Bad keys fail here, before any run.
+
+    With ``check_runnable`` each case's simulation is also set up (not run), so that a case
+    that cannot start — an unknown condition or controller, a step that does not divide the
+    controller's sample time, overlapping sections — refuses the campaign before anything is
+    stored (~2 ms per case)."""
+    if check_runnable:
+        from torsim.simulation import Simulation  # here: Exudyn and scipy only when needed
     base_vehicle = load_vehicle(spec.vehicle)
     base_scenario = load_scenario(spec.scenario)
     cases = []
@@ -149,12 +190,20 @@ def expand_cases(spec: CampaignSpec) -> list[Case]:
         }
         try:
             vehicle = with_overrides(base_vehicle, veh_over) if veh_over else base_vehicle
+        except TorsimInputError as exc:
+            raise _case_error(spec, index, varied, "vehicle", exc) from None
+        try:
             scen_data = base_scenario.model_dump(mode="python")
             for key, value in sc_over.items():
-                set_dotted(scen_data, key, value, source=f"campaign {spec.name}")
-            scenario = validate(Scenario, scen_data, source=f"campaign {spec.name}")
+                set_dotted(scen_data, key, value, source="scenario")
+            scenario = validate(Scenario, scen_data, source="scenario")
         except TorsimInputError as exc:
-            raise TorsimInputError(f"case {index} {varied}: {exc}", source=spec.name) from None
+            raise _case_error(spec, index, varied, "scenario", exc) from None
+        if check_runnable:
+            try:
+                Simulation(vehicle, scenario)
+            except TorsimInputError as exc:
+                raise _case_error(spec, index, varied, "", exc) from None
         v_dump, s_dump = vehicle.model_dump(mode="json"), scenario.model_dump(mode="json")
         cases.append(
             Case(
@@ -167,5 +216,7 @@ def expand_cases(spec: CampaignSpec) -> list[Case]:
         )
     hashes = [c.param_hash for c in cases]
     if len(set(hashes)) != len(hashes):
-        raise TorsimInputError("two cases have the same parameters", source=spec.name)
+        raise TorsimInputError(
+            "two cases have the same parameters", source=spec._source or spec.name
+        )
     return cases

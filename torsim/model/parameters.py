@@ -4,7 +4,25 @@ A vehicle is a TOML file with the schema below; the shipped class 120 set is
 ``torsim/model/data/br120.toml`` (``--vehicle br120``). Every field carries its unit in its
 description. Values are checked on load (unknown keys, wrong types, non-positive stiffnesses,
 springs between inertias that do not exist, ...) and any failure becomes a single
-:class:`~torsim.errors.TorsimInputError` that names the file, the key and what was expected.
+:class:`~torsim.errors.TorsimInputError` that names the file, the key and what was expected
+(with the field's description and unit).
+
+One rule for every number (:class:`_Strict`, the base of every model here, in scenarios and in
+campaigns): pydantic's strict mode — a number must be a number (``true`` or ``"3"`` is not
+read as 1 or 3, ``"yes"`` is not a boolean, ``3.0`` is not an integer), and it must be finite
+(no ``inf``/``nan``). The one exception is ``wheel.transverse_radius``, where ``inf`` means a
+flat (cylindrical) tread. Each field also has a physical range, wide enough for any railway
+vehicle from a tram to a heavy-haul locomotive and narrow enough that the numerics stay
+meaningful; where a bound is not a plain physical limit the field says why:
+
+* inertias 1e-3 … 1e5 kg m^2 (a coupling half on the motor side ~0.1 kg m^2, a locomotive
+  rotor reflected to the wheels ~500 kg m^2); stiffnesses 1e3 … 1e12 Nm/rad (rubber couplings
+  ~1e5, a solid axle ~1e7, a "rigid" link ~1e3 times that); dampings 0 … 1e8 Nm s/rad;
+* wheel radius 0.1 … 1.0 m (330 mm small wheels to 2 m driving wheels), wheel load
+  1 … 500 kN (a 50 t heavy-haul axle puts 245 kN on each wheel), moduli 1 … 1000 GPa;
+* Polach's parameters: kA, kS and A = μ∞/μ0 in (0, 1] by their definition, μ0 ≤ 2,
+  B ≤ 100 s/m (the article's set has 0.7 s/m, Polach's dry and wet sets 0.6 and 0.2);
+* time constants and the controller's sample time up to 10 s and 1 s.
 
 Conventions: SI units; drive-train quantities are reflected to the wheelset side unless an
 entry says ``side = "motor"``, in which case the builder multiplies by ``gear_ratio**2``.
@@ -16,11 +34,21 @@ import copy
 import hashlib
 import json
 import tomllib
+from functools import cache
 from importlib.resources import files
 from pathlib import Path
-from typing import Any, Literal
+from types import UnionType
+from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    model_validator,
+)
 
 from torsim.errors import TorsimInputError
 
@@ -30,36 +58,73 @@ Side = Literal["wheel", "motor"]
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+    """Base of every input model: unknown keys refused, strict types, finite numbers only."""
+
+    model_config = ConfigDict(
+        extra="forbid", validate_assignment=True, strict=True, allow_inf_nan=False
+    )
+
+
+def _as_tuple(value: Any) -> Any:
+    """TOML and JSON give arrays as lists; strict mode wants a tuple for a fixed-length pair."""
+    return tuple(value) if isinstance(value, list) else value
+
+
+Pair = Annotated[tuple[float, float], BeforeValidator(_as_tuple)]
+NamePair = Annotated[tuple[str, str], BeforeValidator(_as_tuple)]
+
+
+@cache
+def builtin_condition_names() -> tuple[str, ...]:
+    """Names of the adhesion conditions shipped in ``conditions.toml``."""
+    return tuple(sorted(read_toml(DATA_DIR / "conditions.toml")))
+
+
+def _known_condition(value: str) -> str:
+    """A built-in condition name or an existing TOML file (its content is checked on use)."""
+    if value.endswith(".toml") or "/" in value:
+        if not Path(value).is_file():
+            raise ValueError(f"condition file '{value}' not found")
+    elif value not in builtin_condition_names():
+        raise ValueError(
+            f"unknown adhesion condition '{value}'; expected one of "
+            f"{list(builtin_condition_names())} or a TOML file path"
+        )
+    return value
+
+
+ConditionName = Annotated[str, AfterValidator(_known_condition)]
 
 
 class Inertia(_Strict):
     """One rotational inertia of the drive train."""
 
-    inertia: float = Field(gt=0, description="moment of inertia [kg m^2]")
+    inertia: float = Field(ge=1e-3, le=1e5, description="moment of inertia [kg m^2]")
     side: Side = Field("wheel", description="'motor' if given on the motor side of the gear")
 
 
 class Spring(_Strict):
     """A torsional spring-damper between two inertias of the drive train."""
 
-    between: tuple[str, str] = Field(description="names of the two inertias it connects")
-    stiffness: float = Field(gt=0, description="torsional stiffness [Nm/rad]")
-    damping: float = Field(ge=0, description="torsional damping rate [Nm s/rad]")
+    between: NamePair = Field(description="names of the two inertias it connects")
+    stiffness: float = Field(ge=1e3, le=1e12, description="torsional stiffness [Nm/rad]")
+    damping: float = Field(ge=0, le=1e8, description="torsional damping rate [Nm s/rad]")
     side: Side = Field("wheel", description="'motor' if given on the motor side of the gear")
 
 
 class DriveTrain(_Strict):
     """The rotational chain (or tree) from rotor to wheels."""
 
-    gear_ratio: float = Field(gt=0, description="motor speed / wheel speed [-]")
+    gear_ratio: float = Field(ge=0.1, le=30, description="motor speed / wheel speed [-]")
     inertias: dict[str, Inertia] = Field(description="inertias by name, rotor first")
     springs: dict[str, Spring] = Field(description="spring-dampers by name")
     motor: str = Field("rotor", description="inertia the motor torque acts on")
     right_wheel: str = Field("right_wheel", description="directly driven wheel (contact 1)")
     left_wheel: str = Field("left_wheel", description="indirectly driven wheel (contact 2)")
     axle: str = Field("wheelset_axle", description="spring whose torque is the dynamic torque")
-    axle_diameter: float = Field(0.2, gt=0, description="axle shaft diameter for stress [m]")
+    axle_diameter: float = Field(
+        0.2, ge=0.01, le=1.0, description="axle shaft diameter for stress [m]"
+    )
 
     @model_validator(mode="after")
     def _check_topology(self) -> DriveTrain:
@@ -115,13 +180,18 @@ class DriveTrain(_Strict):
 class Wheel(_Strict):
     """Wheel and rail geometry and material at the contact."""
 
-    radius: float = Field(gt=0, description="rolling radius r_w [m]")
-    load: float = Field(gt=0, description="static wheel load Q [N]")
+    radius: float = Field(ge=0.1, le=1.0, description="rolling radius r_w [m]")
+    load: float = Field(ge=1e3, le=5e5, description="static wheel load Q [N]")
     transverse_radius: float | None = Field(
-        None, description="wheel tread transverse radius [m]; none = flat (conical) tread"
+        None,
+        ge=0.01,
+        allow_inf_nan=True,  # inf is meaningful here: no transverse curvature (flat tread)
+        description="wheel tread transverse radius [m], >= 0.01; inf or none = flat tread",
     )
-    rail_head_radius: float = Field(gt=0, description="rail head transverse radius [m]")
-    youngs_modulus: float = Field(gt=0, description="Young's modulus E of wheel and rail [Pa]")
+    rail_head_radius: float = Field(ge=0.01, le=100, description="rail head transverse radius [m]")
+    youngs_modulus: float = Field(
+        ge=1e9, le=1e12, description="Young's modulus E of wheel and rail [Pa]"
+    )
     poisson: float = Field(ge=0, le=0.5, description="Poisson's ratio nu [-]")
 
 
@@ -129,18 +199,21 @@ class Contact(_Strict):
     """Tangential contact law and adhesion condition."""
 
     law: Literal["polach", "fastsim", "kalker"] = Field("polach", description="contact law")
-    condition: str = Field(
+    condition: ConditionName = Field(
         "article", description="adhesion condition: a built-in name or a TOML file path"
     )
-    mu0: float | None = Field(None, gt=0, description="override of the condition's mu0 [-]")
+    mu0: float | None = Field(None, gt=0, le=2, description="override of the condition's mu0 [-]")
     k_a: float | None = Field(None, gt=0, le=1, description="override: Polach kA [-]")
     k_s: float | None = Field(None, gt=0, le=1, description="override: Polach kS [-]")
     polach_a: float | None = Field(None, gt=0, le=1, description="override: Polach A [-]")
-    polach_b: float | None = Field(None, ge=0, description="override: Polach B [s/m]")
+    polach_b: float | None = Field(None, ge=0, le=100, description="override: Polach B [s/m]")
     v_min: float = Field(
-        0.1, gt=0, description="creepage regularisation speed [m/s]: s = w / max(|V|, v_min)"
+        0.1,
+        gt=0,
+        le=10,
+        description="creepage regularisation speed [m/s]: s = w / sqrt(V^2 + v_min^2)",
     )
-    fastsim_grid: int = Field(24, ge=4, description="FASTSIM strips and elements per strip")
+    fastsim_grid: int = Field(24, ge=4, le=200, description="FASTSIM strips and elements per strip")
     fastsim_pressure: Literal["parabolic", "hertz"] = Field(
         "parabolic", description="FASTSIM traction bound: Kalker's parabolic or Hertzian pressure"
     )
@@ -149,26 +222,43 @@ class Contact(_Strict):
 class Motor(_Strict):
     """Torque-controlled traction motor as a PT2 element (article eq. 8)."""
 
-    t_ers: float = Field(gt=0, description="substitute time constant T_ers [s]")
-    t_i: float = Field(gt=0, description="time constant T_I [s]")
+    t_ers: float = Field(gt=0, le=10, description="substitute time constant T_ers [s]")
+    t_i: float = Field(gt=0, le=10, description="time constant T_I [s]")
+
+    @model_validator(mode="after")
+    def _underdamped(self) -> Motor:
+        # control/motor.py solves the PT2 in closed form for the underdamped case only
+        # (the article's set: T_I = 2 T_ers)
+        if not self.t_i < 4 * self.t_ers:
+            raise ValueError(
+                f"t_i ({self.t_i} s) must be below 4 t_ers ({4 * self.t_ers} s): torsim's PT2 "
+                "motor is underdamped"
+            )
+        return self
 
 
 class Control(_Strict):
     """Drive/slip controller, chosen by ``kind``."""
 
     kind: str = Field("schwartz", description="schwartz | constant_torque | open_loop | speed_hold")
-    sample_time: float = Field(1e-3, gt=0, description="controller sample time [s]")
-    delta_a: float = Field(0.275, gt=0, description="Schwartz acceleration offset [m/s^2]")
-    delta_m: float = Field(100.0, gt=0, description="Schwartz torque deviation, motor side [Nm]")
-    k_p: float = Field(13.3e3, gt=0, description="speed controller gain, wheel side [Nm s/rad]")
+    sample_time: float = Field(1e-3, ge=1e-5, le=1, description="controller sample time [s]")
+    delta_a: float = Field(0.275, gt=0, le=100, description="Schwartz acceleration offset [m/s^2]")
+    delta_m: float = Field(
+        100.0, gt=0, le=1e6, description="Schwartz torque deviation, motor side [Nm]"
+    )
+    k_p: float = Field(
+        13.3e3, gt=0, le=1e9, description="speed controller gain, wheel side [Nm s/rad]"
+    )
     accel_filter_time: float = Field(
-        0.2, gt=0, description="time constant of the vehicle-acceleration estimate [s]"
+        0.2, gt=0, le=100, description="time constant of the vehicle-acceleration estimate [s]"
     )
     torque_filter_time: float = Field(
-        0.025, ge=0, description="smoothing of M_set for the peak storage [s]; 0 = none"
+        0.025, ge=0, le=100, description="smoothing of M_set for the peak storage [s]; 0 = none"
     )
-    torque: float = Field(0.0, description="constant_torque: set value, wheel side [Nm]")
-    table: list[tuple[float, float]] = Field(
+    torque: float = Field(
+        0.0, ge=-1e7, le=1e7, description="constant_torque: set value, wheel side [Nm]"
+    )
+    table: list[Pair] = Field(
         default_factory=list, description="open_loop: [time s, torque Nm wheel side] pairs"
     )
 
@@ -176,12 +266,12 @@ class Control(_Strict):
 class Train(_Strict):
     """The train the locomotive pulls, for resistance and inertia (quarter model per axle)."""
 
-    mass: float = Field(gt=0, description="total train mass, locomotive included [kg]")
-    driven_axles: int = Field(4, ge=1, description="driven axles sharing the train [-]")
+    mass: float = Field(ge=1e3, le=1e8, description="total train mass, locomotive included [kg]")
+    driven_axles: int = Field(4, ge=1, le=1000, description="driven axles sharing the train [-]")
     kind: Literal["passenger", "cargo"] = Field("passenger", description="for k_air")
-    k_roll: float = Field(1.5e-3, ge=0, description="rolling resistance factor [-] (eq. 6)")
+    k_roll: float = Field(1.5e-3, ge=0, le=0.1, description="rolling resistance factor [-] (eq. 6)")
     k_air: float | None = Field(
-        None, ge=0, description="air resistance factor [(km/h)^-2] (eq. 7); none = by kind"
+        None, ge=0, le=1e-3, description="air resistance factor [(km/h)^-2] (eq. 7); none = by kind"
     )
 
     @property
@@ -217,12 +307,24 @@ def stable_hash(data: Any) -> str:
 
 
 def read_toml(path: Path) -> dict:
-    """Read a TOML file; a missing or malformed file is a TorsimInputError naming it."""
+    """Read a TOML file (UTF-8, as TOML requires); a missing, unreadable, non-UTF-8 or malformed
+    file is a TorsimInputError naming it."""
+    path = Path(path)
     try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
+        text = path.read_bytes().decode("utf-8")
+        return tomllib.loads(text)
     except FileNotFoundError:
         raise TorsimInputError("file not found", source=str(path)) from None
+    except IsADirectoryError:
+        raise TorsimInputError("is a directory; expected a TOML file", source=str(path)) from None
+    except UnicodeDecodeError as exc:
+        raise TorsimInputError(
+            f"not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start}); "
+            "expected a TOML file",
+            source=str(path),
+        ) from None
+    except OSError as exc:
+        raise TorsimInputError(f"cannot be read ({exc.strerror})", source=str(path)) from None
     except tomllib.TOMLDecodeError as exc:
         raise TorsimInputError(f"not valid TOML ({exc})", source=str(path)) from None
 
@@ -265,23 +367,76 @@ def validate(model: type[BaseModel], data: dict, source: str) -> Any:
     try:
         return model.model_validate(data)
     except ValidationError as exc:
-        raise TorsimInputError(describe_validation_error(exc), source=source) from None
+        raise TorsimInputError(describe_validation_error(exc, model), source=source) from None
 
 
-def describe_validation_error(exc: ValidationError) -> str:
-    """One line per pydantic error: 'key: what was expected (got …)'."""
+def describe_validation_error(exc: ValidationError, model: type[BaseModel] | None = None) -> str:
+    """All pydantic errors on one line: 'key: what was expected (got …) — description [unit]'.
+
+    ``model`` (the validated class) lets each error quote its field's description, which
+    carries the unit."""
     parts = []
-    for err in exc.errors():
-        key = ".".join(str(p) for p in err["loc"])
-        msg = err["msg"]
+    for err in exc.errors(include_url=False):
+        loc = [p for p in err["loc"] if not _is_union_tag(p)]
+        key = ".".join(str(p) for p in loc)
+        msg = err["msg"].removeprefix("Value error, ")
         if err["type"] == "extra_forbidden":
             msg = "unknown key"
         elif err["type"] == "missing":
             msg = "required key is missing"
         got = err.get("input")
         got_txt = "" if err["type"] in ("missing", "extra_forbidden") else f" (got {got!r})"
-        parts.append(f"{key}: {msg}{got_txt}" if key else f"{msg}{got_txt}")
-    return "; ".join(parts)
+        if isinstance(got, dict | list) and len(repr(got)) > 80:
+            got_txt = f" (got a {type(got).__name__})"
+        about = field_description(model, loc) if model is not None else None
+        about_txt = f" — {about}" if about else ""
+        text = f"{msg}{got_txt}{about_txt}"
+        parts.append(f"{key}: {text}" if key else text)
+    return " ".join("; ".join(parts).split())  # one line, whatever the messages hold
+
+
+def _is_union_tag(part: Any) -> bool:
+    """pydantic puts the tried member of a union into ``loc`` ('float', 'list[...]', 'Range')."""
+    return isinstance(part, str) and (part[:1].isupper() or "[" in part or part in _TYPE_TAGS)
+
+
+_TYPE_TAGS = {"float", "int", "str", "bool", "none", "function-after", "function-before"}
+
+
+def field_description(model: type[BaseModel], loc: list) -> str | None:
+    """The ``description`` of the field at ``loc`` (dict keys and list indices followed)."""
+    info, typ = None, model
+    for part in loc:
+        typ = _model_in(typ)
+        if isinstance(typ, type) and issubclass(typ, BaseModel):
+            if part not in typ.model_fields:
+                return None
+            info = typ.model_fields[part]
+            typ = info.annotation
+        else:  # a dict value, a list or tuple item
+            args = get_args(_unwrap(typ))
+            typ = args[-1] if args else None
+    return info.description if info is not None else None
+
+
+def _unwrap(typ: Any) -> Any:
+    """``Annotated[X, ...]`` → X."""
+    while get_origin(typ) is Annotated:
+        typ = get_args(typ)[0]
+    return typ
+
+
+def _model_in(typ: Any) -> Any:
+    """The model class in ``X | None`` or ``Annotated[X, ...]``, else the type itself."""
+    typ = _unwrap(typ)
+    if get_origin(typ) in (Union, UnionType):
+        for arg in get_args(typ):
+            arg = _unwrap(arg)
+            if isinstance(arg, type) and issubclass(arg, BaseModel):
+                return arg
+        members = [a for a in get_args(typ) if a is not type(None)]
+        return members[0] if len(members) == 1 else typ
+    return typ
 
 
 def names_in(folder: Path, exclude: tuple[str, ...] = ()) -> list[str]:
