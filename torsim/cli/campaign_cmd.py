@@ -9,7 +9,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-from torsim.cli.common import clean_errors, print_json
+from torsim.cli.common import clean_errors, output_dir, print_json
 from torsim.errors import TorsimInputError
 
 app = typer.Typer(no_args_is_help=True)
@@ -175,6 +175,7 @@ def plot(
     """Figures 14 and 15 (and peak torque over speed) from the database alone."""
     from torsim import plots
 
+    out = output_dir(out, "--out")  # before any figure is drawn
     store = _open(db, name)
     events = store.events(name)
     if events.empty:

@@ -5,8 +5,10 @@ from __future__ import annotations
 import functools
 import json
 import math
+import os
 import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import typer
@@ -17,14 +19,20 @@ from torsim.model.parameters import split_override
 EXIT_BAD_INPUT = 2
 
 
+def one_line(text: str) -> str:
+    """``text`` with every run of whitespace (newlines too) as one space."""
+    return " ".join(str(text).split())
+
+
 def fail(message: str) -> None:
     """Print one line to stderr and exit with code 2."""
-    typer.echo(f"torsim: error: {message}", err=True)
+    typer.echo(f"torsim: error: {one_line(message)}", err=True)
     raise typer.Exit(EXIT_BAD_INPUT)
 
 
 def clean_errors(func: Callable) -> Callable:
-    """Turn TorsimInputError into one message on stderr and exit code 2."""
+    """Turn TorsimInputError — and a file that cannot be written or read (an OSError naming a
+    file: a full disk, no permission) — into one message on stderr and exit code 2."""
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
@@ -32,8 +40,68 @@ def clean_errors(func: Callable) -> Callable:
             return func(*args, **kwargs)
         except TorsimInputError as exc:
             fail(str(exc))
+        except OSError as exc:
+            if exc.filename is None:  # not a file (a network error, say): not ours to word
+                raise
+            fail(f"{exc.filename}: {exc.strerror or exc}")
 
     return wrapper
+
+
+def output_file(path: Path | None, option: str) -> Path | None:
+    """Check an output file option (``--plot``, ``--csv``) before any work is done: not a
+    directory, in a folder that exists and is writable. Nothing is created here."""
+    if path is None:
+        return None
+    path = Path(path)
+    if path.is_dir():
+        raise TorsimInputError(f"'{path}' is a directory; expected a file path", source=option)
+    _writable_folder(path.parent, path, option)
+    return path
+
+
+def output_dir(path: Path | None, option: str) -> Path | None:
+    """Check an output directory option (``--out``): an existing directory, or a new one whose
+    parent folder exists (created like ``mkdir``, not ``mkdir -p``, so that a typo in a parent
+    does not silently make a tree elsewhere). Nothing is created here."""
+    if path is None:
+        return None
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise TorsimInputError(
+            f"'{path}' exists and is not a directory; expected a directory", source=option
+        )
+    if path.is_dir():
+        _writable_folder(path, path, option)
+    else:
+        _writable_folder(path.parent, path, option)
+    return path
+
+
+def _writable_folder(folder: Path, path: Path, option: str) -> None:
+    folder = folder if str(folder) else Path(".")
+    if not folder.is_dir():
+        what = "is not a directory" if folder.exists() else "does not exist"
+        raise TorsimInputError(f"folder '{folder}' of '{path}' {what}", source=option)
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise TorsimInputError(f"folder '{folder}' of '{path}' is not writable", source=option)
+
+
+def image_file(path: Path | None, option: str) -> Path | None:
+    """:func:`output_file` for a figure, whose suffix must be a format matplotlib can write
+    (no suffix: PNG)."""
+    path = output_file(path, option)
+    if path is not None and path.suffix:
+        from matplotlib.figure import Figure
+
+        formats = Figure().canvas.get_supported_filetypes()
+        if path.suffix[1:].lower() not in formats:
+            raise TorsimInputError(
+                f"cannot write a figure as '{path.suffix}'; expected one of "
+                f"{sorted('.' + f for f in formats)}",
+                source=option,
+            )
+    return path
 
 
 def _jsonable(obj: Any) -> Any:
@@ -53,8 +121,16 @@ def print_json(data: dict) -> None:
     sys.stdout.write(json.dumps(_jsonable(data), indent=2) + "\n")
 
 
-def parse_floats(text: str, what: str) -> list[float]:
-    """'1,2.5,3' → [1.0, 2.5, 3.0]; anything else is a clean error naming the option."""
+def parse_floats(
+    text: str,
+    what: str,
+    low: float = -math.inf,
+    high: float = math.inf,
+    unit: str = "",
+    low_open: bool = False,
+) -> list[float]:
+    """'1,2.5,3' → [1.0, 2.5, 3.0]: finite numbers in ``low`` … ``high`` [``unit``] (``low``
+    itself excluded if ``low_open``); anything else is a clean error naming the option."""
     try:
         values = [float(x) for x in text.split(",") if x.strip()]
     except ValueError:
@@ -63,7 +139,24 @@ def parse_floats(text: str, what: str) -> list[float]:
         ) from None
     if not values:
         raise TorsimInputError("expected at least one number", source=what)
+    for v in values:
+        below = v <= low if low_open else v < low
+        if not math.isfinite(v) or below or v > high:
+            lo = f"> {low:g}" if low_open else f">= {low:g}"
+            bounds = [b for b, lim in ((lo, low), (f"<= {high:g}", high)) if math.isfinite(lim)]
+            expected = " ".join(["expected finite numbers", " and ".join(bounds), unit])
+            raise TorsimInputError(f"{one_line(expected)}, got {v:g}", source=what)
     return values
+
+
+def check_number(value: float, what: str, low: float, high: float, unit: str = "") -> float:
+    """A numeric option: finite and in ``low`` … ``high`` [``unit``]."""
+    if not (math.isfinite(value) and low <= value <= high):
+        raise TorsimInputError(
+            f"expected a finite number in {low:g} … {high:g} {unit}".rstrip() + f", got {value}",
+            source=what,
+        )
+    return value
 
 
 def parse_sets(items: list[str] | None) -> list[tuple[str, Any]]:

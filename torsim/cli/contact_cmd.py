@@ -8,7 +8,15 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from torsim.cli.common import clean_errors, parse_floats, parse_sets, print_json
+from torsim.cli.common import (
+    check_number,
+    clean_errors,
+    image_file,
+    output_file,
+    parse_floats,
+    parse_sets,
+    print_json,
+)
 from torsim.errors import TorsimInputError
 from torsim.model.parameters import load_vehicle
 
@@ -32,6 +40,9 @@ def curves(
     # imported here, not at the top: scipy's import costs every other command ~0.4 s
     from torsim.model.contact import LAWS, adhesion_curve, contact_patch, resolve_condition
 
+    plot, csv = image_file(plot, "--plot"), output_file(csv, "--csv")
+    kmh = parse_floats(speeds, "--speeds", 0.0, 600.0, "km/h")
+    check_number(max_slip, "--max-slip", 1e-3, 100.0, "m/s")
     veh = load_vehicle(vehicle, parse_sets(sets))
     laws = [x.strip() for x in law.split(",") if x.strip()]
     for name in laws:
@@ -39,8 +50,6 @@ def curves(
             raise TorsimInputError(
                 f"unknown law '{name}'; expected one of {list(LAWS)}", source="--law"
             )
-    if max_slip <= 0:
-        raise TorsimInputError(f"must be > 0 m/s, got {max_slip}", source="--max-slip")
     cond = resolve_condition(veh.contact, condition)
     patch = contact_patch(veh.wheel)
     import numpy as np
@@ -58,7 +67,7 @@ def curves(
             veh.contact.fastsim_pressure,
         )
         for name in laws
-        for v in parse_floats(speeds, "--speeds")
+        for v in kmh
     ]
     if plot is not None:
         from torsim.plots import plot_adhesion_curves
@@ -78,7 +87,6 @@ def curves(
             )
             for c in result
         ]
-        Path(csv).parent.mkdir(parents=True, exist_ok=True)
         pd.concat(frames).to_csv(csv, index=False)
     if as_json:
         print_json(

@@ -8,7 +8,14 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from torsim.cli.common import clean_errors, parse_floats, parse_sets, print_json
+from torsim.cli.common import (
+    check_number,
+    clean_errors,
+    image_file,
+    parse_floats,
+    parse_sets,
+    print_json,
+)
 from torsim.errors import TorsimInputError
 from torsim.model.parameters import load_vehicle
 
@@ -33,6 +40,7 @@ def modal(
     """Eigenfrequencies, damping ratios and mode shapes of the levitating drive train."""
     from torsim.model.modal import modal_analysis  # here: keeps scipy out of other commands
 
+    plot = image_file(plot, "--plot")
     veh = load_vehicle(vehicle, parse_sets(sets))
     result = modal_analysis(veh.drivetrain)
     if plot is not None:
@@ -73,8 +81,9 @@ def identify(
     """Fit the inertias (equal wheels) to measured eigenfrequencies; list every exact solution."""
     from torsim.model.modal import choose_physical, identify_inertias
 
+    target_hz = parse_floats(targets, "--targets", 0.0, 1e5, "Hz", low_open=True)
+    check_number(starts, "--starts", 1, 10_000)
     veh = load_vehicle(vehicle, parse_sets(sets))
-    target_hz = parse_floats(targets, "--targets")
     try:
         solutions = identify_inertias(veh.drivetrain, target_hz, starts=starts)
     except ValueError as exc:

@@ -8,7 +8,7 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-from torsim.cli.common import clean_errors, parse_sets, print_json
+from torsim.cli.common import clean_errors, one_line, output_dir, parse_sets, print_json
 from torsim.cli.model_cmd import SET_HELP, VEHICLE_HELP
 from torsim.model.parameters import load_vehicle
 from torsim.scenario import load_scenario
@@ -51,6 +51,7 @@ def simulate(
     """Simulate one scenario in the time domain (drive train + contact + motor + control)."""
     from torsim.simulation import Simulation, SimulationFailed
 
+    out = output_dir(out, "--out")
     vehicle_sets, scenario_sets = split_sets(sets)
     veh = load_vehicle(vehicle, vehicle_sets)
     scen = load_scenario(scenario, scenario_sets)
@@ -58,7 +59,7 @@ def simulate(
     try:
         result = run_with_progress(sim, f"simulate {scen.name}", quiet=as_json)
     except SimulationFailed as exc:
-        typer.echo(f"torsim: simulation failed: {exc}", err=True)
+        typer.echo(f"torsim: simulation failed: {one_line(exc)}", err=True)
         raise typer.Exit(1) from None
     summary = result.summary()
     from torsim.analysis import torsional_events

@@ -9,14 +9,16 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from torsim.cli.common import clean_errors, parse_floats, parse_sets, print_json
+from torsim.cli.common import clean_errors, image_file, parse_floats, parse_sets, print_json
 from torsim.cli.model_cmd import SET_HELP, VEHICLE_HELP
 from torsim.errors import TorsimInputError
 from torsim.model.parameters import load_vehicle
 
+MAX_POINTS = 5000  # slip velocities per speed: each is a linearisation and an eigenproblem
+
 
 def parse_range(text: str) -> np.ndarray:
-    """'A:B:N' → N slip velocities from A to B [m/s]."""
+    """'A:B:N' → N slip velocities from A to B [m/s], 0 <= A < B <= 100, 2 <= N <= 5000."""
     try:
         a, b, n = text.split(":")
         a, b, n = float(a), float(b), int(n)
@@ -24,9 +26,10 @@ def parse_range(text: str) -> np.ndarray:
         raise TorsimInputError(
             f"expected A:B:N (m/s, m/s, count), got '{text}'", source="--slip-range"
         ) from None
-    if not 0 <= a < b or n < 2:
+    if not (0 <= a < b <= 100 and 2 <= n <= MAX_POINTS):
         raise TorsimInputError(
-            f"expected 0 <= A < B and N >= 2, got '{text}'", source="--slip-range"
+            f"expected 0 <= A < B <= 100 m/s and 2 <= N <= {MAX_POINTS}, got '{text}'",
+            source="--slip-range",
         )
     return np.linspace(a, b, n)
 
@@ -46,15 +49,12 @@ def stability(
     """Linearise about each steady operating point; damping of every mode, tracked by shape."""
     from torsim.stability import adhesion_maximum, critical_slip, stability_map, wheelset_mode
 
+    plot = image_file(plot, "--plot")
+    # > 0: the contact is linearised at V
+    kmh = parse_floats(speeds, "--speeds", 0.0, 600.0, "km/h", low_open=True)
+    slips = parse_range(slip_range)
     veh = load_vehicle(vehicle, parse_sets(sets))
-    kmh = parse_floats(speeds, "--speeds")
-    if any(v <= 0 for v in kmh):
-        raise TorsimInputError(
-            "speeds must be > 0 km/h (the contact is linearised at V)", source="--speeds"
-        )
-    frame = stability_map(
-        veh, kmh, parse_range(slip_range), condition, control=not no_control, hold_speed=hold_speed
-    )
+    frame = stability_map(veh, kmh, slips, condition, control=not no_control, hold_speed=hold_speed)
     mode = wheelset_mode(frame)
     crit = critical_slip(frame, mode)
     maxima = {v: adhesion_maximum(veh, v, condition) for v in kmh}

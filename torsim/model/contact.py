@@ -30,7 +30,7 @@ from scipy.optimize import brentq
 from scipy.special import ellipe, ellipk
 
 from torsim.errors import TorsimInputError
-from torsim.model.parameters import DATA_DIR, Contact, Wheel, read_toml
+from torsim.model.parameters import DATA_DIR, ConditionFile, Contact, Wheel, read_toml, validate
 
 LAWS = ("polach", "fastsim", "kalker")
 
@@ -226,9 +226,6 @@ class AdhesionCondition:
             )
 
 
-_CONDITION_KEYS = {"mu0", "k_a", "k_s", "polach_a", "polach_b", "description"}
-
-
 def builtin_conditions() -> dict[str, dict]:
     """The shipped named conditions (article, dry, wet) as raw dicts."""
     return read_toml(DATA_DIR / "conditions.toml")
@@ -247,18 +244,11 @@ def load_condition(name_or_path: str) -> AdhesionCondition:
             f"{sorted(builtins)} or a TOML file path",
             key="contact.condition",
         )
-    unknown = set(data) - _CONDITION_KEYS
-    missing = (_CONDITION_KEYS - {"description"}) - set(data)
-    if unknown:
-        raise TorsimInputError(f"unknown key(s) {sorted(unknown)}", source=source)
-    if missing:
-        raise TorsimInputError(f"missing key(s) {sorted(missing)}", source=source)
-    try:
-        values = {k: float(data[k]) for k in _CONDITION_KEYS - {"description"}}
-    except (TypeError, ValueError):
-        raise TorsimInputError("all five keys must be numbers", source=source) from None
+    if not isinstance(data, dict):
+        raise TorsimInputError("expected a table of the five Polach keys", source=source)
+    values = validate(ConditionFile, data, source=source).model_dump()  # strict, finite, ranged
     name = Path(name_or_path).stem if source != "conditions.toml" else name_or_path
-    return AdhesionCondition(name=name, description=str(data.get("description", "")), **values)
+    return AdhesionCondition(name=name, **values)
 
 
 def resolve_condition(contact: Contact, name: str | None = None) -> AdhesionCondition:

@@ -219,6 +219,24 @@ class Contact(_Strict):
     )
 
 
+class ConditionFile(_Strict):
+    """A named adhesion condition: Polach's five parameters (article eqs. 2-5), as in
+    ``conditions.toml`` or a user's condition file."""
+
+    description: str = ""
+    mu0: float = Field(gt=0, le=2, description="maximum friction coefficient mu0 [-]")
+    k_a: float = Field(gt=0, le=1, description="Polach kA, reduction in the adhesion area [-]")
+    k_s: float = Field(gt=0, le=1, description="Polach kS, reduction in the slip area [-]")
+    polach_a: float = Field(gt=0, le=1, description="Polach A = mu_inf / mu0 [-]")
+    polach_b: float = Field(ge=0, le=100, description="Polach B, friction decay [s/m]")
+
+    @model_validator(mode="after")
+    def _ks_below_ka(self) -> ConditionFile:
+        if not self.k_s <= self.k_a:
+            raise ValueError(f"Polach requires k_s <= k_a, got k_s = {self.k_s}, k_a = {self.k_a}")
+        return self
+
+
 class Motor(_Strict):
     """Torque-controlled traction motor as a PT2 element (article eq. 8)."""
 
