@@ -33,9 +33,9 @@ import itertools
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from pydantic import Field, PrivateAttr, field_validator, model_validator
+from pydantic import Discriminator, Field, PrivateAttr, Tag, field_validator, model_validator
 
 from torsim.errors import TorsimInputError
 from torsim.model.parameters import (
@@ -79,7 +79,14 @@ class Range(_Strict):
         return [round(self.start + k * self.step, 12) for k in range(n)]
 
 
-GridValue = list[Any] | Range
+def _grid_kind(value: Any) -> str:
+    return "range" if isinstance(value, dict | Range) else "list"
+
+
+# a table is a Range, anything else a list of values (one error message, not one per member)
+GridValue = Annotated[
+    Annotated[list[Any], Tag("list")] | Annotated[Range, Tag("range")], Discriminator(_grid_kind)
+]
 
 
 class CampaignSpec(_Strict):

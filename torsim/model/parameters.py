@@ -393,7 +393,7 @@ def describe_validation_error(exc: ValidationError, model: type[BaseModel] | Non
 
     ``model`` (the validated class) lets each error quote its field's description, which
     carries the unit."""
-    parts = []
+    parts: dict[str, str] = {}  # by key: the members of a union report one key twice
     for err in exc.errors(include_url=False):
         loc = [p for p in err["loc"] if not _is_union_tag(p)]
         key = ".".join(str(p) for p in loc)
@@ -404,13 +404,15 @@ def describe_validation_error(exc: ValidationError, model: type[BaseModel] | Non
             msg = "required key is missing"
         got = err.get("input")
         got_txt = "" if err["type"] in ("missing", "extra_forbidden") else f" (got {got!r})"
-        if isinstance(got, dict | list) and len(repr(got)) > 80:
-            got_txt = f" (got a {type(got).__name__})"
+        if isinstance(got, dict):  # an error of a whole table (a model validator): no echo
+            got_txt = ""
+        elif isinstance(got, list) and len(repr(got)) > 80:
+            got_txt = " (got a list)"
         about = field_description(model, loc) if model is not None else None
         about_txt = f" — {about}" if about else ""
         text = f"{msg}{got_txt}{about_txt}"
-        parts.append(f"{key}: {text}" if key else text)
-    return " ".join("; ".join(parts).split())  # one line, whatever the messages hold
+        parts[key] = f"{key}: {text}" if key else text
+    return " ".join("; ".join(parts.values()).split())  # one line, whatever the messages hold
 
 
 def _is_union_tag(part: Any) -> bool:
@@ -418,7 +420,17 @@ def _is_union_tag(part: Any) -> bool:
     return isinstance(part, str) and (part[:1].isupper() or "[" in part or part in _TYPE_TAGS)
 
 
-_TYPE_TAGS = {"float", "int", "str", "bool", "none", "function-after", "function-before"}
+_TYPE_TAGS = {
+    "float",
+    "int",
+    "str",
+    "bool",
+    "none",
+    "list",
+    "range",
+    "function-after",
+    "function-before",
+}
 
 
 def field_description(model: type[BaseModel], loc: list) -> str | None:
