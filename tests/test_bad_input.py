@@ -256,6 +256,8 @@ GRID_CASES = {
     "step and sample time": ('"vehicle.control.sample_time" = [1e-3, 3.3e-4]',
                              ["case 1", "sample_time", "whole multiple"]),
     "string boolean": ('"scenario.hold_speed" = ["yes"]', ["case 0", "hold_speed", "boolean"]),
+    "subnormal step": ('"scenario.adhesion_drop" = { start = 0.0, stop = 1.0, step = 1e-320 }',
+                       ["1e+300 cases"]),
     "1e9 cases": ('"scenario.adhesion_drop" = { start = 0.0, stop = 1.0, step = 1e-9 }',
                   ["1e+09 cases", str(MAX_CASES)]),
     "product of lists": (

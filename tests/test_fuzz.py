@@ -240,7 +240,7 @@ def set_keys():
     vehicle = flat(load_vehicle("br120").model_dump(mode="python"))
     scenario = flat(Scenario.model_validate(tomllib.loads(SCENARIO)).model_dump(mode="python"))
     return vehicle + [
-        (f"scenario.{k}", v) for k, v in scenario if not k.startswith(("steps", "sec"))
+        (f"scenario.{k}", v) for k, v in scenario if not k.startswith(("steps", "sections"))
     ]
 
 

@@ -16,6 +16,12 @@ A scenario is a TOML file (built-in ones in ``torsim/model/data/scenarios/``) va
   until the vehicle has passed the last dry gap.
 
 Where no section applies, the vehicle's ``contact.condition`` holds with factor 1.
+
+Numbers follow the rule of every input model (strict, finite, in a physical range: see
+``torsim/model/parameters.py``). A scenario that could not finish is refused when it is
+validated: more than ``MAX_STEPS`` integration steps (duration / step_size; 1e7 is 1000 s at the
+default step) or more than ``MAX_OUTPUT_SAMPLES`` output samples (1e6, ~0.5 GB; set
+``output_step``).
 """
 
 from __future__ import annotations

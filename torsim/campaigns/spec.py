@@ -66,7 +66,8 @@ class Range(_Strict):
 
     def count(self) -> int:
         """Number of values, computed without building them."""
-        return int(math.floor((self.stop - self.start) / self.step + 1e-9)) + 1
+        n = (self.stop - self.start) / self.step  # may overflow to inf for a tiny step
+        return int(math.floor(min(n, 1e300) + 1e-9)) + 1
 
     def values(self) -> list[float] | list[int]:
         n = self.count()
