@@ -151,6 +151,7 @@ def test_flat_tread_stays_meaningful(br120):
 OPTION_CASES = {
     "nan speeds": (["contact", "curves", "--speeds", "20,nan"], ["--speeds", "nan"]),
     "negative speed": (["contact", "curves", "--speeds", "-5"], ["--speeds", ">= 0", "km/h"]),
+    "no law": (["contact", "curves", "--law", ","], ["--law", "polach"]),
     "nan max slip": (["contact", "curves", "--max-slip", "nan"], ["--max-slip", "m/s"]),
     "negative targets": (
         ["identify", "--targets", "-21,50.76,181.77,238.28,307.24"],

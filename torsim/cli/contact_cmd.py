@@ -45,6 +45,8 @@ def curves(
     check_number(max_slip, "--max-slip", 1e-3, 100.0, "m/s")
     veh = load_vehicle(vehicle, parse_sets(sets))
     laws = [x.strip() for x in law.split(",") if x.strip()]
+    if not laws:
+        raise TorsimInputError(f"expected one or more of {list(LAWS)}", source="--law")
     for name in laws:
         if name not in LAWS:
             raise TorsimInputError(

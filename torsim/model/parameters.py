@@ -11,9 +11,10 @@ One rule for every number (:class:`_Strict`, the base of every model here, in sc
 campaigns): pydantic's strict mode — a number must be a number (``true`` or ``"3"`` is not
 read as 1 or 3, ``"yes"`` is not a boolean, ``3.0`` is not an integer), and it must be finite
 (no ``inf``/``nan``). The one exception is ``wheel.transverse_radius``, where ``inf`` means a
-flat (cylindrical) tread. Each field also has a physical range, wide enough for any railway
-vehicle from a tram to a heavy-haul locomotive and narrow enough that the numerics stay
-meaningful; where a bound is not a plain physical limit the field says why:
+flat (cylindrical) tread. Each field also has a range: generous sanity limits, wide enough for
+any railway vehicle from a tram to a heavy-haul locomotive, narrow enough to keep out values
+that only a typo produces and that break the numerics (a rotor of 1e-9 kg m^2, an infinite
+axle stiffness). The bounds are in each field; the main ones:
 
 * inertias 1e-3 … 1e5 kg m^2 (a coupling half on the motor side ~0.1 kg m^2, a locomotive
   rotor reflected to the wheels ~500 kg m^2); stiffnesses 1e3 … 1e12 Nm/rad (rubber couplings
