@@ -19,6 +19,12 @@ A scenario is a TOML file (built-in ones in ``torsim/model/data/scenarios/``) va
   vehicle has passed the last dry gap.
 
 Where no section applies, the vehicle's ``contact.condition`` holds with factor 1.
+
+Numbers follow the rule of every input model (strict, finite, in a physical range: see
+``torsim/model/parameters.py``). A scenario that could not finish is refused when it is
+validated: more than ``MAX_STEPS`` integration steps (duration / step_size; 1e7 is 1000 s at the
+default step) or more than ``MAX_OUTPUT_SAMPLES`` output samples (1e6, ~0.5 GB; set
+``output_step``).
 """
 
 from __future__ import annotations
@@ -35,6 +41,7 @@ from pydantic import Field, model_validator
 from torsim.errors import TorsimInputError
 from torsim.model.parameters import (
     DATA_DIR,
+    ConditionName,
     _Strict,
     named_toml,
     names_in,
@@ -44,6 +51,13 @@ from torsim.model.parameters import (
 )
 
 SCENARIO_DIR = DATA_DIR / "scenarios"
+# Limits on what cannot finish (checked when a scenario is validated, before any run):
+# 10 million integration steps is 1000 s simulated at the default 1e-4 s — about 90 s of wall
+# time on the reference machine (README, B1); one output sample costs ~0.5 kB in the Exudyn
+# sensors and the Result, so 1 million samples is ~0.5 GB.
+MAX_STEPS = 10_000_000
+MAX_OUTPUT_SAMPLES = 1_000_000
+TRACK = 1e7  # [m] bound on track positions (10 000 km): keeps sums of positions exact enough
 Wheel = Literal["right", "left", "both"]
 WHEELS = ("right", "left")
 
@@ -51,11 +65,13 @@ WHEELS = ("right", "left")
 class Section(_Strict):
     """An adhesion section of the track between ``start`` and ``end`` [m]."""
 
-    start: float = Field(description="start position along the track [m]")
-    end: float = Field(description="end position along the track [m]")
+    start: float = Field(ge=-TRACK, le=TRACK, description="start position along the track [m]")
+    end: float = Field(ge=-TRACK, le=TRACK, description="end position along the track [m]")
     wheel: Wheel = Field("both", description="wheel(s) it applies to")
-    condition: str | None = Field(None, description="adhesion condition name or TOML file")
-    mu_factor: float = Field(1.0, ge=0, description="factor on μ (input function C1) [-]")
+    condition: ConditionName | None = Field(
+        None, description="adhesion condition name or TOML file"
+    )
+    mu_factor: float = Field(1.0, ge=0, le=10, description="factor on μ (input function C1) [-]")
 
     @model_validator(mode="after")
     def _ordered(self) -> Section:
@@ -67,9 +83,9 @@ class Section(_Strict):
 class Step(_Strict):
     """A unit step of μ at ``time``: μ of ``wheel`` is multiplied by ``mu_factor`` from then on."""
 
-    time: float = Field(ge=0, description="time of the step [s]")
+    time: float = Field(ge=0, le=1e6, description="time of the step [s]")
     wheel: Wheel = Field("left", description="wheel(s) it applies to")
-    mu_factor: float = Field(ge=0, description="factor on μ from this time on [-]")
+    mu_factor: float = Field(ge=0, le=10, description="factor on μ from this time on [-]")
 
 
 def wetness_factor(wetness: float) -> float:
@@ -113,16 +129,17 @@ class Spraying(_Strict):
     campaign replays exactly.
     """
 
-    start: float = Field(5.0, ge=0, description="where the first wet section begins [m]")
+    start: float = Field(5.0, ge=0, le=TRACK, description="where the first wet section begins [m]")
     start_time: float | None = Field(
         None,
         ge=0,
+        le=1e6,
         description="instead of start: the first wet section begins where the vehicle is at "
         "this time [s] (the drive's state when the water arrives is then the same at every "
         "speed)",
     )
-    wet_length: float = Field(gt=0, description="length of each wet section [m]")
-    dry_length: float = Field(gt=0, description="dry gap after each wet section [m]")
+    wet_length: float = Field(gt=0, le=TRACK, description="length of each wet section [m]")
+    dry_length: float = Field(gt=0, le=TRACK, description="dry gap after each wet section [m]")
     count: int = Field(3, ge=1, le=100, description="number of wet sections [-]")
     wetness: dict[Literal["right", "left"], float] = Field(
         default_factory=lambda: {"left": 1.0},
@@ -132,7 +149,7 @@ class Spraying(_Strict):
         0.0, ge=0, le=1, description="relative random variation of each interval's wetness [-]"
     )
     seed: int = Field(0, ge=0, description="seed of the wetness scatter's random generator")
-    condition: str | None = Field(
+    condition: ConditionName | None = Field(
         None, description="instead of wetness: a named adhesion condition on the wet sections"
     )
     wheel: Wheel = Field("both", description="with condition: the wheel(s) whose rail is sprayed")
@@ -142,6 +159,15 @@ class Spraying(_Strict):
         for rail, level in self.wetness.items():
             if not 0.0 <= level <= 1.0:
                 raise ValueError(f"wetness.{rail} must be within 0 … 1, got {level}")
+        # a length far below the positions' rounding (e.g. 1e-9 m at 1e7 m) gives end == start
+        period = self.wet_length + self.dry_length
+        for k in range(self.count):
+            start = self.start + k * period
+            if not start + self.wet_length > start:
+                raise ValueError(
+                    f"wet section {k + 1} at {start} m has no length: wet_length "
+                    f"({self.wet_length} m) is lost in rounding"
+                )
         return self
 
     def first_start(self, speed: float) -> float:
@@ -190,14 +216,14 @@ class Scenario(_Strict):
     name: str = "custom"
     description: str = ""
     duration: float | None = Field(
-        None, gt=0, description="simulated time [s]; none = to the end of the spraying"
+        None, gt=0, le=1e6, description="simulated time [s]; none = to the end of the spraying"
     )
-    initial_speed_kmh: float = Field(0.0, ge=0, description="vehicle speed at t = 0 [km/h]")
+    initial_speed_kmh: float = Field(0.0, ge=0, le=600, description="vehicle speed at t = 0 [km/h]")
     hold_speed: bool = Field(
         False, description="a load vehicle holds the vehicle speed constant (test ride)"
     )
     traction_force: float = Field(
-        300e3, gt=0, description="driver's traction set value for the locomotive [N]"
+        300e3, gt=0, le=1e7, description="driver's traction set value for the locomotive [N]"
     )
     initial_utilisation: float = Field(
         0.0, ge=0, lt=1, description="initial torque as a fraction of the adhesion maximum [-]"
@@ -216,11 +242,11 @@ class Scenario(_Strict):
     adhesion_drop: float | None = Field(
         None, ge=0, le=1, description="drop of μ as a fraction (0 … 1) at adhesion_drop_time"
     )
-    adhesion_drop_time: float = Field(1.0, ge=0, description="time of the drop [s]")
+    adhesion_drop_time: float = Field(1.0, ge=0, le=1e6, description="time of the drop [s]")
     adhesion_drop_wheel: Wheel = Field("left", description="wheel whose μ drops")
-    step_size: float = Field(1e-4, gt=0, le=1e-3, description="integration step [s]")
+    step_size: float = Field(1e-4, ge=1e-7, le=1e-3, description="integration step [s]")
     output_step: float | None = Field(
-        None, gt=0, description="sample period of the Result [s]; none = every step"
+        None, gt=0, le=1e3, description="sample period of the Result [s]; none = every step"
     )
 
     @model_validator(mode="after")
@@ -235,6 +261,19 @@ class Scenario(_Strict):
                     "spraying.start_time needs a held speed > 0 (hold_speed = true); "
                     "give spraying.start [m] otherwise"
                 )
+        steps = self.end_time / self.step_size
+        if steps > MAX_STEPS:
+            raise ValueError(
+                f"{self.end_time:g} s at step_size {self.step_size:g} s is {steps:.3g} steps, "
+                f"more than the limit of {MAX_STEPS:.0e}: shorten the run or enlarge the step"
+            )
+        samples = self.end_time / max(self.output_step or self.step_size, self.step_size)
+        if samples > MAX_OUTPUT_SAMPLES:
+            raise ValueError(
+                f"{self.end_time:g} s sampled every {self.output_step or self.step_size:g} s is "
+                f"{samples:.3g} output samples, more than the limit of {MAX_OUTPUT_SAMPLES:.0e}: "
+                "set a larger output_step"
+            )
         return self
 
     @property

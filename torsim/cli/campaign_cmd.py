@@ -10,7 +10,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-from torsim.cli.common import clean_errors, print_json
+from torsim.cli.common import clean_errors, output_dir, print_json
 from torsim.errors import TorsimInputError
 
 app = typer.Typer(no_args_is_help=True)
@@ -217,6 +217,7 @@ def plot(
     several campaigns are overlaid in one figure each."""
     from torsim import plots
 
+    out = output_dir(out, "--out")  # before any figure is drawn
     events = _events(db, names)
     name = "_vs_".join(dict.fromkeys(names))
     if events.empty:
