@@ -225,8 +225,10 @@ def torsional_events(result, axle_diameter: float | None = None) -> list[Event]:
         slip = d[f"slip_velocity_{wheel}"].to_numpy()
         slip_before = float(slip[before].mean())
         i0 = int(np.flatnonzero(win)[0])
-        mu_av = d[f"mu_available_{wheel}"].to_numpy()
-        d_mu = float(mu_av[min(i0 + 1, len(t) - 1)] - mu_av[before][-1])
+        d_mu = float("nan")  # a measured ride has no available μ (torsim.rides.measured)
+        if f"mu_available_{wheel}" in d:
+            mu_av = d[f"mu_available_{wheel}"].to_numpy()
+            d_mu = float(mu_av[min(i0 + 1, len(t) - 1)] - mu_av[before][-1])
         sw = slip[win]
         j = first_extreme(sw, tol=1e-3)
         d_vs = float(sw[j] - slip_before)
