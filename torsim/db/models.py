@@ -6,7 +6,8 @@ Tables and their column names are the public interface users' SQL relies on:
 * ``runs``: one row per case — campaign, ``param_hash`` (SHA-256 of the full parameter tree),
   ``status`` ('done' / 'failed'), ``error``, the varied parameters as JSON (``params``) and, for
   the commonly varied ones, as columns (``speed_kmh``, ``adhesion_drop``, ``train_mass_t``,
-  ``condition``), timings and versions.
+  ``condition``), timings and versions; ``origin`` ('simulated' or 'measured') and, for an
+  imported ride, ``source_hash`` (SHA-256 of the file).
 * ``run_parameters``: every varied parameter of every run as (run_id, name, value, text) —
   the queryable form for any parameter a campaign varies.
 * ``events``: one row per adhesion change: ``run_id``, ``wheel``, ``time_s``, ``d_mu``, ``d_vs``
@@ -57,6 +58,10 @@ class Run(Base):
     status: Mapped[str] = mapped_column(String(16))
     error: Mapped[str | None] = mapped_column(Text, nullable=True)
     params: Mapped[dict] = mapped_column(JSON)
+    # 'simulated' (a campaign case) or 'measured' (an imported test ride, torsim.rides)
+    origin: Mapped[str] = mapped_column(String(16), default="simulated", server_default="simulated")
+    # SHA-256 of an imported file's bytes: the same file is stored once
+    source_hash: Mapped[str | None] = mapped_column(String(64), nullable=True, index=True)
     speed_kmh: Mapped[float | None] = mapped_column(Float, nullable=True)
     adhesion_drop: Mapped[float | None] = mapped_column(Float, nullable=True)
     train_mass_t: Mapped[float | None] = mapped_column(Float, nullable=True)
@@ -93,7 +98,7 @@ class EventRow(Base):
     wheel: Mapped[str] = mapped_column(String(8))
     kind: Mapped[str] = mapped_column(String(16))
     time_s: Mapped[float] = mapped_column(Float)
-    d_mu: Mapped[float] = mapped_column(Float)
+    d_mu: Mapped[float | None] = mapped_column(Float, nullable=True)  # NULL: not measured
     d_vs: Mapped[float] = mapped_column(Float)
     slip_before: Mapped[float] = mapped_column(Float)
     dt_max: Mapped[float | None] = mapped_column(Float, nullable=True)

@@ -17,7 +17,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 import pandas as pd
-from sqlalchemy import create_engine, event, select, text
+from sqlalchemy import create_engine, event, func, select, text
 from sqlalchemy.engine import Engine
 from sqlalchemy.exc import ArgumentError, DBAPIError, NoSuchModuleError, SQLAlchemyError
 from sqlalchemy.orm import Session
@@ -180,6 +180,77 @@ class Store:
                 run.events.append(EventRow(**row))
             s.add(run)
         return True
+
+    def add_measured_run(self, campaign: str, record: dict, description: str = "") -> dict:
+        """Store one imported ride (run, parameters, events) in one transaction.
+
+        ``record`` has the run's columns (``param_hash``, ``source_hash``, ``params``,
+        ``speed_kmh``, ``summary``, ``events``, versions). A file whose ``source_hash`` is
+        already stored (in any campaign) is not stored again: returns ``{"stored": False,
+        "run_id", "campaign"}`` of the stored one. A campaign holding simulated runs is refused
+        (``campaign run --fresh`` would delete the import with them).
+        """
+        with Session(self.engine) as s, s.begin():
+            hit = s.execute(
+                select(Run.id, Campaign.name)
+                .join(Campaign, Campaign.id == Run.campaign_id)
+                .where(Run.source_hash == record["source_hash"])
+            ).first()
+            if hit is not None:
+                return {"stored": False, "run_id": hit[0], "campaign": hit[1]}
+            camp = s.scalar(select(Campaign).where(Campaign.name == campaign))
+            if camp is None:
+                camp = Campaign(
+                    name=campaign,
+                    description=description,
+                    spec={"origin": "measured"},
+                    created_at=datetime.now(UTC),
+                )
+                s.add(camp)
+                s.flush()
+            elif s.scalar(
+                select(Run.id).where(Run.campaign_id == camp.id, Run.origin != "measured")
+            ):
+                raise TorsimInputError(
+                    f"campaign '{campaign}' holds simulated runs; import measured rides into a "
+                    "campaign of their own",
+                    source="--campaign",
+                )
+            index = s.scalar(select(func.count(Run.id)).where(Run.campaign_id == camp.id))
+            summary = record.get("summary") or {}
+            run = Run(
+                campaign_id=camp.id,
+                case_index=int(index),
+                param_hash=record["param_hash"],
+                status="done",
+                params=record["params"],
+                origin="measured",
+                source_hash=record["source_hash"],
+                speed_kmh=record.get("speed_kmh"),
+                condition=record.get("condition"),
+                speed_end_kmh=summary.get("speed_end_kmh"),
+                axle_torque_peak_nm=summary.get("axle_torque_peak_nm"),
+                wall_time_s=record.get("wall_time_s"),
+                torsim_version=record["torsim_version"],
+                exudyn_version=record.get("exudyn_version", ""),
+                finished_at=datetime.now(UTC),
+            )
+            for name, value in record["params"].items():
+                num = value if isinstance(value, float) else None
+                run.parameters.append(
+                    RunParameter(name=name, value=num, text=None if num is not None else str(value))
+                )
+            columns = set(EventRow.__table__.columns.keys()) - {"id", "run_id"}
+            for e in record.get("events", []):
+                row = {
+                    k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                    for k, v in e.items()
+                    if k in columns
+                }  # NaN → NULL
+                run.events.append(EventRow(**row))
+            s.add(run)
+            s.flush()
+            return {"stored": True, "run_id": run.id, "campaign": campaign}
 
     # ------------------------------------------------------------------ reading
 

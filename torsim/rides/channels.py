@@ -2,7 +2,7 @@
 
 A channel map is a TOML file validated by :class:`ChannelMap` (example: docs/rides.md)::
 
-    time = "t"             # CSV/Parquet: the time column [time_unit]; MDF 4 channels carry their own
+    time = "t"             # CSV/Parquet: the time column; MDF 4 channels carry their own
     time_unit = "s"        # s or ms
     rate_hz = 2000         # common time base [Hz]; default: the axle torque's own sample rate
     lowpass_hz = 150       # zero-phase low-pass of torques and wheel speeds [Hz]; 0 = none

@@ -154,7 +154,7 @@ def _read_mdf(path: Path, cmap: ChannelMap) -> dict[str, RawChannel]:
 def _read_table(path: Path, fmt: str, cmap: ChannelMap) -> dict[str, RawChannel]:
     if cmap.time is None:
         raise TorsimInputError(
-            "a CSV or Parquet ride needs the time column in the channel map (time = \"...\")",
+            'a CSV or Parquet ride needs the time column in the channel map (time = "...")',
             source=str(path),
             key="time",
         )

@@ -1,0 +1,119 @@
+"""``torsim ride import|fit-adhesion``: measured test rides into the campaign database."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.console import Console
+
+from torsim.cli.common import clean_errors, print_json
+from torsim.cli.model_cmd import VEHICLE_HELP
+from torsim.errors import TorsimInputError
+
+app = typer.Typer(no_args_is_help=True)
+DB_HELP = "database: SQLAlchemy URL or SQLite file (default TORSIM_DB or ./torsim.db)"
+MAP_HELP = "channel map TOML: which channel is which quantity, units, scale (docs/rides.md)"
+
+
+@app.command("import")
+@clean_errors
+def import_(
+    file: Path = typer.Argument(..., help="ride file: ASAM MDF 4 (.mf4), CSV or Parquet"),
+    campaign: str = typer.Option(..., "--campaign", help="campaign the ride is stored in"),
+    channels: Path = typer.Option(..., "--channels", help=MAP_HELP),
+    vehicle: str = typer.Option("br120", "--vehicle", help=VEHICLE_HELP),
+    db: str = typer.Option(None, "--db", help=DB_HELP),
+    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
+) -> None:
+    """Import a measured ride: its torsional events, analysed as simulated runs are, stored
+    with origin 'measured' (a file already stored is not stored again)."""
+    from torsim.db.store import Store
+    from torsim.model.parameters import load_vehicle
+    from torsim.rides.importer import import_ride
+
+    veh = load_vehicle(vehicle)
+    out = import_ride(file, channels, campaign, veh, Store(db))
+    if as_json:
+        print_json(out)
+        return
+    console = Console()
+    if not out["stored"]:
+        console.print(
+            f"{file}: already stored as run {out['run_id']} of campaign '{out['campaign']}' "
+            "(same file content): not stored again"
+        )
+        return
+    console.print(
+        f"{file}: run {out['run_id']} of campaign '{campaign}', {out['speed_kmh']:.1f} km/h, "
+        f"peak axle torque {out['axle_torque_peak_nm'] / 1e3:.1f} kNm, "
+        f"{len(out['events'])} event(s) found from the {out['criterion']} signal"
+    )
+    for e in out["events"]:
+        d_mu = "n/a" if e["d_mu"] != e["d_mu"] else f"{e['d_mu']:.3f}"
+        console.print(
+            f"  {e['wheel']:5s} wheel at {e['time_s']:.3f} s: dμ = {d_mu}, "
+            f"dv_s = {e['d_vs']:.3f} m/s, dt_max = {e['dt_max'] * 1e3:.1f} ms, "
+            f"M_t = {e['mt_first_max'] / 1e3:.1f} kNm, |M_t|max = {e['mt_abs_max'] / 1e3:.1f} kNm"
+        )
+
+
+@app.command("fit-adhesion")
+@clean_errors
+def fit_adhesion(
+    file: Path = typer.Argument(..., help="ride file with a slow slip sweep"),
+    channels: Path = typer.Option(..., "--channels", help=MAP_HELP),
+    out: Path = typer.Option(None, "--out", help="condition TOML to write (contact.condition)"),
+    t_from: float = typer.Option(None, "--from", help="start of the sweep [s] (file time)"),
+    t_to: float = typer.Option(None, "--to", help="end of the sweep [s] (file time)"),
+    stride: float = typer.Option(5e-3, "--stride", help="one sample per this many seconds"),
+    vehicle: str = typer.Option("br120", "--vehicle", help=VEHICLE_HELP),
+    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
+) -> None:
+    """Fit Polach's μ0, k_A, k_S, A, B to the left wheel's creep force over slip; write them
+    as a condition TOML usable as contact.condition."""
+    from torsim.model.contact import contact_patch
+    from torsim.model.parameters import load_vehicle
+    from torsim.rides.channels import load_channel_map
+    from torsim.rides.fit import fit_polach, write_condition
+    from torsim.rides.measured import derived_frame
+    from torsim.rides.reader import read_ride
+
+    if not stride > 0:
+        raise TorsimInputError(f"must be > 0 s, got {stride}", source="--stride")
+    veh = load_vehicle(vehicle)
+    cmap = load_channel_map(channels)
+    series = read_ride(file, cmap, veh.wheel.radius, veh.drivetrain.gear_ratio)
+    d = derived_frame(series, veh)
+    t = d["time"].to_numpy()
+    lo = t[0] if t_from is None else t_from
+    hi = t[-1] if t_to is None else t_to
+    if not hi > lo:
+        raise TorsimInputError(f"--to ({hi} s) must be after --from ({lo} s)", source="--to")
+    step = max(1, int(round(stride * series.rate_hz)))
+    sel = d[(d["time"] >= lo) & (d["time"] <= hi)].iloc[::step]
+    fit = fit_polach(
+        sel["slip_velocity_left"],
+        sel["vehicle_speed"],
+        sel["force_left"],
+        contact_patch(veh.wheel),
+        veh.contact.v_min,
+    )
+    if out is not None:
+        write_condition(fit, out, str(file))
+    report = {**fit.to_dict(), "out": str(out) if out else None}
+    if as_json:
+        print_json(report)
+        return
+    console = Console()
+    console.print(
+        f"{fit.n} samples, slip {fit.slip_range[0]:.3f} … {fit.slip_range[1]:.3f} m/s, "
+        f"{fit.mean_speed * 3.6:.1f} km/h; residual rms {fit.residual_rms:.2e} "
+        f"(max {fit.residual_max:.2e}) in units of μ"
+    )
+    for k, v in fit.values.items():
+        lo_ci, hi_ci = fit.ci95[k]
+        flag = "  at a bound" if k in fit.at_bound else ""
+        console.print(f"  {k:9s} {v:.4f}  95 % [{lo_ci:.4f}, {hi_ci:.4f}]{flag}")
+    if out is not None:
+        console.print(f"written: {out}")
