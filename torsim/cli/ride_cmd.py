@@ -28,12 +28,11 @@ def import_(
 ) -> None:
     """Import a measured ride: its torsional events, analysed as simulated runs are, stored
     with origin 'measured' (a file already stored is not stored again)."""
-    from torsim.db.store import Store
     from torsim.model.parameters import load_vehicle
     from torsim.rides.importer import import_ride
 
     veh = load_vehicle(vehicle)
-    out = import_ride(file, channels, campaign, veh, Store(db))
+    out = import_ride(file, channels, campaign, veh, db)
     if as_json:
         print_json(out)
         return

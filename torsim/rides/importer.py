@@ -30,9 +30,10 @@ def analyse_ride(path: str | Path, channels: str | Path, vehicle: Vehicle):
 
 
 def import_ride(
-    path: str | Path, channels: str | Path, campaign: str, vehicle: Vehicle, store: Store
+    path: str | Path, channels: str | Path, campaign: str, vehicle: Vehicle, db: str | None = None
 ) -> dict:
-    """Analyse ``path`` and store it in ``campaign``; returns what was stored (or found)."""
+    """Analyse ``path`` and store it in ``campaign`` of database ``db`` (``--db``; opened only
+    once the ride has been read and analysed); returns what was stored (or found)."""
     start = time.perf_counter()
     result, events, criterion, series, cmap = analyse_ride(path, channels, vehicle)
     d = result.data
@@ -66,6 +67,7 @@ def import_ride(
         "exudyn_version": "",
     }
     record["wall_time_s"] = time.perf_counter() - start
+    store = Store(db)
     stored = store.add_measured_run(campaign, record, description="measured test rides")
     return {
         **stored,
