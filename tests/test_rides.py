@@ -1,9 +1,9 @@
 """Measured rides: import of torsim-made test rides (MDF 4, CSV, Parquet), their events against
 the simulated run's, storing once, clean errors, and the Polach fit.
 
-The test rides are made here: a simulated run resampled to a measurement system's 2 kHz
-(``scipy.signal.resample_poly``, anti-aliased), with Gaussian sensor noise and a zero offset
-of the torque bridge that the channel map takes off:
+The test rides are made by torsim (``torsim.rides.synthetic``): a simulated run resampled to a
+measurement system's 2 kHz (``scipy.signal.resample_poly``, anti-aliased), with Gaussian sensor
+noise and a zero offset of the torque bridge that the channel map takes off:
 
 * axle torque σ = 100 Nm (0.1 % of a 100 kNm range), offset +0.8 kNm, stored in kNm;
 * wheel speeds σ = 2e-3 rad/s (1.25 mm/s at the tread), stored in rpm;
@@ -32,7 +32,6 @@ import sqlite3
 import numpy as np
 import pandas as pd
 import pytest
-from scipy import signal
 from typer.testing import CliRunner
 
 from torsim.analysis import WINDOW_MAX, torsional_events
@@ -43,96 +42,24 @@ from torsim.model.parameters import load_vehicle
 from torsim.rides.fit import fit_polach
 from torsim.rides.importer import analyse_ride, import_ride
 from torsim.rides.measured import transmitted_mu_change
+from torsim.rides.synthetic import (
+    CHANNEL_MAP,
+    NOISE,
+    SPRAYING_MAP,
+    TORQUE_OFFSET_KNM,
+    synthetic_ride,
+    write_ride,
+)
 from torsim.scenario import load_scenario
 from torsim.simulation import Simulation
 
 from .conftest import assert_clean_error, run_cli
 
-asammdf = pytest.importorskip("asammdf")
+pytest.importorskip("asammdf")
 
 RATE = 2000.0  # [Hz] the measurement system
-SIGMA = {"torque": 100.0, "omega": 2e-3, "speed": 0.01, "motor": 20.0}
-OFFSET_KNM = 0.8
 TOL = {"time": 0.7e-3, "dt_max": 3e-3, "mt": 300.0, "mt_rel": 5e-3, "d_vs": 4e-3, "d_mu": 4e-3}
-
-MAP = """
-time = "t"
-[channels.axle_torque]
-name = "MT_axle"
-unit = "kNm"
-offset = -0.8
-[channels.wheel_speed_right]
-name = "n_R"
-unit = "rpm"
-[channels.wheel_speed_left]
-name = "n_L"
-unit = "rpm"
-[channels.vehicle_speed]
-name = "v_radar"
-unit = "km/h"
-[channels.motor_torque]
-name = "M_mot"
-unit = "Nm"
-side = "motor"
-"""
-SPRAYING = """
-[channels.spraying]
-name = "spray"
-"""
-UNITS = {"MT_axle": "kNm", "n_R": "rpm", "n_L": "rpm", "v_radar": "km/h", "M_mot": "Nm"}
-
-
-def measurement(result, seed: int = 1, spraying: bool = True) -> pd.DataFrame:
-    """The simulated run as a 2 kHz measurement with noise and a torque offset (see top)."""
-    d = result.data
-    t = d["time"].to_numpy()
-    sim_rate = round(1.0 / float(np.median(np.diff(t))))
-    g = math.gcd(int(RATE), sim_rate)
-
-    def resample(x):
-        # "line" padding: no start-up transient at the record's ends
-        return signal.resample_poly(
-            np.asarray(x, float), int(RATE) // g, sim_rate // g, padtype="line"
-        )
-
-    tm = t[0] + np.arange(len(resample(t))) / RATE
-    rng = np.random.default_rng(seed)
-
-    def noise(key):
-        return rng.normal(0.0, SIGMA[key], len(tm))
-
-    rpm = 60 / (2 * math.pi)
-    gear = result.vehicle.drivetrain.gear_ratio
-    out = pd.DataFrame(
-        {
-            "t": tm,
-            "MT_axle": (resample(d["axle_torque"]) + noise("torque")) / 1e3 + OFFSET_KNM,
-            "n_R": (resample(d["wheel_speed_right"]) + noise("omega")) * rpm,
-            "n_L": (resample(d["wheel_speed_left"]) + noise("omega")) * rpm,
-            "v_radar": (resample(d["vehicle_speed"]) + noise("speed")) * 3.6,
-            "M_mot": resample(d["motor_torque"]) / gear + noise("motor"),
-        }
-    )
-    if spraying:  # the valve is open while the wheelset is on a wet section (nozzle lead 0)
-        x = np.interp(tm, t, d["position"])
-        wet = np.zeros(len(tm), bool)
-        for s in result.scenario.all_sections():
-            wet |= (x >= s.start) & (x < s.end)
-        out["spray"] = wet.astype(np.uint8)
-    return out
-
-
-def write_mdf(frame: pd.DataFrame, path) -> None:
-    t = frame["t"].to_numpy()
-    signals = [
-        asammdf.Signal(frame[c].to_numpy(), t, unit=UNITS.get(c, ""), name=c)
-        for c in frame.columns
-        if c != "t"
-    ]
-    mdf = asammdf.MDF(version="4.10")
-    mdf.append(signals, comment="torsim test ride")
-    mdf.save(path, overwrite=True)
-    mdf.close()
+MAP, SPRAYING = CHANNEL_MAP, SPRAYING_MAP
 
 
 @pytest.fixture(scope="module")
@@ -156,8 +83,8 @@ def adhesion_step(br120_module):
 def files(tmp_path_factory, wet_ride, adhesion_step):
     """The test rides as MDF 4, CSV and Parquet, with their channel maps."""
     folder = tmp_path_factory.mktemp("rides")
-    wet = measurement(wet_ride)
-    write_mdf(wet, folder / "wet.mf4")
+    wet = synthetic_ride(wet_ride, RATE)
+    write_ride(wet, folder / "wet.mf4")
     wet.to_csv(folder / "wet.csv", index=False)
     # Parquet in other units: time in ms, torque in Nm with the offset, wheels at the tread
     radius = wet_ride.vehicle.wheel.radius
@@ -176,9 +103,9 @@ def files(tmp_path_factory, wet_ride, adhesion_step):
         .replace('name = "n_R"\nunit = "rpm"', 'name = "n_R"\nunit = "km/h"')
         .replace('name = "n_L"\nunit = "rpm"', 'name = "n_L"\nunit = "m/s"')
     )
-    step = measurement(adhesion_step, seed=2, spraying=False)
+    step = synthetic_ride(adhesion_step, RATE, seed=2)
     step.to_csv(folder / "step.csv", index=False)
-    write_mdf(step, folder / "step.mf4")
+    write_ride(step, folder / "step.mf4")
     (folder / "step.toml").write_text(MAP)
     return folder
 
@@ -385,9 +312,9 @@ def test_fit_adhesion_cli_writes_a_usable_condition(br120, tmp_path):
     frame = pd.DataFrame(
         {
             "t": t,
-            "MT_axle": (torque + rng.normal(0, SIGMA["torque"], t.size)) / 1e3 + OFFSET_KNM,
+            "MT_axle": (torque + rng.normal(0, NOISE["torque"], t.size)) / 1e3 + TORQUE_OFFSET_KNM,
             "n_R": omega * 60 / (2 * math.pi),
-            "n_L": (omega + rng.normal(0, SIGMA["omega"], t.size)) * 60 / (2 * math.pi),
+            "n_L": (omega + rng.normal(0, NOISE["omega"], t.size)) * 60 / (2 * math.pi),
             "v_radar": speed * 3.6,
             "M_mot": 0.0,
         }

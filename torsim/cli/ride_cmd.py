@@ -116,3 +116,41 @@ def fit_adhesion(
         console.print(f"  {k:9s} {v:.4f}  95 % [{lo_ci:.4f}, {hi_ci:.4f}]{flag}")
     if out is not None:
         console.print(f"written: {out}")
+
+
+@app.command("example")
+@clean_errors
+def example(
+    out: Path = typer.Argument(..., help="folder for the ride file and its channel map"),
+    scenario: str = typer.Option("wet_ride", "--scenario", help="scenario to simulate"),
+    vehicle: str = typer.Option("br120", "--vehicle", help=VEHICLE_HELP),
+    sets: list[str] = typer.Option(None, "--set", help="KEY=VALUE override; scenario.KEY too"),
+    rate_hz: float = typer.Option(2000.0, "--rate-hz", help="measurement sample rate [Hz]"),
+    seed: int = typer.Option(1, "--seed", help="seed of the sensor noise"),
+    fmt: str = typer.Option("mf4", "--format", help="mf4, csv or parquet"),
+) -> None:
+    """Write a torsim-made test ride (a simulated run with sensor noise and a torque offset,
+    torsim/rides/synthetic.py) and its channel map: to try `ride import`, not a measurement."""
+    from torsim.cli.simulate_cmd import run_with_progress, split_sets
+    from torsim.model.parameters import load_vehicle
+    from torsim.rides.synthetic import channel_map_text, synthetic_ride, write_ride
+    from torsim.scenario import load_scenario
+    from torsim.simulation import Simulation, SimulationFailed
+
+    if fmt not in ("mf4", "csv", "parquet"):
+        raise TorsimInputError(f"expected mf4, csv or parquet, got '{fmt}'", source="--format")
+    vehicle_sets, scenario_sets = split_sets(sets)
+    veh = load_vehicle(vehicle, vehicle_sets)
+    scen = load_scenario(scenario, scenario_sets)
+    try:
+        result = run_with_progress(Simulation(veh, scen), f"simulate {scen.name}")
+    except SimulationFailed as exc:
+        typer.echo(f"torsim: simulation failed: {exc}", err=True)
+        raise typer.Exit(1) from None
+    frame = synthetic_ride(result, rate_hz, seed)
+    out.mkdir(parents=True, exist_ok=True)
+    ride = write_ride(frame, out / f"ride.{fmt}")
+    (out / "channels.toml").write_text(channel_map_text(frame))
+    Console().print(
+        f"written: {ride} ({len(frame)} samples at {rate_hz:g} Hz), {out}/channels.toml"
+    )
