@@ -26,8 +26,9 @@ def import_(
     db: str = typer.Option(None, "--db", help=DB_HELP),
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
 ) -> None:
-    """Import a measured ride: its torsional events, analysed as simulated runs are, stored
-    with origin 'measured' (a file already stored is not stored again)."""
+    """Import a measured ride: its torsional events into the database (origin 'measured').
+
+    The same event analysis as simulated runs; a file already stored is not stored again."""
     from torsim.model.parameters import load_vehicle
     from torsim.rides.importer import import_ride
 
@@ -69,8 +70,9 @@ def fit_adhesion(
     vehicle: str = typer.Option("br120", "--vehicle", help=VEHICLE_HELP),
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
 ) -> None:
-    """Fit Polach's μ0, k_A, k_S, A, B to the left wheel's creep force over slip; write them
-    as a condition TOML usable as contact.condition."""
+    """Fit Polach's μ0, k_A, k_S, A, B to measured creep force over slip (a slip sweep).
+
+    The left wheel's force; --out writes a condition TOML usable as contact.condition."""
     from torsim.model.contact import contact_patch
     from torsim.model.parameters import load_vehicle
     from torsim.rides.channels import load_channel_map
@@ -129,8 +131,10 @@ def example(
     seed: int = typer.Option(1, "--seed", help="seed of the sensor noise"),
     fmt: str = typer.Option("mf4", "--format", help="mf4, csv or parquet"),
 ) -> None:
-    """Write a torsim-made test ride (a simulated run with sensor noise and a torque offset,
-    torsim/rides/synthetic.py) and its channel map: to try `ride import`, not a measurement."""
+    """Write a torsim-made test ride and its channel map (to try ride import).
+
+    A simulated run with sensor noise and a torque offset (torsim/rides/synthetic.py), not a
+    measurement."""
     from torsim.cli.simulate_cmd import run_with_progress, split_sets
     from torsim.model.parameters import load_vehicle
     from torsim.rides.synthetic import channel_map_text, synthetic_ride, write_ride

@@ -227,7 +227,8 @@ def _check_channel(path: Path, quantity: str, ch, raw: RawChannel) -> None:
 
 
 def _native_rate(t: np.ndarray) -> float:
-    return float(1.0 / np.median(np.diff(t)))
+    """Sample rate [Hz] of a time base, to 1e-6 Hz (timestamps carry rounding errors)."""
+    return round(float(1.0 / np.median(np.diff(t))), 6)
 
 
 def _resample(raw: RawChannel, grid: np.ndarray, step: bool) -> np.ndarray:
