@@ -349,3 +349,29 @@ def test_fit_adhesion_bad_option_is_a_clean_error(tmp_path):
     proc = CliRunner().invoke(app, [*args, str(tmp_path / "map.toml")])
     proc.returncode = proc.exit_code
     assert_clean_error(proc, "none.csv", "file not found")
+
+
+def test_motor_current_reads_as_motor_torque(files, tmp_path, br120_module, wet_ride):
+    """A current channel with a torque constant gives the motor torque channel's values."""
+    from torsim.rides.channels import load_channel_map
+    from torsim.rides.reader import read_ride
+
+    k_t = 9.5  # [Nm/A] motor shaft
+    wet = pd.read_csv(files / "wet.csv")
+    wet.assign(I_mot=wet["M_mot"] / k_t * 1e-3).to_csv(tmp_path / "i.csv", index=False)
+    current = MAP.replace(
+        '[channels.motor_torque]\nname = "M_mot"\nunit = "Nm"\nside = "motor"',
+        f'[channels.motor_current]\nname = "I_mot"\nunit = "kA"\ntorque_constant = {k_t}',
+    )
+    assert "motor_current" in current
+    (tmp_path / "i.toml").write_text(current)
+    radius, gear = br120_module.wheel.radius, br120_module.drivetrain.gear_ratio
+    by_current = read_ride(tmp_path / "i.csv", load_channel_map(tmp_path / "i.toml"), radius, gear)
+    by_torque = read_ride(files / "wet.csv", load_channel_map(files / "wet.toml"), radius, gear)
+    np.testing.assert_allclose(
+        by_current.data["motor_torque"], by_torque.data["motor_torque"], rtol=1e-9, atol=1e-6
+    )
+    # on the wheel side (× gear ratio): the simulated motor torque over the first 0.5 s
+    measured = by_torque.data[by_torque.data["time"] < 0.5]["motor_torque"].mean()
+    simulated = wet_ride.data[wet_ride.data["time"] < 0.5]["motor_torque"].mean()
+    assert measured == pytest.approx(simulated, abs=20.0)

@@ -62,6 +62,9 @@ class Channel(_Strict):
     unit: str = Field(description="unit of scale · raw + offset")
     scale: float = Field(1.0, description="calibration factor on the raw value")
     offset: float = Field(0.0, description="added after scaling, in `unit` (zero balance)")
+    group: int | None = Field(
+        None, ge=0, description="MDF 4 data group, where the name occurs in several"
+    )
 
     @field_validator("scale", "offset")
     @classmethod

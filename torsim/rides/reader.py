@@ -143,7 +143,24 @@ def _read_mdf(path: Path, cmap: ChannelMap) -> dict[str, RawChannel]:
                     source=str(path),
                     key=f"channels.{quantity}",
                 )
-            sig = mdf.get(ch.name)
+            occurrences = mdf.channels_db[ch.name]  # (group, index) pairs
+            if ch.group is not None:
+                occurrences = [o for o in occurrences if o[0] == ch.group]
+            if len(occurrences) != 1:
+                groups = sorted({g for g, _ in mdf.channels_db[ch.name]})
+                raise TorsimInputError(
+                    f"channel '{ch.name}' is in data group(s) {groups}; give the one to read "
+                    "as group = N",
+                    source=str(path),
+                    key=f"channels.{quantity}",
+                )
+            sig = mdf.get(ch.name, *occurrences[0])
+            if not (np.issubdtype(sig.samples.dtype, np.number) or sig.samples.dtype == bool):
+                raise TorsimInputError(
+                    f"channel '{ch.name}' holds {sig.samples.dtype} samples, not numbers",
+                    source=str(path),
+                    key=f"channels.{quantity}",
+                )
             unit = sig.unit if isinstance(sig.unit, str) else ""
             out[quantity] = RawChannel(
                 np.asarray(sig.timestamps, float), np.asarray(sig.samples), unit, sig
