@@ -6,8 +6,7 @@ Tables and their column names are the public interface users' SQL relies on:
 * ``runs``: one row per case — campaign, ``param_hash`` (SHA-256 of the full parameter tree),
   ``status`` ('done' / 'failed'), ``error``, the varied parameters as JSON (``params``) and, for
   the commonly varied ones, as columns (``speed_kmh``, ``adhesion_drop``, ``train_mass_t``,
-  ``condition``), timings and versions; ``origin`` ('simulated' or 'measured') and, for an
-  imported ride, ``source_hash`` (SHA-256 of the file).
+  ``condition``), timings and versions.
 * ``run_parameters``: every varied parameter of every run as (run_id, name, value, text) —
   the queryable form for any parameter a campaign varies.
 * ``events``: one row per adhesion change: ``run_id``, ``wheel``, ``time_s``, ``d_mu``, ``d_vs``
