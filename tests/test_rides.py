@@ -47,6 +47,7 @@ from torsim.rides.synthetic import (
     NOISE,
     SPRAYING_MAP,
     TORQUE_OFFSET_KNM,
+    channel_map_text,
     synthetic_ride,
     write_ride,
 )
@@ -69,7 +70,7 @@ def br120_module():
 
 @pytest.fixture(scope="module")
 def wet_ride(br120_module):
-    """One wet section at 20 km/h: dry→wet at 0.72 s, wet→dry at 1.80 s, both wheels."""
+    """One wet section at 20 km/h: one dry→wet and one wet→dry change."""
     scenario = load_scenario("wet_ride", [("spraying.count", 1)])
     return Simulation(br120_module, scenario).run()
 
@@ -95,10 +96,10 @@ def files(tmp_path_factory, wet_ride, adhesion_step):
         n_L=wet["n_L"] * 2 * math.pi / 60 * radius,
     )
     other.to_parquet(folder / "wet.parquet")
-    (folder / "wet.toml").write_text(MAP + SPRAYING)
+    wet_map = channel_map_text(wet_ride, wet)
+    (folder / "wet.toml").write_text(wet_map)
     (folder / "wet_parquet.toml").write_text(
-        (MAP + SPRAYING)
-        .replace('time = "t"', 'time = "t"\ntime_unit = "ms"')
+        wet_map.replace('time = "t"', 'time = "t"\ntime_unit = "ms"')
         .replace('unit = "kNm"\noffset = -0.8', 'unit = "Nm"\noffset = -800.0')
         .replace('name = "n_R"\nunit = "rpm"', 'name = "n_R"\nunit = "km/h"')
         .replace('name = "n_L"\nunit = "rpm"', 'name = "n_L"\nunit = "m/s"')
@@ -134,6 +135,8 @@ def assert_events_match(measured, simulated, time_tol, dt_tol):
             assert getattr(m, key) == pytest.approx(ref, abs=TOL["mt"] + TOL["mt_rel"] * abs(ref))
         assert m.d_vs == pytest.approx(e.d_vs, abs=TOL["d_vs"])
         assert m.frequency_hz == pytest.approx(e.frequency_hz, abs=0.1)
+        if hasattr(e, "change"):  # the kind of change, where events carry it
+            assert m.change == e.change
         if e.wheel == "left":
             assert m.d_mu == pytest.approx(d_mu, abs=TOL["d_mu"])
         else:  # the right wheel's force needs the drive's dynamics: not measured
@@ -147,8 +150,8 @@ def test_imported_events_match_the_simulated_run(files, wet_ride, br120_module, 
     assert criterion == "spraying" and series.rate_hz == pytest.approx(RATE)
     assert {e.kind for e in events} == {"section"}
     # the offset is taken off: the torque before the first event is the simulated one
-    before = result.data["time"] < 0.7
-    sim_before = wet_ride.data["time"] < 0.7
+    before = result.data["time"] < 0.2
+    sim_before = wet_ride.data["time"] < 0.2
     assert result.data["axle_torque"][before].mean() == pytest.approx(
         wet_ride.data["axle_torque"][sim_before].mean(), abs=20.0
     )

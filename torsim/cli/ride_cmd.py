@@ -154,7 +154,7 @@ def example(
     frame = synthetic_ride(result, rate_hz, seed)
     out.mkdir(parents=True, exist_ok=True)
     ride = write_ride(frame, out / f"ride.{fmt}")
-    (out / "channels.toml").write_text(channel_map_text(frame))
+    (out / "channels.toml").write_text(channel_map_text(result, frame))
     Console().print(
         f"written: {ride} ({len(frame)} samples at {rate_hz:g} Hz), {out}/channels.toml"
     )

@@ -19,7 +19,8 @@ A channel map is a TOML file validated by :class:`ChannelMap` (example: docs/rid
     [channels.vehicle_speed]      # radar, GPS or a non-driven axle
     [channels.motor_torque]       # optional; side = "motor" (× gear ratio) or "wheel"
     [channels.motor_current]      # optional instead of motor_torque; torque_constant [Nm/A]
-    [channels.spraying]           # optional; on where scale·raw + offset > threshold
+    [channels.spraying]           # optional; on where scale·raw + offset > threshold;
+                                  # rails = "both", "right" or "left"; lead [m]
 
 The value in SI is (scale · raw + offset) · factor(unit). Where the file itself records a unit
 (MDF 4 does) and the channel is not rescaled (scale 1, offset 0), that unit must be the map's:
@@ -126,6 +127,9 @@ class SprayingChannel(Channel):
         ge=0,
         description="distance the nozzle runs ahead of the measured wheelset [m]: the rail "
         "wetted when the nozzle switches reaches the wheels this much later",
+    )
+    rails: Literal["both", "right", "left"] = Field(
+        "both", description="the rail(s) the nozzles spray: whose wheels see the changes"
     )
 
     @field_validator("unit")

@@ -24,8 +24,9 @@ def analyse_ride(path: str | Path, channels: str | Path, vehicle: Vehicle):
     """(Result, events, criterion, series) of one ride file with its channel map."""
     cmap = load_channel_map(channels)
     series = read_ride(path, cmap, vehicle.wheel.radius, vehicle.drivetrain.gear_ratio)
-    lead = cmap.channels.spraying.lead if cmap.channels.spraying else 0.0
-    result, criterion = measured_result(series, vehicle, lead)
+    spraying = cmap.channels.spraying
+    lead, rails = (spraying.lead, spraying.rails) if spraying else (0.0, "both")
+    result, criterion = measured_result(series, vehicle, lead, rails)
     return result, measured_events(result, criterion), criterion, series, cmap
 
 

@@ -93,13 +93,23 @@ def wheel_acceleration(omega: np.ndarray, rate_hz: float) -> np.ndarray:
     return signal.savgol_filter(omega, window, 3, deriv=1, delta=1.0 / rate_hz)
 
 
-def spraying_changes(frame: pd.DataFrame, lead: float) -> dict:
-    """Section boundaries [m] where the spraying switches, ``lead`` ahead: both wheels."""
+def spraying_changes(frame: pd.DataFrame, lead: float, rails: str = "both") -> dict:
+    """Section boundaries [m] where the spraying switches, ``lead`` ahead, for the wheels of
+    the sprayed ``rails``."""
     on = frame["spraying"].to_numpy() > 0.5
     x = frame["position"].to_numpy()
     k = np.flatnonzero(on[1:] != on[:-1]) + 1  # first sample after each switching
     boundaries = [float(0.5 * (x[i - 1] + x[i]) + lead) for i in k]
-    return {side: ([], boundaries) for side in ("right", "left")}
+    return {side: ([], boundaries if rails in (side, "both") else []) for side in ("right", "left")}
+
+
+def wet_after(frame: pd.DataFrame, event_time: float, lead: float) -> bool:
+    """Whether the rail is wet after a spraying boundary passed at ``event_time`` [s]: the
+    valve's state when the nozzle, ``lead`` ahead, was where the wheel is then."""
+    t, x = frame["time"].to_numpy(), frame["position"].to_numpy()
+    x_nozzle = float(np.interp(event_time, t, x)) - lead
+    i = min(int(np.searchsorted(x, x_nozzle, side="right")), len(x) - 1)
+    return bool(frame["spraying"].to_numpy()[i] > 0.5)
 
 
 def slip_changes(frame: pd.DataFrame, rate_hz: float, radius: float) -> dict:
@@ -146,14 +156,17 @@ def _onset(t: np.ndarray, accel: np.ndarray, t_detect: float) -> float:
     return float(t[search[np.argmax(away)]]) if away.any() else math.nan
 
 
-def measured_result(series: MeasuredSeries, vehicle: Vehicle, lead: float = 0.0):
+def measured_result(
+    series: MeasuredSeries, vehicle: Vehicle, lead: float = 0.0, rails: str = "both"
+):
     """A :class:`~torsim.simulation.Result` of the measured ride (no scenario, no contact law)
-    and the criterion its adhesion changes were found by ('spraying' or 'slip')."""
+    and the criterion its adhesion changes were found by ('spraying' or 'slip'). ``lead`` [m]
+    and ``rails`` are the spraying channel's."""
     from torsim.simulation import Result
 
     frame = derived_frame(series, vehicle)
     if "spraying" in frame:
-        changes, criterion = spraying_changes(frame, lead), "spraying"
+        changes, criterion = spraying_changes(frame, lead, rails), "spraying"
     else:
         changes = slip_changes(frame, series.rate_hz, vehicle.wheel.radius)
         criterion = "slip"
@@ -164,6 +177,7 @@ def measured_result(series: MeasuredSeries, vehicle: Vehicle, lead: float = 0.0)
         "format": series.file_format,
         "rate_hz": series.rate_hz,
         "criterion": criterion,
+        "spraying_lead": lead,
     }
     return Result(frame, metadata, vehicle, None, changes, None), criterion
 
@@ -189,15 +203,28 @@ def transmitted_mu_change(result, event: Event, t_end: float) -> float:
 
 def measured_events(result, criterion: str) -> list[Event]:
     """``torsional_events`` of the measured ride, with the measured dμ and the criterion as the
-    kind ('section' for spraying boundaries, 'slip' for changes found from the slip)."""
+    kind ('section' for spraying boundaries, 'slip' for changes found from the slip).
+
+    Where events carry the kind of change (``change``: 'dry->wet' / 'wet->dry'), it is the
+    valve's (spraying) or the slip's direction (slip rising: adhesion lost), not dμ's sign: dμ
+    of a right-wheel event is not measured."""
     events = torsional_events(result)
+    has_change = "change" in {f.name for f in dataclasses.fields(Event)}
     times = sorted({e.time_s for e in events})
     t_last = float(result.data["time"].iloc[-1])
+    lead = result.metadata.get("spraying_lead", 0.0)
     out = []
     for e in events:
         later = [s for s in times if s > e.time_s + 1e-9]
         t_end = min([e.time_s + WINDOW_MAX, t_last, *later])
-        kind = "section" if criterion == "spraying" else "slip"
-        d_mu = transmitted_mu_change(result, e, t_end)
-        out.append(dataclasses.replace(e, d_mu=d_mu, kind=kind))
+        extra = {"d_mu": transmitted_mu_change(result, e, t_end)}
+        if criterion == "spraying":
+            extra["kind"] = "section"
+            wet = wet_after(result.data, e.time_s, lead)
+        else:
+            extra["kind"] = "slip"
+            wet = e.d_vs > 0
+        if has_change:
+            extra["change"] = "dry->wet" if wet else "wet->dry"
+        out.append(dataclasses.replace(e, **extra))
     return out

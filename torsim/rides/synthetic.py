@@ -9,7 +9,8 @@ that the channel map takes off again. Sensor figures (defaults, ``NOISE``):
 * wheel speeds: σ = 2e-3 rad/s (1.25 mm/s at the tread), stored in rpm;
 * vehicle speed: σ = 0.01 m/s (a Doppler radar), stored in km/h;
 * motor torque: σ = 20 Nm on the motor shaft, stored motor side in Nm;
-* spraying valve: 1 while the wheelset is on a wet section of the scenario (nozzle lead 0).
+* spraying valve: 1 while the wheelset is on a wet section of the scenario (nozzle lead 0;
+  the channel map's ``rails`` names the rail(s) the sections are on).
 """
 
 from __future__ import annotations
@@ -130,6 +131,16 @@ def write_ride(frame: pd.DataFrame, path: str | Path) -> Path:
     return path
 
 
-def channel_map_text(frame: pd.DataFrame) -> str:
-    """The channel map of a :func:`synthetic_ride` frame."""
-    return CHANNEL_MAP + (SPRAYING_MAP if "spray" in frame else "")
+def sprayed_rails(result) -> str:
+    """'both', 'right' or 'left': the rails the scenario's sections change."""
+    wheels = {s.wheel for s in result.scenario.all_sections()} if result.scenario else set()
+    if "both" in wheels or wheels == {"right", "left"} or not wheels:
+        return "both"
+    return wheels.pop()
+
+
+def channel_map_text(result, frame: pd.DataFrame) -> str:
+    """The channel map of a :func:`synthetic_ride` frame of ``result``."""
+    if "spray" not in frame:
+        return CHANNEL_MAP
+    return CHANNEL_MAP + SPRAYING_MAP + f'rails = "{sprayed_rails(result)}"\n'
