@@ -171,13 +171,15 @@ def test_adhesion_change_found_from_the_slip(files, adhesion_step, br120_module,
     assert_events_match(events, simulated, 3e-3, TOL["dt_max"] + 3e-3)
 
 
-def test_import_stores_once_with_origin_and_hash(files, tmp_path):
+def test_import_stores_once_with_origin_and_hash(files, tmp_path, wet_ride):
     db = tmp_path / "rides.db"
     args = ("ride", "import", str(files / "wet.mf4"), "--campaign", "measured_ride")
     first = run_cli(*args, "--channels", str(files / "wet.toml"), "--db", str(db), "--json")
     assert first.returncode == 0, first.stderr
     stored = json.loads(first.stdout)
-    assert stored["stored"] and len(stored["events"]) == 4
+    simulated = torsional_events(wet_ride)
+    right = sum(e.wheel == "right" for e in simulated)
+    assert stored["stored"] and len(stored["events"]) == len(simulated)
     # the same content under another name and campaign is the same ride
     copy = tmp_path / "copy.mf4"
     copy.write_bytes((files / "wet.mf4").read_bytes())
@@ -193,7 +195,8 @@ def test_import_stores_once_with_origin_and_hash(files, tmp_path):
         runs = conn.execute("select origin, source_hash, speed_kmh, status from runs").fetchall()
         n_events = conn.execute("select count(*) from events").fetchone()[0]
         nulls = conn.execute("select count(*) from events where d_mu is null").fetchone()[0]
-    assert len(runs) == 1 and n_events == 4 and nulls == 2  # right wheel: dμ not measured
+    assert len(runs) == 1 and n_events == len(simulated)
+    assert nulls == right  # right wheel: dμ not measured
     origin, digest, speed, status = runs[0]
     assert origin == "measured" and status == "done" and len(digest) == 64
     assert speed == pytest.approx(20.0, abs=0.05)
