@@ -238,7 +238,11 @@ def _broken(files, tmp_path, case):
     if case == "time not monotonic":
         wet.loc[[100, 101], "t"] = wet.loc[[101, 100], "t"].to_numpy()
         wet.to_csv(tmp_path / "bad.csv", index=False)
-        return tmp_path / "bad.csv", files / "wet.toml", ("not strictly increasing", "sample 101")
+        return (
+            tmp_path / "bad.csv",
+            files / "wet.toml",
+            ("time column 't'", "not strictly increasing", "row 102"),
+        )
     if case == "no number":
         wet["n_R"] = wet["n_R"].astype(object)
         wet.loc[5, "n_R"] = "overflow"

@@ -187,6 +187,15 @@ def _read_table(path: Path, fmt: str, cmap: ChannelMap) -> dict[str, RawChannel]
             key="time",
         )
     time = _numeric(frame[cmap.time], path, "time") * unit_factor(cmap.time_unit)
+    steps = np.diff(time)
+    if not np.all(steps > 0):
+        k = int(np.flatnonzero(~(steps > 0))[0])
+        raise TorsimInputError(
+            f"time column '{cmap.time}' is not strictly increasing: data row {k + 2} "
+            f"(t = {time[k + 1]:.9g} s) follows data row {k + 1} (t = {time[k]:.9g} s)",
+            source=str(path),
+            key="time",
+        )
     out = {}
     for quantity, ch in cmap.channels.mapped().items():
         if ch.name not in frame:
@@ -206,7 +215,7 @@ def _numeric(column: pd.Series, path: Path, key: str) -> np.ndarray:
         k = int(np.flatnonzero(bad)[0])
         raise TorsimInputError(
             f"column '{column.name}' has {int(bad.sum())} non-numeric or non-finite value(s), "
-            f"the first in row {k + 1} ({column.iloc[k]!r})",
+            f"the first in data row {k + 1} ({column.iloc[k]!r})",
             source=str(path),
             key=key,
         )
@@ -226,7 +235,7 @@ def _check_channel(path: Path, quantity: str, ch, raw: RawChannel) -> None:
         k = int(np.flatnonzero(~(steps > 0))[0])
         raise TorsimInputError(
             f"time base of channel '{ch.name}' is not strictly increasing: sample {k + 1} at "
-            f"t = {t[k + 1]!r} s follows t = {t[k]!r} s",
+            f"t = {t[k + 1]:.9g} s follows t = {t[k]:.9g} s",
             str(path),
             key,
         )
