@@ -62,6 +62,10 @@ class Run(Base):
     status: Mapped[str] = mapped_column(String(16))
     error: Mapped[str | None] = mapped_column(Text, nullable=True)
     params: Mapped[dict] = mapped_column(JSON)
+    # 'simulated' (a campaign case) or 'measured' (an imported test ride, torsim.rides)
+    origin: Mapped[str] = mapped_column(String(16), default="simulated", server_default="simulated")
+    # SHA-256 of an imported file's bytes: the same file is stored once
+    source_hash: Mapped[str | None] = mapped_column(String(64), nullable=True, index=True)
     speed_kmh: Mapped[float | None] = mapped_column(Float, nullable=True)
     adhesion_drop: Mapped[float | None] = mapped_column(Float, nullable=True)
     train_mass_t: Mapped[float | None] = mapped_column(Float, nullable=True)
@@ -99,7 +103,7 @@ class EventRow(Base):
     wheel: Mapped[str] = mapped_column(String(8))
     kind: Mapped[str] = mapped_column(String(16))
     time_s: Mapped[float] = mapped_column(Float)
-    d_mu: Mapped[float] = mapped_column(Float)
+    d_mu: Mapped[float | None] = mapped_column(Float, nullable=True)  # NULL: not measured
     d_vs: Mapped[float] = mapped_column(Float)
     slip_before: Mapped[float] = mapped_column(Float)
     dt_max: Mapped[float | None] = mapped_column(Float, nullable=True)
