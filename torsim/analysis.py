@@ -413,6 +413,12 @@ class EventSelection:
 GROUP_KEYS = ("speed_kmh", "change", "rails", "wheel")
 
 
+def speed_levels(speed_kmh: pd.Series) -> pd.Series:
+    """The speed level [km/h] of each run: its speed rounded to whole km/h, so that a measured
+    ride at 20.03 km/h (mean of its radar speed) joins the simulated 20 km/h level."""
+    return pd.to_numeric(speed_kmh, errors="coerce").round(0)
+
+
 def group_report(
     events: pd.DataFrame,
     selection: EventSelection | None = None,
@@ -430,6 +436,7 @@ def group_report(
     superposed = pd.to_numeric(events["amplitude_before_nm"], errors="coerce")
     superposed = superposed >= selection.amplitude_before_max_nm
     chosen = selection.mask(events)
+    events = events.assign(speed_kmh=speed_levels(events["speed_kmh"]))
     rows = []
     for key, group in events.groupby(list(keys), sort=True):
         fit = group[chosen.loc[group.index]]

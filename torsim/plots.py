@@ -227,9 +227,10 @@ def _groups(frame, selection):
     """(label, colour, marker, rows, qualifying mask) per speed level, campaign (where the
     frame holds several), rails changed and wheel: colours by speed (viridis), markers by the
     rest."""
-    from torsim.analysis import EventSelection
+    from torsim.analysis import EventSelection, speed_levels
 
     chosen = (selection or EventSelection()).mask(frame)
+    frame = frame.assign(speed_kmh=speed_levels(frame["speed_kmh"]))
     speeds = sorted(frame["speed_kmh"].dropna().unique())
     campaigns = list(dict.fromkeys(frame["campaign"])) if "campaign" in frame else [None]
     wheels = sorted(frame["wheel"].dropna().unique(), key=lambda w: w != "left")
@@ -341,12 +342,14 @@ def plot_peak_torque_over_speed(events, path: Path, title: str = "") -> Path:
         label="events: largest |M_t| in the window",
     )
     styles = {"dry->wet": ("tab:blue", "rail getting wet"), "wet->dry": ("tab:red", "rail drying")}
+    from torsim.analysis import speed_levels
+
     several = "campaign" in events and events["campaign"].nunique() > 1
     keys = ["campaign", "change", "rails"] if several else ["change", "rails"]
     for k, (key, group) in enumerate(events.groupby(keys)):
         change, rails = key[-2:]
         colour, what = styles.get(change, ("tab:gray", change))
-        peak = group.groupby("speed_kmh")["mt_abs_max"].max() / 1e3
+        peak = group.groupby(speed_levels(group["speed_kmh"]))["mt_abs_max"].max() / 1e3
         label = f"peak, {what}, {rails} rail{'s' * (rails == 'both')}"
         ax.plot(
             peak.index,
