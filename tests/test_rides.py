@@ -34,14 +34,13 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
-from torsim.analysis import WINDOW_MAX, torsional_events
+from torsim.analysis import torsional_events
 from torsim.cli.main import app
 from torsim.db.store import Store
 from torsim.model.contact import PolachLaw, contact_patch, load_condition, resolve_condition
 from torsim.model.parameters import load_vehicle
 from torsim.rides.fit import fit_polach
 from torsim.rides.importer import analyse_ride, import_ride
-from torsim.rides.measured import transmitted_mu_change
 from torsim.rides.synthetic import (
     CHANNEL_MAP,
     NOISE,
@@ -114,14 +113,7 @@ def files(tmp_path_factory, wet_ride, adhesion_step):
 def reference(result) -> list[tuple]:
     """(event, transmitted dμ) of the simulated run: the measured kind of dμ, from the
     simulation's own contact force (an independent result for the reconstructed one)."""
-    events = torsional_events(result)
-    times = sorted({e.time_s for e in events})
-    t_last = float(result.data["time"].iloc[-1])
-    out = []
-    for e in events:
-        t_end = min([e.time_s + WINDOW_MAX, t_last, *[s for s in times if s > e.time_s + 1e-9]])
-        out.append((e, transmitted_mu_change(result, e, t_end)))
-    return out
+    return [(e, e.d_mu_transmitted) for e in torsional_events(result)]
 
 
 def assert_events_match(measured, simulated, time_tol, dt_tol):
@@ -137,10 +129,11 @@ def assert_events_match(measured, simulated, time_tol, dt_tol):
         assert m.frequency_hz == pytest.approx(e.frequency_hz, abs=0.1)
         if hasattr(e, "change"):  # the kind of change, where events carry it
             assert m.change == e.change
+        assert math.isnan(m.d_mu)  # the rail's available μ is not measured
         if e.wheel == "left":
-            assert m.d_mu == pytest.approx(d_mu, abs=TOL["d_mu"])
+            assert m.d_mu_transmitted == pytest.approx(d_mu, abs=TOL["d_mu"])
         else:  # the right wheel's force needs the drive's dynamics: not measured
-            assert math.isnan(m.d_mu)
+            assert math.isnan(m.d_mu_transmitted)
 
 
 @pytest.mark.parametrize("name", ["wet.mf4", "wet.csv", "wet.parquet"])
@@ -194,7 +187,11 @@ def test_import_stores_once_with_origin_and_hash(files, tmp_path, wet_ride):
     with sqlite3.connect(db) as conn:
         runs = conn.execute("select origin, source_hash, speed_kmh, status from runs").fetchall()
         n_events = conn.execute("select count(*) from events").fetchone()[0]
-        nulls = conn.execute("select count(*) from events where d_mu is null").fetchone()[0]
+        nulls = conn.execute(
+            "select count(*) from events where d_mu_transmitted is null"
+        ).fetchone()[0]
+        available = conn.execute("select count(*) from events where d_mu is not null").fetchone()
+    assert available[0] == 0  # the rail's available μ is not measured
     assert len(runs) == 1 and n_events == len(simulated)
     assert nulls == right  # right wheel: dμ not measured
     origin, digest, speed, status = runs[0]

@@ -12,7 +12,13 @@ import pandas as pd
 import pytest
 
 from tests.conftest import run_cli
-from torsim.analysis import EventSelection, group_report, nearest_mode, torsional_events
+from torsim.analysis import (
+    EventSelection,
+    group_report,
+    mu_column,
+    nearest_mode,
+    torsional_events,
+)
 from torsim.campaigns.spec import expand_cases, load_campaign
 from torsim.errors import TorsimInputError
 from torsim.model.parameters import DATA_DIR
@@ -116,6 +122,16 @@ def test_group_report_fits_only_the_qualifying_events():
     assert EventSelection().mask(unknown).tolist() == [True]
 
 
+def test_one_definition_of_dmu_for_every_group():
+    simulated = pd.DataFrame({"d_mu": [-0.1, -0.2], "d_mu_transmitted": [-0.08, -0.15]})
+    with_measured = pd.DataFrame({"d_mu": [-0.1, math.nan], "d_mu_transmitted": [-0.08, -0.15]})
+    assert mu_column(simulated) == "d_mu"
+    assert mu_column(with_measured) == "d_mu_transmitted"
+    assert mu_column(with_measured, "available") == "d_mu"
+    with pytest.raises(ValueError, match="auto, available or transmitted"):
+        mu_column(simulated, "rail")
+
+
 @pytest.fixture(scope="module")
 def wet_and_both(br120):
     """A short ride at 20 km/h: the left rail alone, and both rails unequally."""
@@ -147,6 +163,9 @@ def test_events_carry_change_rails_mode_and_state(wet_and_both):
     assert 0.97 <= drop.utilisation <= 1.0 and drop.working_point < 1.0
     assert drop.amplitude_before_nm < 100.0
     assert drop.mode == 3 and abs(drop.frequency_hz - 50.76) < 3
+    # the transmitted μ drops less than the rail's available μ: by the slip's turning point the
+    # wheel has slipped further up the new, lower characteristic (left of its maximum)
+    assert drop.d_mu < drop.d_mu_transmitted < 0
     # the drop's swing is still present when the rail dries 8 m later
     assert left[1].amplitude_before_nm > drop.amplitude_before_nm
     both = wet_and_both["both"]

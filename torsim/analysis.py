@@ -9,6 +9,11 @@ Definitions (article Section 4, Figs. 13–15; Vogel: article eq. 1 and Section 
 * **dμ** = μ_after − μ_before of the *dynamic adhesion coefficient* μ0·C1·C3(w) (what the rail
   offers, Fig. 13 top), μ_after taken just after the event at the pre-event slip: the height of
   the step itself (negative for a drop).
+* **dμ transmitted** (``d_mu_transmitted``) = the change of the utilised μ = F/Q of the event's
+  wheel between the 20 ms before the event and the 20 ms from the first turning point of its
+  slip (when the wheel has taken up the change, as for dv_s): the step as the wheel feels it,
+  and the kind of dμ a measurement gives (torsim.rides.measured). NaN where μ = F/Q of that
+  wheel is not known.
 * **dv_s** = slip velocity of the event's wheel at its first extreme after the event (its first
   turning point: a maximum when the wheel starts to slip, a minimum when it regains adhesion;
   the window's last value if it does not turn) − its value before [m/s].
@@ -63,6 +68,7 @@ class Event:
     time_s: float
     kind: str  # "time_step" or "section"
     d_mu: float
+    d_mu_transmitted: float
     d_vs: float
     slip_before: float
     dt_max: float
@@ -250,6 +256,7 @@ def torsional_events(result, axle_diameter: float | None = None) -> list[Event]:
         sw = slip[win]
         j = first_extreme(sw, tol=1e-3)
         d_vs = float(sw[j] - slip_before)
+        d_mu_tr = _transmitted_mu_change(d, wheel, t, before, float(tw[j]))
         mt_before = float(torque[before].mean())
         tol = max(50.0, 0.002 * abs(mt_before))
         i = first_relative_max(mw, tol)
@@ -279,6 +286,7 @@ def torsional_events(result, axle_diameter: float | None = None) -> list[Event]:
                 time_s=te,
                 kind=kind,
                 d_mu=d_mu,
+                d_mu_transmitted=d_mu_tr,
                 d_vs=d_vs,
                 slip_before=slip_before,
                 dt_max=t_peak - te,
@@ -300,6 +308,19 @@ def torsional_events(result, axle_diameter: float | None = None) -> list[Event]:
             )
         )
     return out
+
+
+def _transmitted_mu_change(d, wheel: str, t, before, t_turn: float) -> float:
+    """Change of μ = F/Q of ``wheel`` from the 20 ms before the event to the 20 ms from the
+    slip's first turning point at ``t_turn`` [s] (see module docstring); NaN without μ."""
+    column = f"mu_{wheel}"
+    if column not in d:
+        return float("nan")
+    mu = d[column].to_numpy()
+    after = (t >= t_turn) & (t < t_turn + BEFORE)
+    if before.sum() < 2 or after.sum() < 2:
+        return float("nan")
+    return float(mu[after].mean() - mu[before].mean())
 
 
 def nearest_mode(frequency: float, mode_frequencies) -> int | None:
@@ -413,6 +434,20 @@ class EventSelection:
 GROUP_KEYS = ("speed_kmh", "change", "rails", "wheel")
 
 
+def mu_column(events: pd.DataFrame, mu: str = "auto") -> str:
+    """The dμ column of ``events`` to fit and plot: ``available`` → ``d_mu``, ``transmitted``
+    → ``d_mu_transmitted``, ``auto`` → ``d_mu`` where every event has it (simulations), else
+    ``d_mu_transmitted`` for all (a measured ride among them: one definition for every group)."""
+    if mu == "available":
+        return "d_mu"
+    if mu == "transmitted":
+        return "d_mu_transmitted"
+    if mu != "auto":
+        raise ValueError(f"mu must be auto, available or transmitted, got {mu!r}")
+    has = pd.to_numeric(events["d_mu"], errors="coerce").notna()
+    return "d_mu" if has.all() else "d_mu_transmitted"
+
+
 def speed_levels(speed_kmh: pd.Series) -> pd.Series:
     """The speed level [km/h] of each run: its speed rounded to whole km/h, so that a measured
     ride at 20.03 km/h (mean of its radar speed) joins the simulated 20 km/h level."""
@@ -423,13 +458,16 @@ def group_report(
     events: pd.DataFrame,
     selection: EventSelection | None = None,
     keys: tuple[str, ...] = GROUP_KEYS,
+    mu: str = "d_mu",
 ) -> list[dict]:
     """Per group of ``keys`` (default: speed level, kind of change, rails changed, wheel;
     put ``campaign`` or ``origin`` in front to compare campaigns or measured rides): the
     fits of |dμ| over dv_s [s/m] and of M_t at the first maximum over dt_max [Nm/s] over the
     qualifying events (``selection``), their dt_max [s], frequency [Hz] and mode, and over *all*
     events of the group the peak dynamic torque [Nm] and how many arrived on a swinging axle.
-    ``events``: the database's ``events`` columns plus ``speed_kmh``."""
+    ``events``: the database's ``events`` columns plus ``speed_kmh``; ``mu``: the dμ column the
+    fits use, ``d_mu`` (the rail's available μ, article Fig. 14) or ``d_mu_transmitted`` (μ =
+    F/Q as the wheel feels it: what a measured ride has; see :func:`mu_column`)."""
     selection = selection or EventSelection()
     if events.empty:
         return []
@@ -440,7 +478,7 @@ def group_report(
     rows = []
     for key, group in events.groupby(list(keys), sort=True):
         fit = group[chosen.loc[group.index]]
-        d_mu = fit["d_mu"].abs()
+        d_mu = fit[mu].abs()
         dt = pd.to_numeric(fit["dt_max"], errors="coerce")
         modes = pd.to_numeric(fit["mode"], errors="coerce").dropna()
         rows.append(

@@ -261,7 +261,8 @@ def _zoom(ax, xs, ys):
 
 
 def _drops(frame):
-    return frame[frame["d_mu"] < 0]
+    """The adhesion drops (the rail getting wet) of an events frame."""
+    return frame[frame["change"] == "dry->wet"]
 
 
 def _scatter_with_fit(ax, x, y, ok, colour, marker, label, unit, fit_scale=1.0):
@@ -279,16 +280,16 @@ def _scatter_with_fit(ax, x, y, ok, colour, marker, label, unit, fit_scale=1.0):
         ax.plot([], [], marker, color=colour, ls="none", label=f"{label} (n {fit['n']})")
 
 
-def plot_dmu_over_dvs(frame, path: Path, selection=None, title: str = "") -> Path:
+def plot_dmu_over_dvs(frame, path: Path, selection=None, title: str = "", mu: str = "d_mu") -> Path:
     """|dμ| over dv_s of the adhesion drops (article Fig. 14), coloured by speed level, marked
     by wheel and rails changed; filled: the events the law is about
     (``analysis.EventSelection``: at the adhesion limit, axle at rest), each group with its fit
     line; hollow: the others (superposed, or not at the limit). The axes show the filled ones.
-    ``frame``: events."""
+    ``frame``: events; ``mu``: the dμ column (``d_mu``: available, ``d_mu_transmitted``)."""
     fig, ax = plt.subplots(figsize=(8.5, 5.5))
     xs, ys = [], []
     for label, colour, marker, rows, ok in _groups(_drops(frame), selection):
-        x, y = rows["d_vs"].to_numpy(float), rows["d_mu"].abs().to_numpy(float)
+        x, y = rows["d_vs"].to_numpy(float), rows[mu].abs().to_numpy(float)
         _scatter_with_fit(ax, x, y, ok, colour, marker, label, "s/m")
         xs.append(x[ok])
         ys.append(y[ok])
@@ -298,7 +299,8 @@ def plot_dmu_over_dvs(frame, path: Path, selection=None, title: str = "") -> Pat
         ax,
         path,
         "change of slip velocity dv_s [m/s]",
-        "change of adhesion coefficient |dμ| [-]",
+        "change of adhesion coefficient |dμ| [-]"
+        + (" (transmitted μ = F/Q)" if mu == "d_mu_transmitted" else ""),
         title or "Adhesion drops: |dμ| over dv_s (hollow: superposed or not at the limit)",
         7,
     )

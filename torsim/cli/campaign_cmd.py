@@ -128,6 +128,21 @@ def status(
         typer.echo(f"{key:10s} {value}")
 
 
+MU_HELP = (
+    "dμ of the fits: available (the rail's μ, article Fig. 14), transmitted (μ = F/Q, what a "
+    "measured ride has), or auto (available unless a measured ride is among the campaigns)"
+)
+
+
+def _mu_column(events, mu: str) -> str:
+    from torsim.analysis import mu_column
+
+    try:
+        return mu_column(events, mu)
+    except ValueError as exc:
+        raise TorsimInputError(str(exc), source="--mu") from None
+
+
 def _events(db: str | None, names: list[str]):
     """The stored events of one or more campaigns, with a ``campaign`` column."""
     import pandas as pd
@@ -144,6 +159,7 @@ def _events(db: str | None, names: list[str]):
 def report(
     names: list[str] = typer.Argument(..., help="one campaign, or several to compare"),
     db: str = typer.Option(None, "--db", help=DB_HELP),
+    mu: str = typer.Option("auto", "--mu", help=MU_HELP),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Per speed level, kind of change, rails and wheel (and campaign, where several are
@@ -152,18 +168,20 @@ def report(
     from torsim.analysis import GROUP_KEYS, EventSelection, group_report, linear_fit
 
     events = _events(db, names)
+    column = _mu_column(events, mu)
     name = " + ".join(dict.fromkeys(names))
     several = events["campaign"].nunique() > 1
     keys = ("campaign", *GROUP_KEYS) if several else GROUP_KEYS
     selection = EventSelection()
-    groups = group_report(events, selection, keys)
-    drops = events[events["d_mu"] < 0] if (events["d_mu"] < 0).any() else events
+    groups = group_report(events, selection, keys, column)
+    drops = events[events["change"] == "dry->wet"]
     data = {
         "campaign": name,
         "selection": selection.to_dict(),
+        "mu": column,
         "groups": groups,
         # every drop of the campaign in one fit (the article's study has one group only)
-        "d_mu_over_d_vs": linear_fit(drops["d_vs"], drops["d_mu"].abs()),
+        "d_mu_over_d_vs": linear_fit(drops["d_vs"], drops[column].abs()),
         "mt_over_dt_max": linear_fit(drops["dt_max"], drops["mt_first_max"]),
         "dt_max_mean_s": float(drops["dt_max"].mean()) if len(drops) else None,
         "dt_max_std_s": float(drops["dt_max"].std()) if len(drops) > 1 else None,
@@ -175,6 +193,7 @@ def report(
     table = Table(
         title=f"campaign {name}: {len(events)} events; fits over events at ≥ "
         f"{selection.utilisation_min:.0%} of the adhesion maximum on a resting axle"
+        + ("; dμ of the transmitted μ = F/Q" if column == "d_mu_transmitted" else "")
     )
     columns = ("campaign",) * several + ("V [km/h]", "change", "rails", "wheel", "fit/all")
     columns += ("|dμ|/dv_s [s/m]", "R²")
@@ -212,6 +231,7 @@ def plot(
     names: list[str] = typer.Argument(..., help="one campaign, or several to overlay"),
     db: str = typer.Option(None, "--db", help=DB_HELP),
     out: Path = typer.Option(Path("figures"), "--out", help="directory for the PNGs"),
+    mu: str = typer.Option("auto", "--mu", help=MU_HELP),
 ) -> None:
     """Figures 14 and 15 by group (and peak torque over speed) from the database alone;
     several campaigns are overlaid in one figure each."""
@@ -224,7 +244,9 @@ def plot(
         raise TorsimInputError(f"campaign '{name}' has no stored events to plot", source="campaign")
     out = Path(out)
     written = [
-        plots.plot_dmu_over_dvs(events, out / f"{name}_fig14_dmu_over_dvs.png"),
+        plots.plot_dmu_over_dvs(
+            events, out / f"{name}_fig14_dmu_over_dvs.png", mu=_mu_column(events, mu)
+        ),
         plots.plot_mt_over_dtmax(events, out / f"{name}_fig15_mt_over_dtmax.png"),
     ]
     if events["speed_kmh"].nunique() > 1:

@@ -10,13 +10,13 @@ Tables and their column names are the public interface users' SQL relies on:
   versions.
 * ``run_parameters``: every varied parameter of every run as (run_id, name, value, text) —
   the queryable form for any parameter a campaign varies.
-* ``events``: one row per adhesion change: ``run_id``, ``wheel``, ``time_s``, ``d_mu``, ``d_vs``
-  [m/s], ``dt_max`` [s], ``mt_first_max`` [Nm], ``mt_abs_max`` [Nm], ``frequency_hz``,
-  ``vogel_mt`` [Nm], ``stress_mpa``, the grouping ``change`` ('dry->wet' / 'wet->dry'),
-  ``rails`` ('one' / 'both'), ``mode`` (article's mode number), the state when the change
-  arrives ``amplitude_before_nm`` [Nm], ``working_point`` and ``utilisation`` [-], and the
-  further metrics of
-  :class:`torsim.analysis.Event`.
+* ``events``: one row per adhesion change: ``run_id``, ``wheel``, ``time_s``, ``d_mu``
+  (available μ; NULL where not measured), ``d_mu_transmitted`` (μ = F/Q as the wheel feels
+  it), ``d_vs`` [m/s], ``dt_max`` [s], ``mt_first_max`` [Nm], ``mt_abs_max`` [Nm],
+  ``frequency_hz``, ``vogel_mt`` [Nm], ``stress_mpa``, the grouping ``change`` ('dry->wet' /
+  'wet->dry'), ``rails`` ('one' / 'both'), ``mode`` (article's mode number), the state when the
+  change arrives ``amplitude_before_nm`` [Nm], ``working_point`` and ``utilisation`` [-], and
+  the further metrics of :class:`torsim.analysis.Event`.
 * ``schema_info``: the schema version, checked on open.
 """
 
@@ -104,6 +104,7 @@ class EventRow(Base):
     kind: Mapped[str] = mapped_column(String(16))
     time_s: Mapped[float] = mapped_column(Float)
     d_mu: Mapped[float | None] = mapped_column(Float, nullable=True)  # NULL: not measured
+    d_mu_transmitted: Mapped[float | None] = mapped_column(Float, nullable=True)
     d_vs: Mapped[float] = mapped_column(Float)
     slip_before: Mapped[float] = mapped_column(Float)
     dt_max: Mapped[float | None] = mapped_column(Float, nullable=True)

@@ -14,12 +14,12 @@ What a measurement has, and what follows from it (wheel side, SI; J from the veh
   not for single samples. Without motor torque μ_R is not measured.
 * **μ** = F / Q (Q the static wheel load ``wheel.load``): the *transmitted* adhesion coefficient.
   The rail's available μ (the simulation's ``mu_available_*``) cannot be measured.
-* **dμ** of a measured event: the change of the transmitted μ of the event's wheel between the
-  20 ms before the event and the 20 ms from the first turning point of its slip (when the wheel
-  has taken up the change, as for dv_s): the step of the adhesion characteristic as the wheel
-  feels it. NaN where μ of that wheel is not measured. (The simulation's ``d_mu`` is the step of
-  the available μ at the pre-event slip; :func:`transmitted_mu_change` gives the measured kind
-  for a simulated run too, for comparisons.)
+* **dμ** of a measured event: ``d_mu_transmitted``, the change of the transmitted μ of the
+  event's wheel between the 20 ms before the event and the 20 ms from the first turning point of
+  its slip (when the wheel has taken up the change, as for dv_s) — the step of the adhesion
+  characteristic as the wheel feels it, computed by ``torsional_events`` for simulated runs
+  too, so that the two compare like with like. NaN where μ of that wheel is not measured.
+  ``d_mu`` (the step of the rail's available μ, the simulation's Fig. 14 quantity) is NaN.
 * dv_s, dt_max, M_t, frequency, Vogel and the stress are ``torsim.analysis.torsional_events``'s
   unchanged. The energy estimate needs the contact law and is 0 for measured rides.
 
@@ -53,7 +53,7 @@ from scipy import signal
 from scipy.integrate import cumulative_trapezoid
 from scipy.ndimage import label
 
-from torsim.analysis import BEFORE, WINDOW_MAX, Event, first_extreme, torsional_events
+from torsim.analysis import BEFORE, Event, torsional_events
 from torsim.model.parameters import Vehicle
 from torsim.rides.reader import MeasuredSeries
 
@@ -182,49 +182,28 @@ def measured_result(
     return Result(frame, metadata, vehicle, None, changes, None), criterion
 
 
-def transmitted_mu_change(result, event: Event, t_end: float) -> float:
-    """dμ of the transmitted adhesion coefficient at ``event`` (see module docstring); the
-    slip's first turning point is searched up to ``t_end`` [s], as the analysis does."""
-    d = result.data
-    column = f"mu_{event.wheel}"
-    if column not in d or event.wheel != "left":  # see the module docstring
-        return math.nan
-    t, mu = d["time"].to_numpy(), d[column].to_numpy()
-    te = event.time_s
-    before = (t >= te - BEFORE) & (t < te)
-    win = np.flatnonzero((t >= te) & (t <= t_end))
-    slip = d[f"slip_velocity_{event.wheel}"].to_numpy()
-    t_turn = t[win[first_extreme(slip[win], tol=1e-3)]]
-    after = (t >= t_turn) & (t < t_turn + BEFORE)
-    if before.sum() < 2 or after.sum() < 2:
-        return math.nan
-    return float(mu[after].mean() - mu[before].mean())
-
-
 def measured_events(result, criterion: str) -> list[Event]:
     """``torsional_events`` of the measured ride, with the measured dμ and the criterion as the
     kind ('section' for spraying boundaries, 'slip' for changes found from the slip).
 
-    Where events carry the kind of change (``change``: 'dry->wet' / 'wet->dry'), it is the
-    valve's (spraying) or the slip's direction (slip rising: adhesion lost), not dμ's sign: dμ
-    of a right-wheel event is not measured."""
+    The kind of change (``change``: 'dry->wet' / 'wet->dry') is the valve's (spraying) or the
+    slip's direction (slip rising: adhesion lost), not dμ's sign: the available dμ is not
+    measured."""
     events = torsional_events(result)
-    has_change = "change" in {f.name for f in dataclasses.fields(Event)}
-    times = sorted({e.time_s for e in events})
-    t_last = float(result.data["time"].iloc[-1])
     lead = result.metadata.get("spraying_lead", 0.0)
     out = []
     for e in events:
-        later = [s for s in times if s > e.time_s + 1e-9]
-        t_end = min([e.time_s + WINDOW_MAX, t_last, *later])
-        extra = {"d_mu": transmitted_mu_change(result, e, t_end)}
+        # the rail's available μ is not measured; the transmitted dμ (analysis) only on the
+        # left wheel, whose force is exact (see the module docstring)
+        extra = {"d_mu": math.nan}
+        if e.wheel != "left":
+            extra["d_mu_transmitted"] = math.nan
         if criterion == "spraying":
             extra["kind"] = "section"
             wet = wet_after(result.data, e.time_s, lead)
         else:
             extra["kind"] = "slip"
             wet = e.d_vs > 0
-        if has_change:
-            extra["change"] = "dry->wet" if wet else "wet->dry"
+        extra["change"] = "dry->wet" if wet else "wet->dry"
         out.append(dataclasses.replace(e, **extra))
     return out
