@@ -3,9 +3,11 @@
 Local processes (``workers``, default the number of cores; forked on Linux, see ``_context``)
 or a Dask cluster (``scheduler`` address). Cases already stored under the same
 campaign and parameter hash are skipped, so a campaign that was killed or interrupted resumes
-where it stopped; ``fresh`` deletes the campaign's runs first. The parent process is the only
-writer: each finished case is committed in its own transaction. A case that diverges or raises
-is stored as ``failed`` with its reason, and the others go on.
+where it stopped; ``fresh`` deletes the campaign's runs first and stores its new definition (a
+campaign name is bound to its definition: a different one under a stored name is refused
+without ``fresh``). Workers die with the campaign process (``die_with_parent``). The parent
+process is the only writer: each finished case is committed in its own transaction. A case that
+diverges or raises is stored as ``failed`` with its reason, and the others go on.
 """
 
 from __future__ import annotations
@@ -73,6 +75,7 @@ class CampaignReport:
     done: int
     failed: int
     wall_time_s: float
+    stored_elsewhere: int = 0  # finished here, but stored first by another run of the campaign
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -104,18 +107,20 @@ def run_campaign(
         raise TorsimInputError(f"must be at least 1, got {workers}", source="--workers")
     cases = expand_cases(spec)  # validates every case before anything is stored
     t0 = time.perf_counter()
-    if fresh:
-        store.delete_runs(spec.name)
-    campaign_id = store.campaign_id(spec.name, spec.description, spec.model_dump(mode="json"))
+    campaign_id = store.campaign_id(
+        spec.name, spec.description, spec.model_dump(mode="json"), fresh=fresh
+    )
     stored = store.stored_hashes(campaign_id)
     todo = [c for c in cases if c.param_hash not in stored]
     if on_start is not None:
         on_start(len(todo), len(cases) - len(todo))
-    counts = {"done": 0, "failed": 0}
+    counts = {"done": 0, "failed": 0, "elsewhere": 0}
 
     def keep(result: dict) -> None:
         if store.add_result(campaign_id, result):
             counts[result["status"]] += 1
+        else:
+            counts["elsewhere"] += 1
         if on_result is not None:
             on_result(result)
 
@@ -131,6 +136,7 @@ def run_campaign(
         counts["done"],
         counts["failed"],
         time.perf_counter() - t0,
+        counts["elsewhere"],
     )
 
 
@@ -140,7 +146,12 @@ def _run_local(payloads: list[dict], workers: int, keep: Callable[[dict], None])
             keep(run_case(p))
         return
     ctx = _context()
-    with ProcessPoolExecutor(max_workers=min(workers, len(payloads)), mp_context=ctx) as pool:
+    with ProcessPoolExecutor(
+        max_workers=min(workers, len(payloads)),
+        mp_context=ctx,
+        initializer=die_with_parent,
+        initargs=(os.getpid(),),
+    ) as pool:
         pending = {pool.submit(run_case, p) for p in payloads}
         try:
             while pending:
@@ -159,6 +170,31 @@ def _run_local(payloads: list[dict], workers: int, keep: Callable[[dict], None])
             for fut in pending:
                 fut.cancel()
             raise
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """Worker initializer: end this worker when the campaign process ends, however it ends.
+
+    On SIGKILL (or SIGTERM, whose default action ends the parent at once) the parent has no
+    chance to stop its pool, and the workers would compute on as orphans. Linux's
+    ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` has the kernel kill the worker the moment its parent
+    dies — no watchdog thread, no polling, and the worker holds nothing worth saving (the
+    parent is the only writer). The pool forks its workers from the parent's main thread
+    (``ProcessPoolExecutor`` with fork starts them in ``submit``), so the signal is tied to the
+    life of the process. If the parent died before the prctl took effect, exit now. Elsewhere
+    (macOS, Windows) this is a no-op: the pool's own management ends the workers on a clean
+    exit, not on a kill.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+    import signal
+
+    pr_set_pdeathsig = 1  # <linux/prctl.h>
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(pr_set_pdeathsig, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != parent_pid:
+        os._exit(1)
 
 
 def _context():
@@ -181,13 +217,32 @@ def _run_dask(payloads: list[dict], address: str, keep: Callable[[dict], None]) 
         ) from None
     try:
         client = Client(address, timeout=10)
-    except (OSError, TimeoutError) as exc:
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        # ValueError/TypeError: an address Dask cannot parse ("garbage", "tcp://")
         raise TorsimInputError(
-            f"cannot reach the Dask scheduler at {address}: {exc}", source="--scheduler"
+            f"cannot reach the Dask scheduler at '{address}': {_first_line(exc)}",
+            source="--scheduler",
         ) from None
     try:
         futures = client.map(run_case, payloads, pure=False)
         for fut in as_completed(futures):
-            keep(fut.result())
+            try:
+                result = fut.result()
+            except Exception as exc:  # run_case never raises: the cluster itself failed
+                raise TorsimInputError(
+                    f"lost the Dask cluster at {address} ({type(exc).__name__}: "
+                    f"{_first_line(exc)}); finished cases are stored — run the campaign "
+                    "again to finish it",
+                    source="--scheduler",
+                ) from None
+            keep(result)
     finally:
-        client.close()
+        try:
+            client.close(timeout=5)
+        except Exception:  # noqa: BLE001 — closing a client whose scheduler is gone
+            pass
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__

@@ -24,7 +24,9 @@ def run(
     db: str = typer.Option(None, "--db", help=DB_HELP),
     workers: int = typer.Option(None, "--workers", help="local worker processes (default: cores)"),
     scheduler: str = typer.Option(None, "--scheduler", help="Dask scheduler address"),
-    fresh: bool = typer.Option(False, "--fresh", help="delete this campaign's runs first"),
+    fresh: bool = typer.Option(
+        False, "--fresh", help="delete this campaign's runs first and store its new definition"
+    ),
 ) -> None:
     """Run every case of a campaign that is not stored yet; store peak torques and events."""
     from torsim.campaigns.runner import run_campaign
@@ -77,6 +79,11 @@ def run(
         except KeyboardInterrupt:
             console.print("interrupted: finished cases are stored; run again to resume")
             raise typer.Exit(130) from None
+    if report.stored_elsewhere:
+        console.print(
+            f"{report.stored_elsewhere} case(s) were stored meanwhile by another run of "
+            f"{report.name}: kept once"
+        )
     Console().print(
         f"campaign {report.name}: {report.total} cases, {report.skipped} already stored, "
         f"{report.done} done, {report.failed} failed in {report.wall_time_s:.1f} s "
@@ -97,7 +104,7 @@ def list_campaigns() -> None:
 def _open(db: str | None, name: str):
     from torsim.db.store import Store
 
-    store = Store(db, create=False)
+    store = Store(db, readonly=True)  # status, report, plot: never write to the database
     if not store.has_campaign(name):
         raise TorsimInputError(
             f"no campaign '{name}' in {store.url}; run it first", source="campaign"
@@ -205,15 +212,16 @@ def query(
     sql: str = typer.Argument(..., help="SQL (read-only)"),
     db: str = typer.Option(None, "--db", help=DB_HELP),
     fmt: str = typer.Option("table", "--format", help="table | csv | json"),
+    timeout: float = typer.Option(30.0, "--timeout", help="time limit of the query [s]"),
 ) -> None:
-    """Run read-only SQL on the campaign database."""
+    """Run one read-only SQL statement (SELECT, WITH, VALUES, EXPLAIN) on the database."""
     from torsim.db.store import Store
 
     if fmt not in ("table", "csv", "json"):
         raise TorsimInputError(
             f"unknown format '{fmt}'; expected table, csv or json", source="--format"
         )
-    frame = Store(db, create=False).query(sql)
+    frame = Store(db, readonly=True).query(sql, timeout=timeout)
     if fmt == "csv":
         typer.echo(frame.to_csv(index=False), nl=False)
     elif fmt == "json":

@@ -2,26 +2,37 @@
 
 One writer (the runner's parent process) commits each finished case — its run row, parameters
 and events — in one transaction, so a kill at any moment loses at most the cases in flight.
-SQLite runs in WAL mode with foreign keys on and a 60 s busy timeout, so that two campaigns can
-write to the same file at once. The schema version is recorded in ``schema_info`` and checked
-on open; a database of another version is refused with a clear message (future schema changes
-come with Alembic migrations).
+Several campaigns (several processes) may write to one database at once:
+
+* SQLite runs in WAL mode with foreign keys on; every writing transaction is ``BEGIN
+  IMMEDIATE`` with a 60 s busy timeout (:mod:`torsim.db.engine`).
+* The schema is created in one transaction — SQLite: under ``BEGIN IMMEDIATE``, so one process
+  creates it and the others wait and then find it; PostgreSQL: under a transaction-scoped
+  advisory lock, DDL being transactional there. A kill during creation leaves either nothing
+  or the whole schema. A file left with some of torsim's tables but no version row (a kill of
+  an older torsim) is completed on the next writing open.
+* A file with tables that are not torsim's and no ``schema_info`` is refused, never altered.
+* A case stored meanwhile by another process running the same campaign is skipped, not an
+  error (``add_result`` returns False).
+
+The schema version is recorded in ``schema_info`` and checked on open; a database of another
+version is refused with a clear message. A read-only store (``readonly=True``: ``status``,
+``report``, ``plot``, ``db query``) opens SQLite files with ``mode=ro`` and writes nothing.
 """
 
 from __future__ import annotations
 
 import math
-import os
-import re
 from datetime import UTC, datetime
-from pathlib import Path
 
 import pandas as pd
-from sqlalchemy import create_engine, event, select, text
-from sqlalchemy.engine import Engine
-from sqlalchemy.exc import ArgumentError, DBAPIError, NoSuchModuleError, SQLAlchemyError
+from sqlalchemy import inspect, select, text
+from sqlalchemy.engine import Connection
+from sqlalchemy.exc import DBAPIError, IntegrityError
 from sqlalchemy.orm import Session
 
+from torsim.db import readonly as user_sql
+from torsim.db.engine import make_engine, resolve_url, sqlite_path
 from torsim.db.models import (
     SCHEMA_VERSION,
     Base,
@@ -33,86 +44,137 @@ from torsim.db.models import (
 )
 from torsim.errors import TorsimInputError
 
-DEFAULT_DB = "torsim.db"
-
-
-def resolve_url(db: str | None = None) -> str:
-    """``--db`` → SQLAlchemy URL: a URL as given, a path as SQLite; default TORSIM_DB or
-    ``torsim.db`` in the working directory."""
-    db = db or os.environ.get("TORSIM_DB") or DEFAULT_DB
-    if "://" in db:
-        return db
-    return f"sqlite:///{Path(db).expanduser().resolve()}"
-
-
-def _sqlite_path(url: str) -> Path | None:
-    m = re.match(r"sqlite(\+\w+)?:///(.*)", url)
-    return Path(m.group(2)) if m and m.group(2) and m.group(2) != ":memory:" else None
+DEFAULT_QUERY_TIMEOUT_S = 30.0
+# key of the PostgreSQL advisory lock held while the schema is checked or created
+_SCHEMA_LOCK_KEY = 0x7043_5349_4D00  # "torsim"-ish, any fixed 64-bit number will do
+# fields of a campaign definition that do not change what is run
+_DEFINITION_IGNORES = ("description",)
 
 
 class Store:
-    """A campaign database. ``create=False`` refuses to create a missing SQLite file."""
+    """A campaign database.
 
-    def __init__(self, db: str | None = None, create: bool = True):
+    ``create=False`` refuses a missing or empty database instead of creating it;
+    ``readonly=True`` (implies ``create=False``) opens it for reading only.
+    """
+
+    def __init__(self, db: str | None = None, create: bool = True, readonly: bool = False):
         self.url = resolve_url(db)
-        path = _sqlite_path(self.url)
+        self.readonly = readonly
+        create = create and not readonly
+        path = sqlite_path(self.url)
         if path is not None:
+            if path.is_dir():
+                raise TorsimInputError(f"{path} is a directory, not a database file", source="--db")
             if not path.exists() and not create:
                 raise TorsimInputError(f"no database at {path}", source="--db")
             if not path.parent.is_dir():
                 raise TorsimInputError(
                     f"cannot open {path}: folder {path.parent} does not exist", source="--db"
                 )
+        self.engine = make_engine(self.url, readonly)
+        self.backend = self.engine.dialect.name
         try:
-            self.engine: Engine = create_engine(self.url)
-        except (ArgumentError, NoSuchModuleError) as exc:
-            raise TorsimInputError(
-                f"cannot open database URL '{self.url}': {exc}", source="--db"
-            ) from None
-        if self.engine.dialect.name == "sqlite":
-            event.listen(self.engine, "connect", _sqlite_pragmas)
-        try:
-            self._check_schema(create)
+            self._open_schema(create)
+            if path is not None and not readonly:
+                self._sqlite_wal()
         except DBAPIError as exc:
             raise TorsimInputError(
-                f"cannot open database '{self.url}': {exc.orig}", source="--db"
+                f"cannot open database '{self.url}': {_reason(exc)}", source="--db"
             ) from None
 
-    def _check_schema(self, create: bool) -> None:
+    def _open_schema(self, create: bool) -> None:
+        """Check the schema; create or complete it if allowed. One transaction, one at a time."""
         with self.engine.begin() as conn:
-            has = self.engine.dialect.has_table(conn, "schema_info")
-            if not has:
-                if not create:
-                    raise TorsimInputError(f"'{self.url}' is not a torsim database", source="--db")
-                Base.metadata.create_all(conn)
-                conn.execute(SchemaInfo.__table__.insert().values(id=1, version=SCHEMA_VERSION))
-                return
-            version = conn.execute(select(SchemaInfo.version)).scalar()
-        if version != SCHEMA_VERSION:
-            raise TorsimInputError(
-                f"database schema version {version}, this torsim needs {SCHEMA_VERSION}",
-                source=self.url,
+            if self.backend == "postgresql" and not self.readonly:
+                conn.execute(text("select pg_advisory_xact_lock(:k)"), {"k": _SCHEMA_LOCK_KEY})
+            tables = set(inspect(conn).get_table_names())
+            ours = set(Base.metadata.tables)
+            version = (
+                conn.execute(select(SchemaInfo.version).where(SchemaInfo.id == 1)).scalar()
+                if "schema_info" in tables
+                else None
             )
+            if version is not None:
+                if version != SCHEMA_VERSION:
+                    raise TorsimInputError(
+                        f"database schema version {version}, this torsim needs {SCHEMA_VERSION}",
+                        source=self.url,
+                    )
+                return
+            if tables - ours:
+                raise TorsimInputError(
+                    f"'{self.url}' is not a torsim database: it holds other tables "
+                    f"({', '.join(sorted(tables - ours)[:5])}); give another --db",
+                    source="--db",
+                )
+            if not create:
+                what = "is empty" if not tables else "was left half-created (no schema version)"
+                raise TorsimInputError(
+                    f"'{self.url}' {what}; `torsim campaign run` creates or completes it",
+                    source="--db",
+                )
+            self._create(conn)
+
+    @staticmethod
+    def _create(conn: Connection) -> None:
+        Base.metadata.create_all(conn)  # checkfirst: completes a half-created schema too
+        conn.execute(SchemaInfo.__table__.delete())
+        conn.execute(SchemaInfo.__table__.insert().values(id=1, version=SCHEMA_VERSION))
+
+    def _sqlite_wal(self) -> None:
+        """WAL journal (readers never block the writer); persistent in the file, so this
+        changes the file only on its first open. Outside any transaction, as SQLite demands."""
+        raw = self.engine.raw_connection()
+        try:
+            raw.driver_connection.execute("PRAGMA journal_mode=WAL")
+        finally:
+            raw.close()
 
     # ------------------------------------------------------------------ writing
 
-    def campaign_id(self, name: str, description: str = "", spec: dict | None = None) -> int:
-        """The id of campaign ``name``, created if new."""
-        with Session(self.engine) as s, s.begin():
-            row = s.scalar(select(Campaign).where(Campaign.name == name))
-            if row is None:
-                row = Campaign(
-                    name=name,
-                    description=description,
-                    spec=spec or {},
-                    created_at=datetime.now(UTC),
-                )
-                s.add(row)
-                s.flush()
-            return row.id
+    def campaign_id(
+        self, name: str, description: str = "", spec: dict | None = None, fresh: bool = False
+    ) -> int:
+        """The id of campaign ``name``, created if new.
+
+        A name is bound to its definition ``spec``: if the stored one differs (apart from its
+        description), this is refused unless ``fresh``, which deletes the campaign's runs and
+        stores the new definition, in one transaction.
+        """
+        spec = spec or {}
+        for attempt in range(2):
+            try:
+                with Session(self.engine) as s, s.begin():
+                    row = s.scalar(select(Campaign).where(Campaign.name == name))
+                    if row is None:
+                        row = Campaign(
+                            name=name,
+                            description=description,
+                            spec=spec,
+                            created_at=datetime.now(UTC),
+                        )
+                        s.add(row)
+                    elif fresh:
+                        row.runs.clear()
+                        row.spec, row.description = spec, description
+                    elif _definition(row.spec) != _definition(spec):
+                        raise TorsimInputError(
+                            f"campaign '{name}' is stored in {self.url} with another definition "
+                            f"(differs in {', '.join(_differences(row.spec, spec))}); run with "
+                            "--fresh to replace it and its runs, or give the campaign a new name",
+                            source="campaign",
+                        )
+                    s.flush()
+                    return row.id
+            except IntegrityError:
+                # PostgreSQL: another process created the same campaign row meanwhile
+                if attempt:
+                    raise
+        raise AssertionError("unreachable")
 
     def delete_runs(self, name: str) -> int:
-        """Remove every run of campaign ``name`` (``--fresh``); returns how many."""
+        """Remove every run of campaign ``name``; returns how many."""
         with Session(self.engine) as s, s.begin():
             camp = s.scalar(select(Campaign).where(Campaign.name == name))
             if camp is None:
@@ -128,84 +190,58 @@ class Store:
     def add_result(self, campaign_id: int, result: dict) -> bool:
         """Store one finished case (run, parameters, events) in one transaction.
 
-        Returns False if the case was already stored (same campaign and hash): never twice.
+        Returns False if the case was already stored (same campaign and hash) — also by another
+        process running the same campaign at the same time: never twice.
         """
-        summary = result.get("summary") or {}
-        varied = result["params"]
-        with Session(self.engine) as s, s.begin():
-            exists = s.scalar(
-                select(Run.id).where(
-                    Run.campaign_id == campaign_id, Run.param_hash == result["param_hash"]
+        try:
+            with Session(self.engine) as s, s.begin():
+                exists = s.scalar(
+                    select(Run.id).where(
+                        Run.campaign_id == campaign_id, Run.param_hash == result["param_hash"]
+                    )
                 )
-            )
-            if exists is not None:
+                if exists is not None:
+                    return False
+                s.add(_run_row(campaign_id, result))
+        except IntegrityError:
+            # PostgreSQL, READ COMMITTED: another process committed the same case between our
+            # select and insert; the unique (campaign_id, param_hash) constraint kept it once
+            if result["param_hash"] in self.stored_hashes(campaign_id):
                 return False
-            run = Run(
-                campaign_id=campaign_id,
-                case_index=result["case_index"],
-                param_hash=result["param_hash"],
-                status=result["status"],
-                error=result.get("error"),
-                params=varied,
-                speed_kmh=result.get("speed_kmh"),
-                adhesion_drop=result.get("adhesion_drop"),
-                train_mass_t=result.get("train_mass_t"),
-                condition=result.get("condition"),
-                speed_end_kmh=summary.get("speed_end_kmh"),
-                max_total_tangential_force_kn=summary.get("max_total_tangential_force_kn"),
-                axle_torque_peak_nm=summary.get("axle_torque_peak_nm"),
-                controller_switches=summary.get("controller_switches"),
-                wall_time_s=result.get("wall_time_s"),
-                simulated_s=result.get("simulated_s"),
-                torsim_version=result["torsim_version"],
-                exudyn_version=result["exudyn_version"],
-                finished_at=datetime.now(UTC),
-            )
-            for name, value in varied.items():
-                num = (
-                    float(value)
-                    if isinstance(value, int | float) and not isinstance(value, bool)
-                    else None
-                )
-                run.parameters.append(
-                    RunParameter(name=name, value=num, text=None if num is not None else str(value))
-                )
-            columns = set(EventRow.__table__.columns.keys()) - {"id", "run_id"}
-            for e in result.get("events", []):
-                row = {
-                    k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-                    for k, v in e.items()
-                    if k in columns
-                }  # NaN → NULL
-                run.events.append(EventRow(**row))
-            s.add(run)
+            raise
         return True
 
     # ------------------------------------------------------------------ reading
 
-    def query(self, sql: str, params: dict | None = None) -> pd.DataFrame:
-        """Run read-only SQL (``:name`` placeholders bound from ``params``); a failing statement
-        is a TorsimInputError with the reason."""
-        sqlite = self.engine.dialect.name == "sqlite"
+    def query(self, sql: str, timeout: float = DEFAULT_QUERY_TIMEOUT_S) -> pd.DataFrame:
+        """Run a user's SQL: one read-only statement, stopped after ``timeout`` seconds.
+
+        Anything else — a write, DDL, several statements, ATTACH, COPY, a PRAGMA with a value —
+        is a TorsimInputError with the reason (see :mod:`torsim.db.readonly`).
+        """
+        if not (timeout > 0 and math.isfinite(timeout)):
+            raise TorsimInputError(
+                f"must be a positive number of seconds, got {timeout}", source="--timeout"
+            )
+        user_sql.check_statement(sql)
+        if self.backend == "sqlite" and not self.readonly:
+            raise TorsimInputError("user SQL needs a read-only store", source="db query")
+        if self.backend == "sqlite":
+            return user_sql.query_sqlite(self.engine, sql, timeout)
+        if self.backend == "postgresql":
+            return user_sql.query_postgres(self.engine, sql, timeout)
+        raise TorsimInputError(
+            f"db query supports SQLite and PostgreSQL, not {self.backend}", source="--db"
+        )
+
+    def _read(self, sql: str, params: dict | None = None) -> pd.DataFrame:
+        """torsim's own SELECTs (``:name`` placeholders bound from ``params``)."""
         with self.engine.connect() as conn:
             try:
-                if sqlite:
-                    conn.exec_driver_sql("PRAGMA query_only = ON")
                 result = conn.execute(text(sql), params or {})
-                frame = (
-                    pd.DataFrame(result.fetchall(), columns=list(result.keys()))
-                    if result.returns_rows
-                    else pd.DataFrame()
-                )
-            except (SQLAlchemyError, ValueError) as exc:
-                msg = getattr(exc, "orig", None) or exc
-                raise TorsimInputError(f"SQL failed: {msg}", source="db query") from None
+                return pd.DataFrame(result.fetchall(), columns=list(result.keys()))
             finally:
-                conn.rollback()  # read-only: never commit anything
-                if sqlite:
-                    conn.exec_driver_sql("PRAGMA query_only = OFF")
-                    conn.rollback()
-        return frame
+                conn.rollback()
 
     def campaign_spec(self, name: str) -> dict:
         """The definition stored with campaign ``name``."""
@@ -218,7 +254,7 @@ class Store:
 
     def status(self, name: str) -> dict:
         """Counts of runs by status for campaign ``name``."""
-        frame = self.query(
+        frame = self._read(
             "select r.status, count(*) as n from runs r join campaigns c on c.id = r.campaign_id"
             " where c.name = :name group by r.status",
             {"name": name},
@@ -227,7 +263,7 @@ class Store:
 
     def events(self, name: str) -> pd.DataFrame:
         """Every event of campaign ``name`` with its run's columns."""
-        return self.query(
+        return self._read(
             "select e.*, r.speed_kmh, r.adhesion_drop, r.train_mass_t, r.condition, r.params,"
             " r.case_index from events e join runs r on r.id = e.run_id join campaigns c"
             " on c.id = r.campaign_id where c.name = :name and r.status = 'done'"
@@ -237,16 +273,65 @@ class Store:
 
     def runs(self, name: str) -> pd.DataFrame:
         """Every run of campaign ``name``."""
-        return self.query(
+        return self._read(
             "select r.* from runs r join campaigns c on c.id = r.campaign_id"
             " where c.name = :name order by r.case_index",
             {"name": name},
         )
 
 
-def _sqlite_pragmas(dbapi_conn, _record) -> None:
-    cur = dbapi_conn.cursor()
-    cur.execute("PRAGMA journal_mode=WAL")
-    cur.execute("PRAGMA foreign_keys=ON")
-    cur.execute("PRAGMA busy_timeout=60000")
-    cur.close()
+def _run_row(campaign_id: int, result: dict) -> Run:
+    """The ORM rows of one finished case."""
+    summary = result.get("summary") or {}
+    varied = result["params"]
+    run = Run(
+        campaign_id=campaign_id,
+        case_index=result["case_index"],
+        param_hash=result["param_hash"],
+        status=result["status"],
+        error=result.get("error"),
+        params=varied,
+        speed_kmh=result.get("speed_kmh"),
+        adhesion_drop=result.get("adhesion_drop"),
+        train_mass_t=result.get("train_mass_t"),
+        condition=result.get("condition"),
+        speed_end_kmh=summary.get("speed_end_kmh"),
+        max_total_tangential_force_kn=summary.get("max_total_tangential_force_kn"),
+        axle_torque_peak_nm=summary.get("axle_torque_peak_nm"),
+        controller_switches=summary.get("controller_switches"),
+        wall_time_s=result.get("wall_time_s"),
+        simulated_s=result.get("simulated_s"),
+        torsim_version=result["torsim_version"],
+        exudyn_version=result["exudyn_version"],
+        finished_at=datetime.now(UTC),
+    )
+    for name, value in varied.items():
+        num = (
+            float(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
+        )
+        run.parameters.append(
+            RunParameter(name=name, value=num, text=None if num is not None else str(value))
+        )
+    columns = set(EventRow.__table__.columns.keys()) - {"id", "run_id"}
+    for e in result.get("events", []):
+        row = {
+            k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+            for k, v in e.items()
+            if k in columns
+        }  # NaN → NULL
+        run.events.append(EventRow(**row))
+    return run
+
+
+def _definition(spec: dict | None) -> dict:
+    return {k: v for k, v in (spec or {}).items() if k not in _DEFINITION_IGNORES}
+
+
+def _differences(stored: dict | None, new: dict) -> list[str]:
+    a, b = _definition(stored), _definition(new)
+    return sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k)) or ["its content"]
+
+
+def _reason(exc: DBAPIError) -> str:
+    """The driver's message, first line only."""
+    return str(exc.orig).strip().splitlines()[0] if exc.orig is not None else str(exc)
