@@ -12,6 +12,8 @@ diverges or raises is stored as ``failed`` with its reason, and the others go on
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import multiprocessing
 import os
 import sys
@@ -107,28 +109,35 @@ def run_campaign(
         raise TorsimInputError(f"must be at least 1, got {workers}", source="--workers")
     cases = expand_cases(spec)  # validates every case before anything is stored
     t0 = time.perf_counter()
-    campaign_id = store.campaign_id(
-        spec.name, spec.description, spec.model_dump(mode="json"), fresh=fresh
-    )
-    stored = store.stored_hashes(campaign_id)
-    todo = [c for c in cases if c.param_hash not in stored]
-    if on_start is not None:
-        on_start(len(todo), len(cases) - len(todo))
+    client = _dask_client(scheduler) if scheduler else None  # a bad address: nothing stored
+    quiet = _quiet_dask_logs() if client is not None else contextlib.nullcontext()
     counts = {"done": 0, "failed": 0, "elsewhere": 0}
+    with quiet:
+        try:
+            campaign_id = store.campaign_id(
+                spec.name, spec.description, spec.model_dump(mode="json"), fresh=fresh
+            )
+            stored = store.stored_hashes(campaign_id)
+            todo = [c for c in cases if c.param_hash not in stored]
+            if on_start is not None:
+                on_start(len(todo), len(cases) - len(todo))
 
-    def keep(result: dict) -> None:
-        if store.add_result(campaign_id, result):
-            counts[result["status"]] += 1
-        else:
-            counts["elsewhere"] += 1
-        if on_result is not None:
-            on_result(result)
+            def keep(result: dict) -> None:
+                if store.add_result(campaign_id, result):
+                    counts[result["status"]] += 1
+                else:
+                    counts["elsewhere"] += 1
+                if on_result is not None:
+                    on_result(result)
 
-    payloads = [_payload(c, spec) for c in todo]
-    if scheduler:
-        _run_dask(payloads, scheduler, keep)
-    elif payloads:
-        _run_local(payloads, workers or os.cpu_count() or 1, keep)
+            payloads = [_payload(c, spec) for c in todo]
+            if client is not None:
+                _run_dask(payloads, client, keep)
+            elif payloads:
+                _run_local(payloads, workers or os.cpu_count() or 1, keep)
+        finally:
+            if client is not None:
+                _close(client)
     return CampaignReport(
         spec.name,
         len(cases),
@@ -208,9 +217,10 @@ def _context():
     return multiprocessing.get_context("spawn")
 
 
-def _run_dask(payloads: list[dict], address: str, keep: Callable[[dict], None]) -> None:
+def _dask_client(address: str):
+    """A client of the Dask scheduler at ``address``; clean errors for what cannot connect."""
     try:
-        from dask.distributed import Client, as_completed
+        from dask.distributed import Client
     except ImportError:
         raise TorsimInputError(
             "Dask is not installed: pip install 'torsim[dask]'", source="--scheduler"
@@ -223,8 +233,15 @@ def _run_dask(payloads: list[dict], address: str, keep: Callable[[dict], None]) 
             f"cannot reach the Dask scheduler at '{address}': {_first_line(exc)}",
             source="--scheduler",
         ) from None
+    return client
+
+
+def _run_dask(payloads: list[dict], client, keep: Callable[[dict], None]) -> None:
+    from dask.distributed import as_completed
+
+    address = client.scheduler.address
+    futures = client.map(run_case, payloads, pure=False)
     try:
-        futures = client.map(run_case, payloads, pure=False)
         for fut in as_completed(futures):
             try:
                 result = fut.result()
@@ -236,11 +253,32 @@ def _run_dask(payloads: list[dict], address: str, keep: Callable[[dict], None]) 
                     source="--scheduler",
                 ) from None
             keep(result)
+    except BaseException:
+        # pending futures would run on; a client whose scheduler is gone may fail to close
+        with contextlib.suppress(Exception):
+            client.cancel(futures)
+        raise
+
+
+def _close(client) -> None:
+    with contextlib.suppress(Exception):  # a client whose scheduler is gone
+        client.close(timeout=5)
+
+
+@contextlib.contextmanager
+def _quiet_dask_logs():
+    """distributed logs a lost scheduler as tracebacks on stderr while it tries to reconnect
+    and when the client closes; the one clean line of ``_run_dask`` says what happened."""
+    names = [n for n in logging.root.manager.loggerDict if n.split(".")[0] == "distributed"]
+    logs = [logging.getLogger(n) for n in ["distributed", *names]]
+    levels = [log.level for log in logs]  # distributed's config sets some child loggers' levels
+    for log in logs:
+        log.setLevel(logging.CRITICAL)
+    try:
+        yield
     finally:
-        try:
-            client.close(timeout=5)
-        except Exception:  # noqa: BLE001 — closing a client whose scheduler is gone
-            pass
+        for log, level in zip(logs, levels, strict=True):
+            log.setLevel(level)
 
 
 def _first_line(exc: BaseException) -> str:
