@@ -23,6 +23,8 @@ version is refused with a clear message. A read-only store (``readonly=True``: `
 from __future__ import annotations
 
 import math
+import sqlite3
+import time
 from datetime import UTC, datetime
 
 import pandas as pd
@@ -32,7 +34,7 @@ from sqlalchemy.exc import DBAPIError, IntegrityError
 from sqlalchemy.orm import Session
 
 from torsim.db import readonly as user_sql
-from torsim.db.engine import make_engine, resolve_url, sqlite_path
+from torsim.db.engine import SQLITE_BUSY_TIMEOUT_S, make_engine, resolve_url, sqlite_path
 from torsim.db.models import (
     SCHEMA_VERSION,
     Base,
@@ -124,10 +126,26 @@ class Store:
 
     def _sqlite_wal(self) -> None:
         """WAL journal (readers never block the writer); persistent in the file, so this
-        changes the file only on its first open. Outside any transaction, as SQLite demands."""
+        changes the file only on its first open. Outside any transaction, as SQLite demands.
+
+        Switching needs an exclusive lock. While another process is in its first transaction
+        on the still rollback-journalled file, SQLite answers "database is locked" at once
+        instead of waiting (it would be a deadlock of two lock upgrades), so retry until the
+        busy timeout; that transaction ends within milliseconds.
+        """
+        deadline = time.monotonic() + SQLITE_BUSY_TIMEOUT_S
         raw = self.engine.raw_connection()
         try:
-            raw.driver_connection.execute("PRAGMA journal_mode=WAL")
+            while True:
+                try:
+                    raw.driver_connection.execute("PRAGMA journal_mode=WAL")
+                    return
+                except sqlite3.OperationalError as exc:
+                    if "locked" not in str(exc) or time.monotonic() > deadline:
+                        raise TorsimInputError(
+                            f"cannot open database '{self.url}': {exc}", source="--db"
+                        ) from None
+                    time.sleep(0.01)
         finally:
             raw.close()
 
