@@ -10,6 +10,7 @@ import sqlite3
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 from pydantic import ValidationError
@@ -119,11 +120,8 @@ def test_adhesion_drop_campaign_cli(tmp_path):
     assert status == {"campaign": "adhesion_drop", "cases": 20, "done": 20, "missing": 0}
 
 
-def test_kill_and_resume(tmp_path):
-    drops = "[" + ", ".join(f"{0.05 * k:.2f}" for k in range(1, 13)) + "]"
-    spec = small_campaign(tmp_path, "killme", drops, duration=1.5)  # ~0.4 s per case
-    db = tmp_path / "k.db"
-    cmd = [
+def campaign_cmd(spec, db, workers=2, *extra) -> list[str]:
+    return [
         sys.executable,
         "-m",
         "torsim.cli.main",
@@ -133,38 +131,128 @@ def test_kill_and_resume(tmp_path):
         "--db",
         str(db),
         "--workers",
-        "1",
+        str(workers),
+        *extra,
     ]
-    proc = subprocess.Popen(
-        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
-    )
-    deadline = time.time() + 120
-    done = 0
-    while time.time() < deadline and done < 3:
-        time.sleep(0.05)
-        if db.exists():
-            try:
-                con = sqlite3.connect(db)
-                done = con.execute("select count(*) from runs").fetchone()[0]
-                con.close()
-            except sqlite3.OperationalError:
-                pass
-    assert done >= 3 and proc.poll() is None, "runner finished before it could be killed"
-    os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait()
+
+
+def count_runs(db) -> int:
+    """Stored runs, 0 while the file or its schema does not exist yet."""
+    if not db.exists():
+        return 0
+    try:
+        con = sqlite3.connect(db, timeout=5)
+        try:
+            return con.execute("select count(*) from runs").fetchone()[0]
+        finally:
+            con.close()
+    except sqlite3.OperationalError:
+        return 0
+
+
+def children_of(pid: int) -> set[int]:
+    """Processes whose parent is ``pid`` (Linux /proc)."""
+    kids = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            kids.add(int(stat.parent.name))
+    return kids
+
+
+def alive(pids: set[int]) -> set[int]:
+    """Those of ``pids`` still running (zombies count as gone)."""
+    out = set()
+    for p in pids:
+        try:
+            state = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if state != "Z":
+            out.add(p)
+    return out
+
+
+EVENT_COLUMNS = (
+    "r.param_hash, r.status, r.axle_torque_peak_nm, e.wheel, e.time_s, e.d_mu, e.d_vs, "
+    "e.dt_max, e.mt_first_max, e.mt_abs_max, e.frequency_hz, e.vogel_mt, e.stress_mpa"
+)
+
+
+def stored_numbers(db) -> list[tuple]:
     con = sqlite3.connect(db)
-    stored_after_kill = con.execute("select count(*) from runs").fetchone()[0]
+    rows = con.execute(
+        f"select {EVENT_COLUMNS} from runs r left join events e on e.run_id = r.id "
+        "order by r.param_hash, e.wheel, e.time_s"
+    ).fetchall()
     con.close()
-    assert 3 <= stored_after_kill < 12
+    return rows
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="needs Linux /proc and prctl")
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["SIGKILL", "SIGTERM"])
+def test_kill_and_resume(tmp_path, sig):
+    """Kill only the campaign process, mid-run: its workers die with it, and running the
+    campaign again stores every case once, with the numbers of an uninterrupted run."""
+    drops = "[" + ", ".join(f"{0.1 * k:.1f}" for k in range(1, 9)) + "]"
+    spec = small_campaign(tmp_path, "killme", drops, duration=1.0)  # ~0.3 s per case
+    db = tmp_path / "k.db"
+    proc = subprocess.Popen(
+        campaign_cmd(spec, db), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and count_runs(db) < 2 and proc.poll() is None:
+        time.sleep(0.02)
+    workers = children_of(proc.pid)
+    assert proc.poll() is None and len(workers) == 2, "runner finished before it could be killed"
+    os.kill(proc.pid, sig)
+    proc.wait()
+    # the kernel ends the workers as their parent dies (PR_SET_PDEATHSIG); wait for it, with
+    # a generous bound that only a broken implementation reaches
+    deadline = time.monotonic() + 30
+    while alive(workers) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert not alive(workers), "workers outlived their campaign process"
+    assert 2 <= count_runs(db) < 8
     again = run_cli("campaign", "run", str(spec), "--db", str(db), "--workers", "2")
     assert again.returncode == 0, again.stderr
-    con = sqlite3.connect(db)
-    rows = con.execute("select param_hash, status from runs").fetchall()
-    con.close()
-    assert len(rows) == 12 and len({h for h, _ in rows}) == 12
-    assert all(s == "done" for _, s in rows)
     expected = {c.param_hash for c in expand_cases(load_campaign(str(spec)))}
-    assert {h for h, _ in rows} == expected
+    con = sqlite3.connect(db)
+    hashes = [h for (h,) in con.execute("select param_hash from runs where status = 'done'")]
+    assert con.execute("pragma integrity_check").fetchone()[0] == "ok"
+    con.close()
+    assert sorted(hashes) == sorted(expected)  # every case, once
+    reference = tmp_path / "ref.db"
+    run_campaign(load_campaign(str(spec)), Store(str(reference)), workers=1)
+    assert stored_numbers(db) == stored_numbers(reference)
+
+
+def test_same_campaign_twice_at_once(tmp_path):
+    """Two processes run the same campaign on one new file at the same moment: both end
+    cleanly and every case is stored once."""
+    spec = small_campaign(tmp_path, "twice", "[0.1, 0.3, 0.6, 0.9]")
+    db = tmp_path / "twice.db"
+    procs = [
+        subprocess.Popen(
+            campaign_cmd(spec, db, 1), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
+        for _ in range(2)
+    ]
+    for p in procs:
+        _, err = p.communicate(timeout=300)
+        assert p.returncode == 0, err
+        assert "Traceback" not in err
+    con = sqlite3.connect(db)
+    rows = con.execute(
+        "select c.name, r.param_hash from runs r join campaigns c on c.id = r.campaign_id"
+    ).fetchall()
+    assert con.execute("select count(*) from campaigns").fetchone()[0] == 1
+    con.close()
+    expected = {c.param_hash for c in expand_cases(load_campaign(str(spec)))}
+    assert sorted(h for _, h in rows) == sorted(expected)
 
 
 def test_two_campaigns_share_one_sqlite_file(tmp_path):
@@ -247,13 +335,37 @@ def test_failed_case_is_stored_and_campaign_goes_on(tmp_path):
     assert "whole multiple" in failed["error"].iloc[0]
 
 
-@pytest.mark.parametrize(
-    "case", ["unknown", "toml_key", "empty_grid", "workers", "db_url", "sql", "write_sql", "no_db"]
-)
-def test_campaign_bad_input(tmp_path, case):
-    db = tmp_path / "bad.db"
-    ok = run_cli("campaign", "run", str(small_campaign(tmp_path, "ok", "[0.5]")), "--db", str(db))
+@pytest.fixture(scope="module")
+def one_case_db(tmp_path_factory):
+    """A database holding campaign 'ok' (one case), made once for the bad-input cases."""
+    folder = tmp_path_factory.mktemp("ok")
+    db = folder / "ok.db"
+    ok = run_cli("campaign", "run", str(small_campaign(folder, "ok", "[0.5]")), "--db", str(db))
     assert ok.returncode == 0, ok.stderr
+    return db
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        "unknown",
+        "toml_key",
+        "empty_grid",
+        "workers",
+        "db_url",
+        "sql",
+        "write_sql",
+        "no_db",
+        "definition",
+        "scheduler",
+    ],
+)
+def test_campaign_bad_input(tmp_path, case, one_case_db):
+    db = tmp_path / "bad.db"
+    src, dst = sqlite3.connect(one_case_db), sqlite3.connect(db)
+    src.backup(dst)  # a copy of the stored campaign, WAL content included
+    src.close()
+    dst.close()
     before = db_digest(db)
     bad_toml = tmp_path / "bad.toml"
     if case == "unknown":
@@ -277,7 +389,15 @@ def test_campaign_bad_input(tmp_path, case):
         needles = ["SQL failed", "nope"]
     elif case == "write_sql":
         proc = run_cli("db", "query", "delete from runs", "--db", str(db))
-        needles = ["SQL failed", "readonly"]
+        needles = ["db query", "read-only", "DELETE"]
+    elif case == "definition":  # same name, other grid: refused without --fresh
+        spec = small_campaign(tmp_path, "ok", "[0.5, 0.7]")
+        proc = run_cli("campaign", "run", str(spec), "--db", str(db))
+        needles = ["campaign 'ok'", "another definition", "grid", "--fresh"]
+    elif case == "scheduler":
+        spec = small_campaign(tmp_path, "ok", "[0.5]")
+        proc = run_cli("campaign", "run", str(spec), "--db", str(db), "--scheduler", "garbage")
+        needles = ["--scheduler", "garbage"]
     else:
         proc = run_cli("db", "query", "select 1", "--db", str(tmp_path / "none.db"))
         needles = ["no database"]

@@ -39,8 +39,9 @@ def run(
     store = Store(db)
     console = Console(stderr=True)
     state = {"failed": 0}
-    # no auto-refresh thread: worker processes are forked while the bar is shown
-    with Progress(
+    # no auto-refresh thread: worker processes are forked while the bar is shown. The bar
+    # starts once the campaign is checked (definition, scheduler), so a refusal is one line.
+    bar = Progress(
         TextColumn(f"[bold]{spec.name}"),
         BarColumn(),
         MofNCompleteColumn(),
@@ -48,37 +49,41 @@ def run(
         TimeRemainingColumn(),
         console=console,
         auto_refresh=False,
-    ) as bar:
-        task = bar.add_task(spec.name, total=None, failed=0)
+    )
+    task = bar.add_task(spec.name, total=None, failed=0)
 
-        def started(todo: int, skipped: int) -> None:
-            bar.update(task, total=todo)
-            bar.refresh()
-            if skipped:
-                console.print(f"{skipped} case(s) already stored: skipped")
+    def started(todo: int, skipped: int) -> None:
+        bar.start()
+        bar.update(task, total=todo)
+        bar.refresh()
+        if skipped:
+            console.print(f"{skipped} case(s) already stored: skipped")
 
-        def finished(result: dict) -> None:
-            if result["status"] != "done":
-                state["failed"] += 1
-                console.print(
-                    f"case {result['case_index']} failed: {result.get('error', '').splitlines()[0]}"
-                )
-            bar.update(task, advance=1, failed=state["failed"])
-            bar.refresh()
-
-        try:
-            report = run_campaign(
-                spec,
-                store,
-                workers=workers,
-                scheduler=scheduler,
-                fresh=fresh,
-                on_start=started,
-                on_result=finished,
+    def finished(result: dict) -> None:
+        if result["status"] != "done":
+            state["failed"] += 1
+            console.print(
+                f"case {result['case_index']} failed: {result.get('error', '').splitlines()[0]}"
             )
-        except KeyboardInterrupt:
-            console.print("interrupted: finished cases are stored; run again to resume")
-            raise typer.Exit(130) from None
+        bar.update(task, advance=1, failed=state["failed"])
+        bar.refresh()
+
+    try:
+        report = run_campaign(
+            spec,
+            store,
+            workers=workers,
+            scheduler=scheduler,
+            fresh=fresh,
+            on_start=started,
+            on_result=finished,
+        )
+    except KeyboardInterrupt:
+        bar.stop()
+        console.print("interrupted: finished cases are stored; run again to resume")
+        raise typer.Exit(130) from None
+    finally:
+        bar.stop()
     if report.stored_elsewhere:
         console.print(
             f"{report.stored_elsewhere} case(s) were stored meanwhile by another run of "

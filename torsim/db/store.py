@@ -242,10 +242,10 @@ class Store:
                 f"must be a positive number of seconds, got {timeout}", source="--timeout"
             )
         user_sql.check_statement(sql)
-        if self.backend == "sqlite" and not self.readonly:
-            raise TorsimInputError("user SQL needs a read-only store", source="db query")
         if self.backend == "sqlite":
-            return user_sql.query_sqlite(self.engine, sql, timeout)
+            # a writing store's connections may write: user SQL goes through a mode=ro one
+            engine = self.engine if self.readonly else make_engine(self.url, readonly=True)
+            return user_sql.query_sqlite(engine, sql, timeout)
         if self.backend == "postgresql":
             return user_sql.query_postgres(self.engine, sql, timeout)
         raise TorsimInputError(
