@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
 import signal
+import socket
 import sqlite3
 import subprocess
 import sys
@@ -403,3 +405,61 @@ def test_campaign_bad_input(tmp_path, case, one_case_db):
         needles = ["no database"]
     assert_clean_error(proc, *needles)
     assert db_digest(db) == before
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_killed_dask_scheduler_is_one_clean_line_and_resumes(tmp_path):
+    """A real scheduler and worker (``dask scheduler``, ``dask worker``); the scheduler is
+    killed mid-run: the command ends with one error line, and the next run stores the rest."""
+    pytest.importorskip("dask.distributed")
+    dask_cli = Path(sys.executable).parent / "dask"
+    if not dask_cli.exists():
+        pytest.skip(f"no dask command next to {sys.executable}")
+    address = f"tcp://127.0.0.1:{free_port()}"
+    drops = "[" + ", ".join(f"{0.1 * k:.1f}" for k in range(1, 11)) + "]"
+    spec = small_campaign(tmp_path, "dasked", drops, duration=1.0)
+    db = tmp_path / "dask.db"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "start_new_session": True}
+    port = address.rsplit(":", 1)[1]
+    scheduler = subprocess.Popen(
+        [dask_cli, "scheduler", "--host", "127.0.0.1", "--port", port, "--no-dashboard"], **quiet
+    )
+    worker = subprocess.Popen(
+        [dask_cli, "worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard"],
+        **quiet,
+    )
+    try:
+        run = subprocess.Popen(
+            campaign_cmd(spec, db, 1, "--scheduler", address),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and count_runs(db) < 1 and run.poll() is None:
+            time.sleep(0.02)
+        os.killpg(scheduler.pid, signal.SIGKILL)
+        _, err = run.communicate(timeout=120)
+    finally:
+        for proc in (scheduler, worker):
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    stored = count_runs(db)
+    assert 1 <= stored < 10, "the campaign finished before the scheduler was killed"
+    assert run.returncode == 2, err
+    assert "Traceback" not in err, err
+    errors = [line for line in err.splitlines() if "error" in line.lower()]
+    assert len(errors) == 1 and "--scheduler" in errors[0] and "run the campaign again" in errors[0]
+    again = run_cli("campaign", "run", str(spec), "--db", str(db), "--workers", "2")
+    assert again.returncode == 0, again.stderr
+    assert f"{stored} already stored" in again.stdout
+    con = sqlite3.connect(db)
+    hashes = [h for (h,) in con.execute("select param_hash from runs where status = 'done'")]
+    con.close()
+    assert sorted(hashes) == sorted(c.param_hash for c in expand_cases(load_campaign(str(spec))))
