@@ -1,0 +1,260 @@
+"""Reliability probes R1–R2 of the campaign database (run on demand, not part of the suite).
+
+    .venv/bin/python -m benchmarks.reliability [--repeat 20] [--kills 30] [--db URL]
+
+R1  two and three ``campaign run`` processes started at the same instant on a new SQLite file
+    (two different campaigns; for three, the first one twice), ``--repeat`` times each: every
+    process exits 0, every case is stored once, ``pragma integrity_check`` is ok.
+R2  ``--kills`` SIGKILLs of a campaign's parent process at random moments — a third of them
+    the moment the new database file appears (during its first open), the rest anywhere in
+    the run — each followed by a resume: no process of the campaign alive 2 s after the kill,
+    every case stored once, the numbers identical to an uninterrupted run's.
+
+The campaign is a short ``adhesion_step`` grid of six cases written to a temporary folder
+(0.6 s simulated each). ``--db postgresql+psycopg://…`` runs R2 on PostgreSQL instead (R1 is
+about a new SQLite file). Prints one line per trial and a summary; exit 1 if any trial failed;
+the summary lands in benchmarks/results/reliability-<date>.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import signal
+import sqlite3
+import subprocess
+import sys
+import tempfile
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+RESULTS = Path(__file__).parent / "results"
+CAMPAIGN = """
+name = "{name}"
+description = "reliability probe: short adhesion drops"
+scenario = "adhesion_step"
+[set]
+"scenario.duration" = 0.6
+"scenario.output_step" = 2.0e-4
+[grid]
+"scenario.adhesion_drop" = {drops}
+"""
+NUMBERS = (
+    "select r.param_hash, r.status, r.axle_torque_peak_nm, e.wheel, e.time_s, e.d_mu, e.d_vs,"
+    " e.dt_max, e.mt_first_max, e.mt_abs_max, e.frequency_hz, e.vogel_mt, e.stress_mpa"
+    " from runs r left join events e on e.run_id = r.id order by r.param_hash, e.wheel, e.time_s"
+)
+
+
+def write_campaign(folder: Path, name: str, drops: list[float]) -> Path:
+    path = folder / f"{name}.toml"
+    path.write_text(CAMPAIGN.format(name=name, drops=json.dumps(drops)))
+    return path
+
+
+def run_cmd(spec: Path, db: str, workers: int) -> list[str]:
+    return [sys.executable, "-m", "torsim.cli.main", "campaign", "run", str(spec), "--db", db,
+            "--workers", str(workers)]  # fmt: skip
+
+
+def expected_hashes(spec: Path) -> list[str]:
+    from torsim.campaigns.spec import expand_cases, load_campaign
+
+    return sorted(c.param_hash for c in expand_cases(load_campaign(str(spec))))
+
+
+def rows(db: str, sql: str) -> list[tuple]:
+    """Rows of ``sql`` on a SQLite path or a SQLAlchemy URL."""
+    if "://" not in db:
+        con = sqlite3.connect(db, timeout=30)
+        try:
+            return con.execute(sql).fetchall()
+        finally:
+            con.close()
+    from sqlalchemy import create_engine, text
+
+    engine = create_engine(db)
+    try:
+        with engine.connect() as conn:
+            return [tuple(r) for r in conn.execute(text(sql))]
+    finally:
+        engine.dispose()
+
+
+def session_alive(sid: int) -> list[int]:
+    """Live (non-zombie) processes of session ``sid`` (Linux /proc)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[3]) == sid and fields[0] != "Z":  # fields: state ppid pgrp session
+            found.append(int(stat.parent.name))
+    return found
+
+
+# ----------------------------------------------------------------------------- R1
+
+
+def concurrent_trial(folder: Path, specs: list[Path]) -> str | None:
+    """Start ``specs`` at once on a new SQLite file; None if all is well, else what failed."""
+    db = folder / f"r1-{time.time_ns()}.db"
+    procs = [
+        subprocess.Popen(
+            run_cmd(s, str(db), 1), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+        )
+        for s in specs
+    ]
+    errors = []
+    for p in procs:
+        _, err = p.communicate(timeout=600)
+        if p.returncode != 0 or "Traceback" in err:
+            errors.append(f"exit {p.returncode}: {err.strip().splitlines()[-1:]}")
+    if errors:
+        return "; ".join(errors)
+    stored = rows(
+        str(db), "select c.name, r.param_hash from runs r join campaigns c on c.id = r.campaign_id"
+    )
+    for spec in dict.fromkeys(specs):
+        got = sorted(h for n, h in stored if n == spec.stem)
+        if got != expected_hashes(spec):
+            return f"{spec.stem}: {len(got)} runs stored, expected each case once"
+    check = rows(str(db), "pragma integrity_check")[0][0]
+    return None if check == "ok" else f"integrity_check: {check}"
+
+
+# ----------------------------------------------------------------------------- R2
+
+
+def new_database(base: str | None, folder: Path, k: int) -> str:
+    """A new, empty database: a SQLite path, or a database created on the PostgreSQL server."""
+    if base is None:
+        return str(folder / f"r2-{k}.db")
+    from sqlalchemy import create_engine, make_url, text
+
+    url = make_url(base)
+    name = f"torsim_reliability_{os.getpid()}_{k}"
+    engine = create_engine(url, isolation_level="AUTOCOMMIT")
+    with engine.connect() as conn:
+        conn.execute(text(f'drop database if exists "{name}" with (force)'))
+        conn.execute(text(f'create database "{name}"'))
+    engine.dispose()
+    return url.set(database=name).render_as_string(hide_password=False)
+
+
+def db_exists(db: str) -> bool:
+    if "://" not in db:
+        return Path(db).exists()
+    try:
+        rows(db, "select 1 from schema_info")
+        return True
+    except Exception:  # noqa: BLE001 — not created yet
+        return False
+
+
+def kill_trial(spec: Path, db: str, reference: list[tuple], early: bool, rng) -> dict:
+    proc = subprocess.Popen(
+        run_cmd(spec, db, 2),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,  # its session id names every process of the campaign
+    )
+    t0 = time.monotonic()
+    if early:  # the moment the database appears: its first open
+        while not db_exists(db) and proc.poll() is None and time.monotonic() - t0 < 60:
+            time.sleep(0.001)
+    else:
+        time.sleep(rng.uniform(0.0, 4.0))
+    finished_before = proc.poll() is not None
+    if not finished_before:
+        os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    killed_at = time.monotonic() - t0
+    time.sleep(2.0)
+    orphans = session_alive(proc.pid)
+    for pid in orphans:  # do not leave them to the next trial
+        os.kill(pid, signal.SIGKILL)
+    stored_after_kill = len(rows(db, "select 1 from runs")) if db_exists(db) else 0
+    resume = subprocess.run(run_cmd(spec, db, 2), capture_output=True, text=True, timeout=600)
+    numbers = rows(db, NUMBERS) if resume.returncode == 0 else []
+    hashes = sorted(r[0] for r in rows(db, "select param_hash from runs")) if numbers else []
+    problems = []
+    if orphans:
+        problems.append(f"{len(orphans)} process(es) alive 2 s after the kill")
+    if resume.returncode != 0:
+        problems.append(f"resume exit {resume.returncode}: {resume.stderr.strip()[-200:]}")
+    elif hashes != expected_hashes(spec):
+        problems.append(f"{len(hashes)} runs after resume, expected each case once")
+    elif numbers != reference:
+        problems.append("numbers differ from the uninterrupted run")
+    return {
+        "early": early,
+        "killed_at_s": round(killed_at, 3),
+        "finished_before_kill": finished_before,
+        "stored_after_kill": stored_after_kill,
+        "problems": problems,
+    }
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=20, help="R1 trials per process count")
+    parser.add_argument("--kills", type=int, default=30, help="R2 kills")
+    parser.add_argument("--db", default=None, help="PostgreSQL URL for R2 (default SQLite)")
+    parser.add_argument("--seed", type=int, default=13)
+    args = parser.parse_args()
+    rng = random.Random(args.seed)
+    folder = Path(tempfile.mkdtemp(prefix="torsim-reliability-"))
+    drops = [0.1, 0.25, 0.4, 0.55, 0.7, 0.85]
+    first, second = (write_campaign(folder, n, drops) for n in ("probe_a", "probe_b"))
+    summary: dict = {"date": datetime.now(UTC).isoformat(timespec="seconds"), "R1": {}, "R2": {}}
+    failed = 0
+
+    for n, specs in ((2, [first, second]), (3, [first, second, first])):
+        bad = []
+        for k in range(args.repeat):
+            problem = concurrent_trial(folder, specs)
+            print(f"R1 {n} processes, trial {k + 1:2d}: {problem or 'ok'}", flush=True)
+            if problem:
+                bad.append(problem)
+        summary["R1"][f"{n}_processes"] = {"trials": args.repeat, "failed": len(bad), "why": bad}
+        failed += len(bad)
+
+    reference_db = new_database(args.db, folder, 0)
+    ref = subprocess.run(run_cmd(first, reference_db, 2), capture_output=True, text=True)
+    if ref.returncode != 0:
+        print(f"R2 reference run failed: {ref.stderr.strip()}")
+        return 1
+    reference = rows(reference_db, NUMBERS)
+    trials = []
+    for k in range(args.kills):
+        early = k % 3 == 0
+        trial = kill_trial(first, new_database(args.db, folder, k + 1), reference, early, rng)
+        trials.append(trial)
+        state = "; ".join(trial["problems"]) or "ok"
+        print(
+            f"R2 kill {k + 1:2d} at {trial['killed_at_s']:5.2f} s"
+            f"{' (first open)' if early else ''}: {trial['stored_after_kill']} stored before, "
+            f"{'finished before the kill, ' if trial['finished_before_kill'] else ''}{state}",
+            flush=True,
+        )
+    bad = [t for t in trials if t["problems"]]
+    summary["R2"] = {"kills": args.kills, "backend": "postgresql" if args.db else "sqlite",
+                     "failed": len(bad), "trials": trials}  # fmt: skip
+    failed += len(bad)
+
+    r1 = ", ".join(f"{k}: {v['failed']}/{v['trials']} failed" for k, v in summary["R1"].items())
+    print(f"R1 {r1}; R2 {len(bad)}/{args.kills} failed")
+    RESULTS.mkdir(exist_ok=True)
+    out = RESULTS / f"reliability-{datetime.now(UTC):%Y-%m-%d}.json"
+    out.write_text(json.dumps(summary, indent=2) + "\n")
+    print(f"-> {out}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
