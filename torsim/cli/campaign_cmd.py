@@ -126,10 +126,12 @@ def status(
 ) -> None:
     """Runs stored for a campaign, by status, against the campaign's number of cases."""
     from torsim.campaigns.spec import CampaignSpec, expand_cases
+    from torsim.model.parameters import validate
 
     store = _open(db, name)
     counts = store.status(name)
-    total = len(expand_cases(CampaignSpec.model_validate(store.campaign_spec(name))))
+    source = f"campaign '{name}' in {store.url}"
+    total = len(expand_cases(validate(CampaignSpec, store.campaign_spec(name), source)))
     stored = sum(counts.values())
     data = {"campaign": name, "cases": total, **counts, "missing": max(total - stored, 0)}
     if as_json:
