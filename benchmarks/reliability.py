@@ -156,6 +156,14 @@ def db_exists(db: str) -> bool:
         return False
 
 
+def count_runs(db: str) -> int:
+    """Stored runs; 0 while the file or its schema does not exist (killed before creation)."""
+    try:
+        return rows(db, "select count(*) from runs")[0][0]
+    except Exception:  # noqa: BLE001 — no schema yet
+        return 0
+
+
 def kill_trial(spec: Path, db: str, reference: list[tuple], early: bool, rng) -> dict:
     proc = subprocess.Popen(
         run_cmd(spec, db, 2),
@@ -178,7 +186,7 @@ def kill_trial(spec: Path, db: str, reference: list[tuple], early: bool, rng) ->
     orphans = session_alive(proc.pid)
     for pid in orphans:  # do not leave them to the next trial
         os.kill(pid, signal.SIGKILL)
-    stored_after_kill = len(rows(db, "select 1 from runs")) if db_exists(db) else 0
+    stored_after_kill = count_runs(db)
     resume = subprocess.run(run_cmd(spec, db, 2), capture_output=True, text=True, timeout=600)
     numbers = rows(db, NUMBERS) if resume.returncode == 0 else []
     hashes = sorted(r[0] for r in rows(db, "select param_hash from runs")) if numbers else []
