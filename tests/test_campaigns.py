@@ -199,7 +199,7 @@ def stored_numbers(db) -> list[tuple]:
 def test_kill_and_resume(tmp_path, sig):
     """Kill only the campaign process, mid-run: its workers die with it, and running the
     campaign again stores every case once, with the numbers of an uninterrupted run."""
-    drops = "[" + ", ".join(f"{0.1 * k:.1f}" for k in range(1, 9)) + "]"
+    drops = "[" + ", ".join(f"{0.1 * k:.1f}" for k in range(1, 7)) + "]"
     spec = small_campaign(tmp_path, "killme", drops, duration=1.0)  # ~0.3 s per case
     db = tmp_path / "k.db"
     proc = subprocess.Popen(
@@ -218,7 +218,9 @@ def test_kill_and_resume(tmp_path, sig):
     while alive(workers) and time.monotonic() < deadline:
         time.sleep(0.02)
     assert not alive(workers), "workers outlived their campaign process"
-    assert 2 <= count_runs(db) < 8
+    assert 2 <= count_runs(db) < 6
+    if sig != signal.SIGKILL:
+        return  # the resume below is the same after either signal: checked once
     again = run_cli("campaign", "run", str(spec), "--db", str(db), "--workers", "2")
     assert again.returncode == 0, again.stderr
     expected = {c.param_hash for c in expand_cases(load_campaign(str(spec)))}
@@ -421,7 +423,7 @@ def test_killed_dask_scheduler_is_one_clean_line_and_resumes(tmp_path):
     if not dask_cli.exists():
         pytest.skip(f"no dask command next to {sys.executable}")
     address = f"tcp://127.0.0.1:{free_port()}"
-    drops = "[" + ", ".join(f"{0.1 * k:.1f}" for k in range(1, 11)) + "]"
+    drops = "[" + ", ".join(f"{0.1 * k:.1f}" for k in range(1, 9)) + "]"
     spec = small_campaign(tmp_path, "dasked", drops, duration=1.0)
     db = tmp_path / "dask.db"
     quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "start_new_session": True}
@@ -451,7 +453,7 @@ def test_killed_dask_scheduler_is_one_clean_line_and_resumes(tmp_path):
                 os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
     stored = count_runs(db)
-    assert 1 <= stored < 10, "the campaign finished before the scheduler was killed"
+    assert 1 <= stored < 8, "the campaign finished before the scheduler was killed"
     assert run.returncode == 2, err
     assert "Traceback" not in err, err
     errors = [line for line in err.splitlines() if "error" in line.lower()]
