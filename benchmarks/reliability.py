@@ -6,9 +6,10 @@ R1  two and three ``campaign run`` processes started at the same instant on a ne
     (two different campaigns; for three, the first one twice), ``--repeat`` times each: every
     process exits 0, every case is stored once, ``pragma integrity_check`` is ok.
 R2  ``--kills`` SIGKILLs of a campaign's parent process at random moments — a third of them
-    the moment the new database file appears (during its first open), the rest anywhere in
-    the run — each followed by a resume: no process of the campaign alive 2 s after the kill,
-    every case stored once, the numbers identical to an uninterrupted run's.
+    the moment the new database file appears (during its first open), the rest uniformly
+    within the time an uninterrupted run takes — each followed by a resume: no process of the
+    campaign alive 2 s after the kill, every case stored once, the numbers identical to an
+    uninterrupted run's.
 
 The campaign is a short ``adhesion_step`` grid of six cases written to a temporary folder
 (0.6 s simulated each). ``--db postgresql+psycopg://…`` runs R2 on PostgreSQL instead (R1 is
@@ -164,7 +165,9 @@ def count_runs(db: str) -> int:
         return 0
 
 
-def kill_trial(spec: Path, db: str, reference: list[tuple], early: bool, rng) -> dict:
+def kill_trial(
+    spec: Path, db: str, reference: list[tuple], early: bool, span_s: float, rng
+) -> dict:
     proc = subprocess.Popen(
         run_cmd(spec, db, 2),
         stdout=subprocess.DEVNULL,
@@ -176,7 +179,7 @@ def kill_trial(spec: Path, db: str, reference: list[tuple], early: bool, rng) ->
         while not db_exists(db) and proc.poll() is None and time.monotonic() - t0 < 60:
             time.sleep(0.001)
     else:
-        time.sleep(rng.uniform(0.0, 4.0))
+        time.sleep(rng.uniform(0.0, span_s))  # anywhere in an uninterrupted run's time
     finished_before = proc.poll() is not None
     if not finished_before:
         os.kill(proc.pid, signal.SIGKILL)
@@ -233,7 +236,10 @@ def main() -> int:
         failed += len(bad)
 
     reference_db = new_database(args.db, folder, 0)
+    t0 = time.monotonic()
     ref = subprocess.run(run_cmd(first, reference_db, 2), capture_output=True, text=True)
+    span_s = time.monotonic() - t0
+    summary["R2"]["uninterrupted_run_s"] = round(span_s, 2)
     if ref.returncode != 0:
         print(f"R2 reference run failed: {ref.stderr.strip()}")
         return 1
@@ -241,7 +247,8 @@ def main() -> int:
     trials = []
     for k in range(args.kills):
         early = k % 3 == 0
-        trial = kill_trial(first, new_database(args.db, folder, k + 1), reference, early, rng)
+        db = new_database(args.db, folder, k + 1)
+        trial = kill_trial(first, db, reference, early, span_s, rng)
         trials.append(trial)
         state = "; ".join(trial["problems"]) or "ok"
         print(
@@ -251,8 +258,8 @@ def main() -> int:
             flush=True,
         )
     bad = [t for t in trials if t["problems"]]
-    summary["R2"] = {"kills": args.kills, "backend": "postgresql" if args.db else "sqlite",
-                     "failed": len(bad), "trials": trials}  # fmt: skip
+    summary["R2"].update(kills=args.kills, backend="postgresql" if args.db else "sqlite",
+                         failed=len(bad), trials=trials)  # fmt: skip
     failed += len(bad)
 
     r1 = ", ".join(f"{k}: {v['failed']}/{v['trials']} failed" for k, v in summary["R1"].items())
