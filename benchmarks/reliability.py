@@ -11,10 +11,11 @@ R2  ``--kills`` SIGKILLs of a campaign's parent process at random moments — a 
     campaign alive 2 s after the kill, every case stored once, the numbers identical to an
     uninterrupted run's.
 
-The campaign is a short ``adhesion_step`` grid of six cases written to a temporary folder
-(0.6 s simulated each). ``--db postgresql+psycopg://…`` runs R2 on PostgreSQL instead (R1 is
-about a new SQLite file). Prints one line per trial and a summary; exit 1 if any trial failed;
-the summary lands in benchmarks/results/reliability-<date>.json.
+The campaigns are short ``adhesion_step`` grids written to a temporary folder: six cases of
+0.6 s simulated for R1, twelve of 1.0 s for R2. ``--db postgresql+psycopg://…`` runs R2 on
+PostgreSQL instead (R1 is about a new SQLite file). Prints one line per trial and a summary;
+exit 1 if any trial failed; the summary lands in benchmarks/results/reliability-<date>.json
+(reliability-postgresql-<date>.json for PostgreSQL).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ name = "{name}"
 description = "reliability probe: short adhesion drops"
 scenario = "adhesion_step"
 [set]
-"scenario.duration" = 0.6
+"scenario.duration" = {duration}
 "scenario.output_step" = 2.0e-4
 [grid]
 "scenario.adhesion_drop" = {drops}
@@ -50,9 +51,9 @@ NUMBERS = (
 )
 
 
-def write_campaign(folder: Path, name: str, drops: list[float]) -> Path:
+def write_campaign(folder: Path, name: str, drops: list[float], duration: float) -> Path:
     path = folder / f"{name}.toml"
-    path.write_text(CAMPAIGN.format(name=name, drops=json.dumps(drops)))
+    path.write_text(CAMPAIGN.format(name=name, drops=json.dumps(drops), duration=duration))
     return path
 
 
@@ -147,6 +148,14 @@ def new_database(base: str | None, folder: Path, k: int) -> str:
     return url.set(database=name).render_as_string(hide_password=False)
 
 
+def has_schema(db: str) -> bool:
+    try:
+        rows(db, "select 1 from schema_info")
+        return True
+    except Exception:  # noqa: BLE001 — not created yet
+        return False
+
+
 def db_exists(db: str) -> bool:
     if "://" not in db:
         return Path(db).exists()
@@ -190,6 +199,7 @@ def kill_trial(
     for pid in orphans:  # do not leave them to the next trial
         os.kill(pid, signal.SIGKILL)
     stored_after_kill = count_runs(db)
+    schema_after_kill = has_schema(db)  # the kill left the whole schema (else: nothing of it)
     resume = subprocess.run(run_cmd(spec, db, 2), capture_output=True, text=True, timeout=600)
     numbers = rows(db, NUMBERS) if resume.returncode == 0 else []
     hashes = sorted(r[0] for r in rows(db, "select param_hash from runs")) if numbers else []
@@ -207,6 +217,7 @@ def kill_trial(
         "killed_at_s": round(killed_at, 3),
         "finished_before_kill": finished_before,
         "stored_after_kill": stored_after_kill,
+        "schema_after_kill": schema_after_kill,
         "problems": problems,
     }
 
@@ -221,7 +232,9 @@ def main() -> int:
     rng = random.Random(args.seed)
     folder = Path(tempfile.mkdtemp(prefix="torsim-reliability-"))
     drops = [0.1, 0.25, 0.4, 0.55, 0.7, 0.85]
-    first, second = (write_campaign(folder, n, drops) for n in ("probe_a", "probe_b"))
+    first, second = (write_campaign(folder, n, drops, 0.6) for n in ("probe_a", "probe_b"))
+    # R2: twelve longer cases, so that most random moments fall while cases are computed
+    killed = write_campaign(folder, "probe_kill", [round(0.075 * k, 3) for k in range(1, 13)], 1.0)
     summary: dict = {"date": datetime.now(UTC).isoformat(timespec="seconds"), "R1": {}, "R2": {}}
     failed = 0
 
@@ -237,7 +250,7 @@ def main() -> int:
 
     reference_db = new_database(args.db, folder, 0)
     t0 = time.monotonic()
-    ref = subprocess.run(run_cmd(first, reference_db, 2), capture_output=True, text=True)
+    ref = subprocess.run(run_cmd(killed, reference_db, 2), capture_output=True, text=True)
     span_s = time.monotonic() - t0
     summary["R2"]["uninterrupted_run_s"] = round(span_s, 2)
     if ref.returncode != 0:
@@ -248,12 +261,14 @@ def main() -> int:
     for k in range(args.kills):
         early = k % 3 == 0
         db = new_database(args.db, folder, k + 1)
-        trial = kill_trial(first, db, reference, early, span_s, rng)
+        trial = kill_trial(killed, db, reference, early, span_s, rng)
         trials.append(trial)
         state = "; ".join(trial["problems"]) or "ok"
         print(
             f"R2 kill {k + 1:2d} at {trial['killed_at_s']:5.2f} s"
-            f"{' (first open)' if early else ''}: {trial['stored_after_kill']} stored before, "
+            f"{' (first open)' if early else ''}: "
+            f"{'schema' if trial['schema_after_kill'] else 'no schema'}, "
+            f"{trial['stored_after_kill']} stored before, "
             f"{'finished before the kill, ' if trial['finished_before_kill'] else ''}{state}",
             flush=True,
         )
@@ -265,7 +280,8 @@ def main() -> int:
     r1 = ", ".join(f"{k}: {v['failed']}/{v['trials']} failed" for k, v in summary["R1"].items())
     print(f"R1 {r1}; R2 {len(bad)}/{args.kills} failed")
     RESULTS.mkdir(exist_ok=True)
-    out = RESULTS / f"reliability-{datetime.now(UTC):%Y-%m-%d}.json"
+    backend = "-postgresql" if args.db else ""
+    out = RESULTS / f"reliability{backend}-{datetime.now(UTC):%Y-%m-%d}.json"
     out.write_text(json.dumps(summary, indent=2) + "\n")
     print(f"-> {out}")
     return 1 if failed else 0
