@@ -3,13 +3,17 @@
 Local processes (``workers``, default the number of cores; forked on Linux, see ``_context``)
 or a Dask cluster (``scheduler`` address). Cases already stored under the same
 campaign and parameter hash are skipped, so a campaign that was killed or interrupted resumes
-where it stopped; ``fresh`` deletes the campaign's runs first. The parent process is the only
-writer: each finished case is committed in its own transaction. A case that diverges or raises
-is stored as ``failed`` with its reason, and the others go on.
+where it stopped; ``fresh`` deletes the campaign's runs first and stores its new definition (a
+campaign name is bound to its definition: a different one under a stored name is refused
+without ``fresh``). Workers die with the campaign process (``die_with_parent``). The parent
+process is the only writer: each finished case is committed in its own transaction. A case that
+diverges or raises is stored as ``failed`` with its reason, and the others go on.
 """
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import multiprocessing
 import os
 import sys
@@ -74,6 +78,7 @@ class CampaignReport:
     done: int
     failed: int
     wall_time_s: float
+    stored_elsewhere: int = 0  # finished here, but stored first by another run of the campaign
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -105,26 +110,35 @@ def run_campaign(
         raise TorsimInputError(f"must be at least 1, got {workers}", source="--workers")
     cases = expand_cases(spec)  # validates every case before anything is stored
     t0 = time.perf_counter()
-    if fresh:
-        store.delete_runs(spec.name)
-    campaign_id = store.campaign_id(spec.name, spec.description, spec.model_dump(mode="json"))
-    stored = store.stored_hashes(campaign_id)
-    todo = [c for c in cases if c.param_hash not in stored]
-    if on_start is not None:
-        on_start(len(todo), len(cases) - len(todo))
-    counts = {"done": 0, "failed": 0}
+    client = _dask_client(scheduler) if scheduler else None  # a bad address: nothing stored
+    quiet = _quiet_dask_logs() if client is not None else contextlib.nullcontext()
+    counts = {"done": 0, "failed": 0, "elsewhere": 0}
+    with quiet:
+        try:
+            campaign_id = store.campaign_id(
+                spec.name, spec.description, spec.model_dump(mode="json"), fresh=fresh
+            )
+            stored = store.stored_hashes(campaign_id)
+            todo = [c for c in cases if c.param_hash not in stored]
+            if on_start is not None:
+                on_start(len(todo), len(cases) - len(todo))
 
-    def keep(result: dict) -> None:
-        if store.add_result(campaign_id, result):
-            counts[result["status"]] += 1
-        if on_result is not None:
-            on_result(result)
+            def keep(result: dict) -> None:
+                if store.add_result(campaign_id, result):
+                    counts[result["status"]] += 1
+                else:
+                    counts["elsewhere"] += 1
+                if on_result is not None:
+                    on_result(result)
 
-    payloads = [_payload(c, spec) for c in todo]
-    if scheduler:
-        _run_dask(payloads, scheduler, keep)
-    elif payloads:
-        _run_local(payloads, workers or os.cpu_count() or 1, keep)
+            payloads = [_payload(c, spec) for c in todo]
+            if client is not None:
+                _run_dask(payloads, client, keep)
+            elif payloads:
+                _run_local(payloads, workers or os.cpu_count() or 1, keep)
+        finally:
+            if client is not None:
+                _close(client)
     return CampaignReport(
         spec.name,
         len(cases),
@@ -132,6 +146,7 @@ def run_campaign(
         counts["done"],
         counts["failed"],
         time.perf_counter() - t0,
+        counts["elsewhere"],
     )
 
 
@@ -141,7 +156,12 @@ def _run_local(payloads: list[dict], workers: int, keep: Callable[[dict], None])
             keep(run_case(p))
         return
     ctx = _context()
-    with ProcessPoolExecutor(max_workers=min(workers, len(payloads)), mp_context=ctx) as pool:
+    with ProcessPoolExecutor(
+        max_workers=min(workers, len(payloads)),
+        mp_context=ctx,
+        initializer=die_with_parent,
+        initargs=(os.getpid(),),
+    ) as pool:
         pending = {pool.submit(run_case, p) for p in payloads}
         try:
             while pending:
@@ -162,6 +182,31 @@ def _run_local(payloads: list[dict], workers: int, keep: Callable[[dict], None])
             raise
 
 
+def die_with_parent(parent_pid: int) -> None:
+    """Worker initializer: end this worker when the campaign process ends, however it ends.
+
+    On SIGKILL (or SIGTERM, whose default action ends the parent at once) the parent has no
+    chance to stop its pool, and the workers would compute on as orphans. Linux's
+    ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` has the kernel kill the worker the moment its parent
+    dies — no watchdog thread, no polling, and the worker holds nothing worth saving (the
+    parent is the only writer). The pool forks its workers from the parent's main thread
+    (``ProcessPoolExecutor`` with fork starts them in ``submit``), so the signal is tied to the
+    life of the process. If the parent died before the prctl took effect, exit now. Elsewhere
+    (macOS, Windows) this is a no-op: the pool's own management ends the workers on a clean
+    exit, not on a kill.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+    import signal
+
+    pr_set_pdeathsig = 1  # <linux/prctl.h>
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(pr_set_pdeathsig, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != parent_pid:
+        os._exit(1)
+
+
 def _context():
     """Worker start method. On Linux, fork: workers start at once with torsim already imported
     (measured on 2 cores, adhesion_drop: 2 workers 2.1× faster than 1 with fork, 1.4–1.5× with
@@ -173,22 +218,70 @@ def _context():
     return multiprocessing.get_context("spawn")
 
 
-def _run_dask(payloads: list[dict], address: str, keep: Callable[[dict], None]) -> None:
+def _dask_client(address: str):
+    """A client of the Dask scheduler at ``address``; clean errors for what cannot connect."""
     try:
-        from dask.distributed import Client, as_completed
+        from dask.distributed import Client
     except ImportError:
         raise TorsimInputError(
             "Dask is not installed: pip install 'torsim[dask]'", source="--scheduler"
         ) from None
     try:
         client = Client(address, timeout=10)
-    except (OSError, TimeoutError) as exc:
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        # ValueError/TypeError: an address Dask cannot parse ("garbage", "tcp://")
         raise TorsimInputError(
-            f"cannot reach the Dask scheduler at {address}: {exc}", source="--scheduler"
+            f"cannot reach the Dask scheduler at '{address}': {_first_line(exc)}",
+            source="--scheduler",
         ) from None
+    return client
+
+
+def _run_dask(payloads: list[dict], client, keep: Callable[[dict], None]) -> None:
+    from dask.distributed import as_completed
+
+    address = client.scheduler.address
+    futures = client.map(run_case, payloads, pure=False)
     try:
-        futures = client.map(run_case, payloads, pure=False)
         for fut in as_completed(futures):
-            keep(fut.result())
+            try:
+                result = fut.result()
+            except Exception as exc:  # run_case never raises: the cluster itself failed
+                raise TorsimInputError(
+                    f"lost the Dask cluster at {address} ({type(exc).__name__}: "
+                    f"{_first_line(exc)}); finished cases are stored — run the campaign "
+                    "again to finish it",
+                    source="--scheduler",
+                ) from None
+            keep(result)
+    except BaseException:
+        # pending futures would run on; a client whose scheduler is gone may fail to close
+        with contextlib.suppress(Exception):
+            client.cancel(futures)
+        raise
+
+
+def _close(client) -> None:
+    with contextlib.suppress(Exception):  # a client whose scheduler is gone
+        client.close(timeout=5)
+
+
+@contextlib.contextmanager
+def _quiet_dask_logs():
+    """distributed logs a lost scheduler as tracebacks on stderr while it tries to reconnect
+    and when the client closes; the one clean line of ``_run_dask`` says what happened."""
+    names = [n for n in logging.root.manager.loggerDict if n.split(".")[0] == "distributed"]
+    logs = [logging.getLogger(n) for n in ["distributed", *names]]
+    levels = [log.level for log in logs]  # distributed's config sets some child loggers' levels
+    for log in logs:
+        log.setLevel(logging.CRITICAL)
+    try:
+        yield
     finally:
-        client.close()
+        for log, level in zip(logs, levels, strict=True):
+            log.setLevel(level)
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__

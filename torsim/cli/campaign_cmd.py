@@ -25,7 +25,9 @@ def run(
     db: str = typer.Option(None, "--db", help=DB_HELP),
     workers: int = typer.Option(None, "--workers", help="local worker processes (default: cores)"),
     scheduler: str = typer.Option(None, "--scheduler", help="Dask scheduler address"),
-    fresh: bool = typer.Option(False, "--fresh", help="delete this campaign's runs first"),
+    fresh: bool = typer.Option(
+        False, "--fresh", help="delete this campaign's runs first and store its new definition"
+    ),
 ) -> None:
     """Run every case of a campaign that is not stored yet; store peak torques and events."""
     from torsim.campaigns.runner import run_campaign
@@ -38,8 +40,9 @@ def run(
     store = Store(db)
     console = Console(stderr=True)
     state = {"failed": 0}
-    # no auto-refresh thread: worker processes are forked while the bar is shown
-    with Progress(
+    # no auto-refresh thread: worker processes are forked while the bar is shown. The bar
+    # starts once the campaign is checked (definition, scheduler), so a refusal is one line.
+    bar = Progress(
         TextColumn(f"[bold]{spec.name}"),
         BarColumn(),
         MofNCompleteColumn(),
@@ -47,37 +50,46 @@ def run(
         TimeRemainingColumn(),
         console=console,
         auto_refresh=False,
-    ) as bar:
-        task = bar.add_task(spec.name, total=None, failed=0)
+    )
+    task = bar.add_task(spec.name, total=None, failed=0)
 
-        def started(todo: int, skipped: int) -> None:
-            bar.update(task, total=todo)
-            bar.refresh()
-            if skipped:
-                console.print(f"{skipped} case(s) already stored: skipped")
+    def started(todo: int, skipped: int) -> None:
+        bar.start()
+        bar.update(task, total=todo)
+        bar.refresh()
+        if skipped:
+            console.print(f"{skipped} case(s) already stored: skipped")
 
-        def finished(result: dict) -> None:
-            if result["status"] != "done":
-                state["failed"] += 1
-                console.print(
-                    f"case {result['case_index']} failed: {result.get('error', '').splitlines()[0]}"
-                )
-            bar.update(task, advance=1, failed=state["failed"])
-            bar.refresh()
-
-        try:
-            report = run_campaign(
-                spec,
-                store,
-                workers=workers,
-                scheduler=scheduler,
-                fresh=fresh,
-                on_start=started,
-                on_result=finished,
+    def finished(result: dict) -> None:
+        if result["status"] != "done":
+            state["failed"] += 1
+            console.print(
+                f"case {result['case_index']} failed: {result.get('error', '').splitlines()[0]}"
             )
-        except KeyboardInterrupt:
-            console.print("interrupted: finished cases are stored; run again to resume")
-            raise typer.Exit(130) from None
+        bar.update(task, advance=1, failed=state["failed"])
+        bar.refresh()
+
+    try:
+        report = run_campaign(
+            spec,
+            store,
+            workers=workers,
+            scheduler=scheduler,
+            fresh=fresh,
+            on_start=started,
+            on_result=finished,
+        )
+    except KeyboardInterrupt:
+        bar.stop()
+        console.print("interrupted: finished cases are stored; run again to resume")
+        raise typer.Exit(130) from None
+    finally:
+        bar.stop()
+    if report.stored_elsewhere:
+        console.print(
+            f"{report.stored_elsewhere} case(s) were stored meanwhile by another run of "
+            f"{report.name}: kept once"
+        )
     Console().print(
         f"campaign {report.name}: {report.total} cases, {report.skipped} already stored, "
         f"{report.done} done, {report.failed} failed in {report.wall_time_s:.1f} s "
@@ -98,7 +110,7 @@ def list_campaigns() -> None:
 def _open(db: str | None, name: str):
     from torsim.db.store import Store
 
-    store = Store(db, create=False)
+    store = Store(db, readonly=True)  # status, report, plot: never write to the database
     if not store.has_campaign(name):
         raise TorsimInputError(
             f"no campaign '{name}' in {store.url}; run it first", source="campaign"
@@ -115,11 +127,18 @@ def status(
 ) -> None:
     """Runs stored for a campaign, by status, against the campaign's number of cases."""
     from torsim.campaigns.spec import CampaignSpec, expand_cases
+    from torsim.model.parameters import validate
 
     store = _open(db, name)
     counts = store.status(name)
-    total = len(expand_cases(CampaignSpec.model_validate(store.campaign_spec(name))))
     stored = sum(counts.values())
+    spec = store.campaign_spec(name)
+    if (spec or {}).get("origin") == "measured":  # imported rides: no cases to run
+        total = stored
+    else:
+        source = f"campaign '{name}' in {store.url}"
+        spec = validate(CampaignSpec, spec, source)
+        total = len(expand_cases(spec, check_runnable=False))
     data = {"campaign": name, "cases": total, **counts, "missing": max(total - stored, 0)}
     if as_json:
         print_json(data)
@@ -265,15 +284,16 @@ def query(
     sql: str = typer.Argument(..., help="SQL (read-only)"),
     db: str = typer.Option(None, "--db", help=DB_HELP),
     fmt: str = typer.Option("table", "--format", help="table | csv | json"),
+    timeout: float = typer.Option(30.0, "--timeout", help="time limit of the query [s]"),
 ) -> None:
-    """Run read-only SQL on the campaign database."""
+    """Run one read-only SQL statement (SELECT, WITH, VALUES, EXPLAIN) on the database."""
     from torsim.db.store import Store
 
     if fmt not in ("table", "csv", "json"):
         raise TorsimInputError(
             f"unknown format '{fmt}'; expected table, csv or json", source="--format"
         )
-    frame = Store(db, create=False).query(sql)
+    frame = Store(db, readonly=True).query(sql, timeout=timeout)
     if fmt == "csv":
         typer.echo(frame.to_csv(index=False), nl=False)
     elif fmt == "json":
