@@ -53,6 +53,7 @@ from torsim.model.modal import modal_analysis
 
 WINDOW_MAX = 1.0  # [s] longest event window
 BEFORE = 0.02  # [s] averaging span before an event
+WHEELSET_MODE = 2  # index of the wheelset torsion mode (article: mode 3) in the modal analysis
 
 
 @dataclass
@@ -81,6 +82,10 @@ class Event:
     amplitude_before_nm: float
     working_point: float
     utilisation: float
+    growth_rate: float = float("nan")  # [1/s] of the swing near frequency_hz in the window
+    trip_delay_s: float = float("nan")  # [s] event → first trip of a vibration protection
+    traction_mean_n: float = float("nan")  # [N] mean tangential force of both wheels, window
+    window_s: float = float("nan")  # [s] length of the event's window
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -295,9 +300,50 @@ def torsional_events(result, axle_diameter: float | None = None) -> list[Event]:
                 amplitude_before_nm=0.5 * float(np.ptp(mt_pre)),
                 working_point=point[0],
                 utilisation=point[1],
+                growth_rate=event_growth_rate(tw, mw, _wheelset_frequency(modal)),
+                trip_delay_s=_trip_delay(d, win, te),
+                traction_mean_n=float((d["force_right"][win] + d["force_left"][win]).mean()),
+                window_s=float(t_end - te),
             )
         )
     return out
+
+
+def event_growth_rate(t: np.ndarray, torque: np.ndarray, frequency: float) -> float:
+    """Growth rate σ [1/s] of the swing of the dynamic torque at ``frequency`` [Hz] (the
+    wheelset mode's) after an event: σ > 0 it swings up, σ < 0 it decays.
+
+    :func:`oscillation_growth_rate` on the window with a 4th-order band-pass (the 21 Hz mode,
+    which the same change excites and which decays more slowly left of the adhesion maximum,
+    is then 30 dB down), fitted where the envelope is above 1 % of its largest value (a decay
+    is followed until it meets the other modes' leakage); where the swing grows more than
+    threefold (a swing-up, which the contact saturates into a limit cycle) only the part below
+    30 % of its largest envelope is fitted — the linear range. NaN if the window is shorter
+    than 0.3 s.
+    """
+    if not math.isfinite(frequency) or t[-1] - t[0] < 0.3:
+        return float("nan")
+    envelope = band_envelope(t, torque, frequency, order=4)
+    inner = envelope[(t > t[0] + 0.1) & (t < t[-1] - 0.1)]
+    if len(inner) < 10:
+        return float("nan")
+    largest = float(inner.max())
+    limit = 0.3 * largest if largest > 3.0 * inner[0] else float("inf")
+    return oscillation_growth_rate(
+        t, torque, frequency, amplitude_max=limit, amplitude_min=0.01 * largest, order=4
+    )
+
+
+def _trip_delay(d: pd.DataFrame, win: np.ndarray, te: float) -> float:
+    """Time [s] from the event at ``te`` to the first new trip of a vibration protection in
+    the window (the ``protection_trips`` column of torsim.control.protection); NaN without."""
+    if "protection_trips" not in d:
+        return float("nan")
+    trips = d["protection_trips"].to_numpy()[win]
+    new = np.flatnonzero(trips > trips[0])
+    if len(new) == 0:
+        return float("nan")
+    return float(d["time"].to_numpy()[win][new[0]] - te)
 
 
 def nearest_mode(frequency: float, mode_frequencies) -> int | None:
@@ -472,22 +518,44 @@ def adhesion_step_study(
 
 
 def oscillation_growth_rate(
-    t, x, frequency: float, amplitude_max: float = float("inf"), settle: float = 0.1
+    t,
+    x,
+    frequency: float,
+    amplitude_max: float = float("inf"),
+    settle: float = 0.1,
+    amplitude_min: float = 0.0,
+    order: int = 2,
 ) -> float:
     """Exponential growth rate σ [1/s] of the oscillation of x(t) near ``frequency`` [Hz].
 
-    Band-pass ±20 % around the frequency (Butterworth, zero phase), Hilbert envelope, and a
-    log-linear fit where the envelope is below ``amplitude_max`` (the linear range), leaving out
+    Band-pass ±20 % around the frequency (Butterworth of ``order``, zero phase), Hilbert
+    envelope, and a log-linear fit where the envelope lies between ``amplitude_min`` and
+    ``amplitude_max`` (the linear range, above the leakage of other modes), leaving out
     ``settle`` seconds at both ends (filter transients). σ > 0 grows, σ < 0 decays.
     """
-    from scipy import signal
-
-    t, x = np.asarray(t, float), np.asarray(x, float)
-    nyquist = 0.5 / float(np.median(np.diff(t)))
-    b, a = signal.butter(2, [0.8 * frequency / nyquist, 1.2 * frequency / nyquist], btype="band")
-    envelope = np.abs(signal.hilbert(signal.filtfilt(b, a, x - np.mean(x))))
+    t = np.asarray(t, float)
+    envelope = band_envelope(t, x, frequency, order)
     sel = (t > t[0] + settle) & (t < t[-1] - settle) & (envelope < amplitude_max)
+    sel &= envelope > amplitude_min
     sel &= envelope > 0
     if sel.sum() < 10:
         return float("nan")
     return float(np.polyfit(t[sel], np.log(envelope[sel]), 1)[0])
+
+
+def band_envelope(t, x, frequency: float, order: int = 2) -> np.ndarray:
+    """Envelope of x(t) (uniform t) in a band ±20 % around ``frequency`` [Hz]: Butterworth
+    band-pass of ``order`` run forwards and backwards (zero phase), magnitude of the analytic
+    signal (Hilbert)."""
+    from scipy import signal
+
+    t, x = np.asarray(t, float), np.asarray(x, float)
+    nyquist = 0.5 / float(np.median(np.diff(t)))
+    band = [0.8 * frequency / nyquist, 1.2 * frequency / nyquist]
+    b, a = signal.butter(order, band, btype="band")
+    return np.abs(signal.hilbert(signal.filtfilt(b, a, x - np.mean(x))))
+
+
+def _wheelset_frequency(modal) -> float:
+    """Eigenfrequency [Hz] of the wheelset torsion mode (article: mode 3, 50.76 Hz)."""
+    return float(modal.frequencies_hz[min(WHEELSET_MODE, len(modal.frequencies_hz) - 1)])

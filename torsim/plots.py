@@ -415,3 +415,87 @@ def plot_critical_slip(critical: dict, maxima: dict, path: Path, title: str = ""
         title or "Where the wheelset mode becomes unstable",
         8,
     )
+
+
+WORKING_POINT_LABEL = "working point w / w(μ_max): slip over the slip at the adhesion maximum [-]"
+
+
+def plot_working_point(table, curves, per_speed: dict, path: Path, title: str = "") -> Path:
+    """The first open question: peak axle torque (top) and the wheelset mode's growth rate
+    (bottom) over the working point, per speed; on the bottom the stability map's growth rate
+    (lines) and on both its critical slip (dashed) — campaign ``working_point``."""
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 7.5), sharex=True)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, (kmh, g) in enumerate(table.groupby("speed_kmh")):
+        c = colours[k % len(colours)]
+        info = per_speed.get(float(kmh), {})
+        top.plot(
+            g["working_point"], g["peak_torque_nm"] / 1e3, "o-", color=c, label=f"{kmh:g} km/h"
+        )
+        top.plot(g["working_point"], g["static_nm"] / 1e3, ":", color=c, lw=1)
+        curve = curves[curves["speed_kmh"] == kmh]
+        bottom.plot(
+            curve["working_point"],
+            curve["growth_rate"],
+            "-",
+            color=c,
+            lw=1.2,
+            label=f"stability map, {kmh:g} km/h",
+        )
+        bottom.plot(
+            g["working_point"],
+            g["growth_rate"],
+            "o",
+            color=c,
+            ms=7,
+            mfc="none",
+            label=f"simulation, {kmh:g} km/h",
+        )
+        crit, w_max = info.get("critical_slip_ms"), info.get("adhesion_max_slip_ms")
+        if crit is not None and w_max:
+            for ax in (top, bottom):
+                ax.axvline(crit / w_max, color=c, ls="--", lw=1)
+    bottom.axhline(0.0, color="k", lw=0.8)
+    for ax in (top, bottom):
+        ax.axvline(1.0, color="grey", lw=0.8)
+        ax.grid(alpha=0.3)
+    top.set_ylabel("peak |M_t| of the run [kNm] (dotted: static)")
+    top.set_title(
+        title
+        or "working point: swing-up after a 0.1 % adhesion drop (dashed: the map's critical slip)",
+        fontsize=10,
+    )
+    top.legend(fontsize=8)
+    bottom.set_ylabel("growth rate σ of the wheelset mode [1/s]")
+    bottom.set_xlabel(WORKING_POINT_LABEL)
+    bottom.legend(fontsize=7, ncol=2)
+    lo = float(np.nanmin(table["growth_rate"]))
+    bottom.set_ylim(min(lo * 1.3, -1.0), float(np.nanmax(table["growth_rate"])) * 1.5 + 1.0)
+    return _save(fig, path)
+
+
+def plot_protection(table, path: Path, title: str = "") -> Path:
+    """The second open question: per speed level and protection setting the peak dynamic torque
+    (top) and the traction over the event windows (bottom) — campaign ``protection``."""
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
+    settings = list(dict.fromkeys(table["setting"]))
+    speeds = sorted(table["speed_kmh"].unique())
+    x = np.arange(len(speeds))
+    width = 0.8 / max(len(settings), 1)
+    for k, setting in enumerate(settings):
+        g = table[table["setting"] == setting].set_index("speed_kmh").reindex(speeds)
+        label = "without protection" if setting == "off" else f"threshold {setting}"
+        off = (k - (len(settings) - 1) / 2) * width
+        top.bar(x + off, g["peak_torque_nm"] / 1e3, width, label=label)
+        bottom.bar(x + off, g["traction_n"] / 1e3, width, label=label)
+    top.set_ylabel("peak dynamic torque |M_t| [kNm]")
+    top.set_title(
+        title or "protection: peak dynamic torque and traction per speed level", fontsize=10
+    )
+    bottom.set_ylabel("mean tangential force of the axle\nover the event windows [kN]")
+    bottom.set_xticks(x, [f"{s:g}" for s in speeds])
+    bottom.set_xlabel("speed level [km/h]")
+    for ax in (top, bottom):
+        ax.grid(axis="y", alpha=0.3)
+        ax.legend(fontsize=8)
+    return _save(fig, path)

@@ -209,6 +209,14 @@ class Scenario(_Strict):
         description="steady slip velocity of both wheels at t = 0 [m/s]; "
         "sets the initial torque instead of initial_utilisation",
     )
+    initial_working_point: float | None = Field(
+        None,
+        gt=0,
+        le=20,
+        description="steady slip velocity of both wheels at t = 0 as a multiple of the slip "
+        "velocity at the adhesion maximum of the starting rail [-] (< 1 left of the maximum, "
+        "> 1 right of it); sets the initial torque like initial_slip, which it excludes",
+    )
     grade: float = Field(0.0, ge=-0.1, le=0.1, description="track slope, positive uphill [-]")
     sections: list[Section] = Field(default_factory=list)
     spraying: Spraying | None = None
@@ -225,6 +233,8 @@ class Scenario(_Strict):
 
     @model_validator(mode="after")
     def _has_duration(self) -> Scenario:
+        if self.initial_slip is not None and self.initial_working_point is not None:
+            raise ValueError("give initial_slip or initial_working_point, not both")
         if self.duration is None and not (
             self.spraying is not None and self.hold_speed and self.initial_speed_kmh > 0
         ):

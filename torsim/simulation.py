@@ -67,6 +67,7 @@ from torsim.scenario import AdhesionProfile, Scenario
 
 SPECTRAL_RADIUS = 0.9
 RUNAWAY_SLIP = 20.0  # [m/s] a wheel slipping faster than this has run away: the run failed
+START_OF_STEP = exu.ConfigurationType.StartOfStep
 MIN_STEP_FRACTION = 2.0**-10  # smallest step the step reduction may reach, × the nominal step
 
 
@@ -124,6 +125,55 @@ COLUMNS_DOC = {
 }
 
 
+class _Sensors:
+    """What the drive control measures, read at each controller sample from the state Exudyn
+    holds at the start of the step: every wheel's speed and every spring's torque (the axle's
+    among them), besides the rotor speed and motor torque the caller gives. One Measurement per
+    run, updated in place; two calls into Exudyn per sample (views of all coordinates and
+    velocities). ``bind`` after ``mbs.Assemble()`` (the coordinate indices exist from then on)."""
+
+    def __init__(self, nodes: dict, drivetrain):
+        self.nodes = nodes
+        self.springs_by_name = drivetrain.reflected_springs()
+        self.wheel_names = (drivetrain.right_wheel, drivetrain.left_wheel)
+        self.names = tuple(self.springs_by_name)
+        self.axle = self.names.index(drivetrain.axle)
+        self.system, self.wheels, self.springs = None, (), ()
+
+    def bind(self, mbs) -> None:
+        index = {name: mbs.GetNodeODE2Index(node) for name, node in self.nodes.items()}
+        self.system = mbs.systemData
+        self.wheels = tuple(index[w] for w in self.wheel_names)
+        self.springs = tuple(
+            (index[a], index[b], k, d) for a, b, k, d in self.springs_by_name.values()
+        )
+
+    def initial(self, omega0: float, torque: float, angles: dict) -> Measurement:
+        """The measurement at t = 0: the steady state the run starts from."""
+        torques = [k * (angles[a] - angles[b]) for a, b, k, _ in self.springs_by_name.values()]
+        return Measurement(
+            0.0,
+            omega0,
+            torque,
+            wheel_speeds=[omega0, omega0],
+            spring_torques=[float(x) for x in torques],
+            axle_torque=float(torques[self.axle]),
+            spring_names=self.names,
+        )
+
+    def update(self, m: Measurement, t: float, rotor_speed: float, motor_torque: float) -> None:
+        """Fill ``m`` in place for the sample at ``t`` [s]."""
+        q = self.system.GetODE2Coordinates(START_OF_STEP, copy=False)  # views, no copies
+        v = self.system.GetODE2Coordinates_t(START_OF_STEP, copy=False)
+        m.time, m.rotor_speed, m.motor_torque = t, rotor_speed, motor_torque
+        speeds = m.wheel_speeds
+        speeds[0], speeds[1] = float(v[self.wheels[0]]), float(v[self.wheels[1]])
+        torques = m.spring_torques
+        for j, (a, b, k, d) in enumerate(self.springs):
+            torques[j] = float(k * (q[a] - q[b]) + d * (v[a] - v[b]))
+        m.axle_torque = torques[self.axle]
+
+
 class Simulation:
     """One vehicle on one scenario, solved in Exudyn."""
 
@@ -177,12 +227,19 @@ class Simulation:
         k = int(np.argmax(total))
         return float(w[k]), float(total[k])
 
+    def _initial_slip(self) -> float | None:
+        """The scenario's given steady slip velocity at t = 0 [m/s] (``initial_slip``, or
+        ``initial_working_point`` × the slip at the adhesion maximum), None if not given."""
+        if self.scenario.initial_working_point is not None:
+            return self.scenario.initial_working_point * self._adhesion_maximum()[0]
+        return self.scenario.initial_slip
+
     def initial_torque(self) -> float:
         """Initial motor torque [Nm]: initial_utilisation × the adhesion maximum at V0, or × the
         driver's traction set value where that is lower (the drive cannot ask for more)."""
         r, v0 = self.vehicle.wheel.radius, self.scenario.initial_speed
-        if self.scenario.initial_slip is not None:
-            w0 = self.scenario.initial_slip
+        w0 = self._initial_slip()
+        if w0 is not None:
             return sum(law.force(w0, v0, c1) for law, c1 in self._initial_laws()) * r
         u = self.scenario.initial_utilisation
         if u == 0.0:
@@ -202,10 +259,10 @@ class Simulation:
         def residual(w):
             return sum(law.force(w, v0, c1) for law, c1 in laws) * r - torque
 
-        slip = 0.0
-        if self.scenario.initial_slip is not None:  # a given point, either side of the maximum
-            slip = self.scenario.initial_slip
-        elif torque > 0:
+        slip = self._initial_slip()  # a given point, either side of the maximum
+        if slip is None and torque <= 0:
+            slip = 0.0
+        elif slip is None:
             w_max = self._adhesion_maximum()[0]
             if residual(w_max) < 0:
                 raise TorsimInputError(
@@ -305,7 +362,9 @@ class Simulation:
         rotor_node = dt.nodes[veh.drivetrain.motor]
         wheel_nodes = (dt.nodes[veh.drivetrain.right_wheel], dt.nodes[veh.drivetrain.left_wheel])
         records: list[tuple] = []
-        ctrl.start(Measurement(0.0, omega0, m0), m0)
+        measure = _Sensors(dt.nodes, veh.drivetrain)
+        meas = measure.initial(omega0, m0, angles)
+        ctrl.start(meas, m0)
         t_s = ctrl.sample_time
         state = {"sample": 0, "t0": -math.inf, "reductions": 0, "runaway": None}
         next_report = [0.1]
@@ -330,7 +389,8 @@ class Simulation:
                 omega = node_output(rotor_node, coords_t)
                 if t0 - t_k > tol:
                     omega -= (t0 - t_k) * node_output(rotor_node, coords_tt)
-                m_set = ctrl.step(Measurement(t_k, omega, motor_torque(t_k)))
+                measure.update(meas, t_k, omega, motor_torque(t_k))
+                m_set = ctrl.step(meas)
                 motor.set_value(t_k, m_set)
                 coupling.invalidate()
                 records.append((t_k, m_set, motor.c_cos, motor.c_sin, *ctrl.state()))
@@ -365,6 +425,7 @@ class Simulation:
                     )
                 )
         mbs.Assemble()
+        measure.bind(mbs)
 
         settings = solver_settings(sc.end_time, h, out_step, self.jacobian_every_step)
         exu.config.printToConsole = False  # Exudyn's per-run warnings

@@ -1,10 +1,17 @@
-"""``torsim``: modal, identify, contact, simulate, campaign, db."""
+"""``torsim``: modal, identify, contact, simulate, campaign, db, study."""
 
 from __future__ import annotations
 
 import typer
 
-from torsim.cli import campaign_cmd, contact_cmd, model_cmd, simulate_cmd, stability_cmd
+from torsim.cli import (
+    campaign_cmd,
+    contact_cmd,
+    model_cmd,
+    simulate_cmd,
+    stability_cmd,
+    study_cmd,
+)
 
 app = typer.Typer(
     help="torsim — torsional vibration of driven railway wheelsets (Exudyn + Polach + slip "
@@ -19,6 +26,7 @@ app.command("simulate")(simulate_cmd.simulate)
 app.command("stability")(stability_cmd.stability)
 app.add_typer(campaign_cmd.app, name="campaign", help="Parameterised campaigns (test rides).")
 app.add_typer(campaign_cmd.db_app, name="db", help="Query the campaign database.")
+app.add_typer(study_cmd.app, name="study", help="The article's open questions, by campaign.")
 
 if __name__ == "__main__":  # pragma: no cover
     app()

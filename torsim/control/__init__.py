@@ -1,5 +1,38 @@
-"""Drive control: the PT2 traction motor and the controllers that set its torque."""
+"""Drive control: the PT2 traction motor and the controllers that set its torque.
 
-from torsim.control.base import Controller, Measurement, make_controller, register_controller
+The built-in controllers are registered here, explicitly (``control.kind``): the registry
+(base.py) knows no controller module, and no controller module registers itself.
+"""
 
-__all__ = ["Controller", "Measurement", "make_controller", "register_controller"]
+from torsim.control.base import (
+    Controller,
+    Measurement,
+    build_controller,
+    controller_kinds,
+    make_controller,
+    register_controller,
+)
+from torsim.control.protection import KIND as PROTECTION_KIND
+from torsim.control.protection import ProtectionParams, protection_factory
+from torsim.control.slip import (
+    constant_torque_factory,
+    open_loop_factory,
+    schwartz_factory,
+    speed_hold_factory,
+)
+
+register_controller("schwartz", schwartz_factory)
+register_controller("constant_torque", constant_torque_factory)
+register_controller("open_loop", open_loop_factory)
+register_controller("speed_hold", speed_hold_factory)
+register_controller(PROTECTION_KIND, protection_factory, params=ProtectionParams)
+
+__all__ = [
+    "Controller",
+    "Measurement",
+    "ProtectionParams",
+    "build_controller",
+    "controller_kinds",
+    "make_controller",
+    "register_controller",
+]

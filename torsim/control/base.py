@@ -3,26 +3,52 @@
 A controller is sampled every ``sample_time`` seconds inside Exudyn's preStep user function
 (the article's co-simulation, in one process). It sees a :class:`Measurement` and returns the
 motor torque set value M_set [Nm, wheel side]. Between samples M_set is held (zero-order hold).
-To plug in your own, pass any object with ``sample_time``, ``start`` and ``step`` to
-``Simulation(..., controller=obj)`` or register a factory under a name for ``control.kind``.
+
+To plug in your own: pass any object with ``sample_time``, ``state_names``, ``start``, ``step``
+and ``state`` to ``Simulation(..., controller=obj)``, or register a factory under a name for
+``control.kind``::
+
+    class MyParams(pydantic.BaseModel):          # the controller's own parameters
+        gain: float = pydantic.Field(1.0, gt=0)
+
+    register_controller("mine", lambda vehicle, scenario, params: Mine(params.gain), MyParams)
+
+A kind registered with a parameter model owns the block ``[control.params.<kind>]`` of the
+vehicle file: the block is validated by that model when the vehicle is loaded (unknown keys and
+out-of-range values are errors naming ``control.params.<kind>.<key>``), its defaults are filled
+in (so ``--set control.params.<kind>.<key>=...`` always finds the key), and the factory receives
+the validated model as its third argument. Kinds without a model get ``(vehicle, scenario)``.
+The built-ins are registered explicitly in ``torsim/control/__init__.py``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+from pydantic import BaseModel, ValidationError
+from pydantic_core import PydanticCustomError
 
 from torsim.errors import TorsimInputError
 
 
-@dataclass
+@dataclass(slots=True)
 class Measurement:
-    """What the drive control can measure at a sample instant (wheel-side units)."""
+    """What the drive control can measure at a sample instant (wheel-side units).
+
+    The simulation fills one Measurement per run and updates it in place at every sample (no
+    allocation per sample): a controller that keeps values must copy them, not the lists.
+    """
 
     time: float  # [s]
     rotor_speed: float  # rotor angular speed reflected to the wheel side [rad/s]
     motor_torque: float  # actual motor torque (PT2 output), wheel side [Nm]
+    wheel_speeds: list[float] = field(default_factory=list)  # [rad/s], order of wheel_names
+    spring_torques: list[float] = field(default_factory=list)  # [Nm], order of spring_names
+    axle_torque: float = 0.0  # torque in the wheelset axle (drivetrain.axle) [Nm]
+    wheel_names: tuple[str, ...] = ("right", "left")
+    spring_names: tuple[str, ...] = ()
 
 
 @runtime_checkable
@@ -42,22 +68,81 @@ class Controller(Protocol):
         """Internal state after the last step (same order as ``state_names``)."""
 
 
-_REGISTRY: dict[str, Callable] = {}
+@dataclass(frozen=True)
+class _Entry:
+    factory: Callable
+    params: type[BaseModel] | None
 
 
-def register_controller(kind: str, factory: Callable) -> None:
-    """Make ``control.kind = kind`` build ``factory(vehicle, scenario)``."""
-    _REGISTRY[kind] = factory
+_REGISTRY: dict[str, _Entry] = {}
+PARAMS_ERROR = "controller_params"  # pydantic error type of a bad [control.params.<kind>] block
+
+
+def register_controller(
+    kind: str, factory: Callable, params: type[BaseModel] | None = None
+) -> None:
+    """Make ``control.kind = kind`` build ``factory(vehicle, scenario[, params])``; ``params``
+    is the pydantic model of the block ``[control.params.<kind>]`` the controller owns."""
+    _REGISTRY[kind] = _Entry(factory, params)
+
+
+def controller_kinds() -> list[str]:
+    """The registered controller names."""
+    return sorted(_REGISTRY)
+
+
+def controller_params(blocks: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Every registered kind's parameter block, validated, and with its defaults filled in where
+    it is not given and has defaults for every key (``control.params``). A bad block raises a pydantic error naming ``<kind>.<key>``."""
+    unknown = sorted(k for k in blocks if k not in _REGISTRY or _REGISTRY[k].params is None)
+    if unknown:
+        owners = sorted(k for k, e in _REGISTRY.items() if e.params is not None)
+        raise PydanticCustomError(
+            PARAMS_ERROR, f"no controller owns the block(s) {unknown}; expected one of {owners}"
+        )
+    out = {}
+    for kind, entry in sorted(_REGISTRY.items()):
+        if entry.params is None:
+            continue
+        if kind not in blocks:  # filled with its defaults, if it has them all
+            try:
+                out[kind] = entry.params().model_dump(mode="json")
+            except ValidationError:
+                pass  # a block with required keys: checked when the controller is built
+            continue
+        try:
+            out[kind] = entry.params.model_validate(blocks[kind]).model_dump(mode="json")
+        except ValidationError as exc:
+            from torsim.model.parameters import describe_validation_error
+
+            detail = describe_validation_error(exc).replace("; ", f"; {kind}.")
+            raise PydanticCustomError(PARAMS_ERROR, f"{kind}.{detail}") from None
+    return out
+
+
+def build_controller(kind: str, vehicle, scenario) -> Controller:
+    """The controller registered as ``kind`` for this vehicle and scenario (a wrapper builds
+    the controller it wraps this way)."""
+    if kind not in _REGISTRY:
+        raise TorsimInputError(
+            f"unknown controller '{kind}'; expected one of {controller_kinds()}",
+            key="control.kind",
+        )
+    entry = _REGISTRY[kind]
+    if entry.params is None:
+        return entry.factory(vehicle, scenario)
+    block = vehicle.control.params.get(kind, {})
+    try:
+        params = entry.params.model_validate(block)
+    except ValidationError as exc:
+        from torsim.model.parameters import describe_validation_error
+
+        raise TorsimInputError(
+            describe_validation_error(exc), key=f"control.params.{kind}"
+        ) from None
+    return entry.factory(vehicle, scenario, params)
 
 
 def make_controller(vehicle, scenario) -> Controller:
     """The controller named by ``vehicle.control.kind``."""
-    import torsim.control.slip  # noqa: F401  (registers the built-in controllers)
-
-    kind = vehicle.control.kind
-    if kind not in _REGISTRY:
-        raise TorsimInputError(
-            f"unknown controller '{kind}'; expected one of {sorted(_REGISTRY)}",
-            key="control.kind",
-        )
-    return _REGISTRY[kind](vehicle, scenario)
+    return build_controller(vehicle.control.kind, vehicle, scenario)

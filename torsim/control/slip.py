@@ -41,7 +41,7 @@ from __future__ import annotations
 import bisect
 import math
 
-from torsim.control.base import Measurement, register_controller
+from torsim.control.base import Measurement
 from torsim.errors import TorsimInputError
 
 
@@ -201,7 +201,7 @@ class SpeedHold:
         return ()
 
 
-def _schwartz(vehicle, scenario) -> SchwartzSlipControl:
+def schwartz_factory(vehicle, scenario) -> SchwartzSlipControl:
     c = vehicle.control
     return SchwartzSlipControl(
         radius=vehicle.wheel.radius,
@@ -216,9 +216,13 @@ def _schwartz(vehicle, scenario) -> SchwartzSlipControl:
     )
 
 
-register_controller("schwartz", _schwartz)
-register_controller(
-    "constant_torque", lambda v, s: ConstantTorque(v.control.torque, v.control.sample_time)
-)
-register_controller("open_loop", lambda v, s: OpenLoop(v.control.table, v.control.sample_time))
-register_controller("speed_hold", lambda v, s: SpeedHold(v.control.k_p, v.control.sample_time))
+def constant_torque_factory(vehicle, scenario) -> ConstantTorque:
+    return ConstantTorque(vehicle.control.torque, vehicle.control.sample_time)
+
+
+def open_loop_factory(vehicle, scenario) -> OpenLoop:
+    return OpenLoop(vehicle.control.table, vehicle.control.sample_time)
+
+
+def speed_hold_factory(vehicle, scenario) -> SpeedHold:
+    return SpeedHold(vehicle.control.k_p, vehicle.control.sample_time)

@@ -14,8 +14,10 @@ Tables and their column names are the public interface users' SQL relies on:
   [m/s], ``dt_max`` [s], ``mt_first_max`` [Nm], ``mt_abs_max`` [Nm], ``frequency_hz``,
   ``vogel_mt`` [Nm], ``stress_mpa``, the grouping ``change`` ('dry->wet' / 'wet->dry'),
   ``rails`` ('one' / 'both'), ``mode`` (article's mode number), the state when the change
-  arrives ``amplitude_before_nm`` [Nm], ``working_point`` and ``utilisation`` [-], and the
-  further metrics of
+  arrives ``amplitude_before_nm`` [Nm], ``working_point`` and ``utilisation`` [-], the swing's
+  ``growth_rate`` [1/s], a vibration protection's ``trip_delay_s`` [s], the mean tangential
+  force of the axle over the event's window ``traction_mean_n`` [N] and its length
+  ``window_s`` [s], and the further metrics of
   :class:`torsim.analysis.Event`.
 * ``schema_info``: the schema version, checked on open.
 """
@@ -118,4 +120,8 @@ class EventRow(Base):
     amplitude_before_nm: Mapped[float | None] = mapped_column(Float, nullable=True)
     working_point: Mapped[float | None] = mapped_column(Float, nullable=True)
     utilisation: Mapped[float | None] = mapped_column(Float, nullable=True)
+    growth_rate: Mapped[float | None] = mapped_column(Float, nullable=True)
+    trip_delay_s: Mapped[float | None] = mapped_column(Float, nullable=True)
+    traction_mean_n: Mapped[float | None] = mapped_column(Float, nullable=True)
+    window_s: Mapped[float | None] = mapped_column(Float, nullable=True)
     run: Mapped[Run] = relationship(back_populates="events")

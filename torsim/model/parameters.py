@@ -20,7 +20,14 @@ from importlib.resources import files
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from torsim.errors import TorsimInputError
 
@@ -166,7 +173,10 @@ class Motor(_Strict):
 class Control(_Strict):
     """Drive/slip controller, chosen by ``kind``."""
 
-    kind: str = Field("schwartz", description="schwartz | constant_torque | open_loop | speed_hold")
+    kind: str = Field(
+        "schwartz",
+        description="schwartz | constant_torque | open_loop | speed_hold | vibration_protection",
+    )
     sample_time: float = Field(1e-3, gt=0, description="controller sample time [s]")
     delta_a: float = Field(0.275, gt=0, description="Schwartz acceleration offset [m/s^2]")
     delta_m: float = Field(100.0, gt=0, description="Schwartz torque deviation, motor side [Nm]")
@@ -181,6 +191,20 @@ class Control(_Strict):
     table: list[tuple[float, float]] = Field(
         default_factory=list, description="open_loop: [time s, torque Nm wheel side] pairs"
     )
+    params: dict[str, dict[str, Any]] = Field(
+        default_factory=dict,
+        validate_default=True,
+        description="parameter blocks of the controllers that own their parameters, by kind "
+        "([control.params.<kind>], e.g. vibration_protection); each validated by its "
+        "controller's model, defaults filled in (torsim/control/base.py)",
+    )
+
+    @field_validator("params")
+    @classmethod
+    def _controller_params(cls, value: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+        from torsim.control.base import controller_params  # the registry (no import cycle)
+
+        return controller_params(value)
 
 
 class Train(_Strict):
@@ -289,7 +313,8 @@ def describe_validation_error(exc: ValidationError) -> str:
         elif err["type"] == "missing":
             msg = "required key is missing"
         got = err.get("input")
-        got_txt = "" if err["type"] in ("missing", "extra_forbidden") else f" (got {got!r})"
+        quiet = ("missing", "extra_forbidden", "controller_params")  # the last names its own
+        got_txt = "" if err["type"] in quiet else f" (got {got!r})"
         parts.append(f"{key}: {msg}{got_txt}" if key else f"{msg}{got_txt}")
     return "; ".join(parts)
 

@@ -1,0 +1,158 @@
+"""``torsim study working-point|protection``: the article's open questions (Section 5).
+
+Each command runs its campaign where cases are missing (resumable, like ``torsim campaign
+run``; ``--no-run`` only reads the database), then prints the answer as a table (or ``--json``)
+and draws its figure into ``--out``. docs/open_questions.md explains the numbers.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from torsim.cli.common import clean_errors, print_json
+from torsim.errors import TorsimInputError
+
+app = typer.Typer(no_args_is_help=True)
+DB_HELP = "database: SQLAlchemy URL or SQLite file (default TORSIM_DB or ./torsim.db)"
+
+
+def _run(name: str, db: str | None, workers: int | None, run: bool):
+    from torsim.db.store import Store
+
+    if workers is not None and workers < 1:
+        raise TorsimInputError(f"must be at least 1, got {workers}", source="--workers")
+    store = Store(db, create=run)
+    if run:
+        from torsim.campaigns.runner import run_campaign
+        from torsim.campaigns.spec import load_campaign
+
+        console = Console(stderr=True)
+        spec = load_campaign(name)
+        report = run_campaign(
+            spec,
+            store,
+            workers=workers,
+            on_start=lambda todo, skipped: console.print(
+                f"{name}: {todo} case(s) to run, {skipped} stored"
+            ),
+        )
+        if report.failed:
+            console.print(f"{name}: {report.failed} case(s) failed (see torsim campaign status)")
+    return store
+
+
+def _table(title: str, frame, columns: dict[str, str]) -> None:
+    table = Table(title=title)
+    for label in columns.values():
+        table.add_column(label, justify="right")
+    for _, row in frame.iterrows():
+        table.add_row(*(_fmt(row[c]) for c in columns))
+    Console().print(table)
+
+
+def _fmt(value) -> str:
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return "—" if value != value else f"{value:.4g}"
+    return str(value)
+
+
+@app.command("working-point")
+@clean_errors
+def working_point(
+    db: str = typer.Option(None, "--db", help=DB_HELP),
+    workers: int = typer.Option(None, "--workers", help="local worker processes (default: cores)"),
+    run: bool = typer.Option(True, "--run/--no-run", help="run missing cases first"),
+    json_out: bool = typer.Option(False, "--json", help="print JSON"),
+    out: Path = typer.Option(None, "--out", help="folder for the figure working_point.png"),
+) -> None:
+    """Does the working point decide the swing-up? Growth rate and peak torque against the
+    stability map, per speed (campaign working_point)."""
+    from torsim.studies import working_point_table
+
+    store = _run("working_point", db, workers, run)
+    table, curves, per_speed = working_point_table(store)
+    checks = []
+    for kmh, g in table.groupby("speed_kmh"):
+        checks.append(
+            {
+                "speed_kmh": float(kmh),
+                **per_speed[float(kmh)],
+                "sides_agree": bool((g["swings_up"] == g["right_of_critical"]).all()),
+                "largest_relative_difference": float(g["relative_difference"].abs().max()),
+            }
+        )
+    if out is not None:
+        from torsim.plots import plot_working_point
+
+        plot_working_point(table, curves, per_speed, Path(out) / "working_point.png")
+    if json_out:
+        print_json({"runs": table.to_dict(orient="records"), "speeds": checks})
+        return
+    _table(
+        "working point: the wheelset mode after a 0.1 % adhesion drop",
+        table,
+        {
+            "speed_kmh": "V [km/h]",
+            "working_point": "w/w(μmax) [-]",
+            "growth_rate": "σ sim [1/s]",
+            "growth_rate_map": "σ map [1/s]",
+            "relative_difference": "Δσ/σ [-]",
+            "right_of_critical": "right of critical",
+            "swings_up": "swings up",
+            "dt_max_s": "dt_max [s]",
+            "peak_torque_nm": "peak |M_t| [Nm]",
+        },
+    )
+    for c in checks:
+        typer.echo(
+            f"{c['speed_kmh']:g} km/h: adhesion maximum at {c['adhesion_max_slip_ms']:.3f} m/s, "
+            f"critical slip {c['critical_slip_ms']:.3f} m/s; sides agree: "
+            f"{'yes' if c['sides_agree'] else 'NO'}; largest |Δσ/σ| "
+            f"{c['largest_relative_difference']:.3f}"
+        )
+
+
+@app.command("protection")
+@clean_errors
+def protection(
+    db: str = typer.Option(None, "--db", help=DB_HELP),
+    workers: int = typer.Option(None, "--workers", help="local worker processes (default: cores)"),
+    run: bool = typer.Option(True, "--run/--no-run", help="run missing cases first"),
+    json_out: bool = typer.Option(False, "--json", help="print JSON"),
+    out: Path = typer.Option(None, "--out", help="folder for the figure protection.png"),
+) -> None:
+    """Can the drive control prevent the swing-up? Peak dynamic torque, its reduction and the
+    traction lost per speed and protection setting (campaign protection)."""
+    from torsim.studies import protection_table
+
+    store = _run("protection", db, workers, run)
+    table = protection_table(store)
+    if out is not None:
+        from torsim.plots import plot_protection
+
+        plot_protection(table, Path(out) / "protection.png")
+    if json_out:
+        print_json({"rows": table.to_dict(orient="records")})
+        return
+    _table(
+        "protection: wet_intervals rides without and with the vibration protection",
+        table,
+        {
+            "speed_kmh": "V [km/h]",
+            "setting": "protection",
+            "rides": "rides",
+            "events": "events",
+            "peak_torque_nm": "peak |M_t| [Nm]",
+            "peak_reduction": "reduction [-]",
+            "traction_n": "traction [N]",
+            "traction_lost": "traction lost [-]",
+            "trips": "trips",
+            "trip_delay_median_s": "delay [s]",
+        },
+    )
