@@ -92,8 +92,9 @@ def controller_kinds() -> list[str]:
 
 
 def controller_params(blocks: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
-    """Every registered kind's parameter block, validated, and with its defaults filled in where
-    it is not given and has defaults for every key (``control.params``). A bad block raises a pydantic error naming ``<kind>.<key>``."""
+    """Every registered kind's parameter block, validated, and with its defaults filled in
+    where it is not given and has defaults for every key (``control.params``). A bad block
+    raises a pydantic error naming ``<kind>.<key>``."""
     unknown = sorted(k for k in blocks if k not in _REGISTRY or _REGISTRY[k].params is None)
     if unknown:
         owners = sorted(k for k, e in _REGISTRY.items() if e.params is not None)
