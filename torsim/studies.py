@@ -157,6 +157,5 @@ def protection_table(store, name: str = "protection") -> pd.DataFrame:
         else float("nan")
         for r in table.itertuples()
     ]
-    order = {"off": -1.0}
-    table["_order"] = [order.get(s, float(s.split()[0])) for s in table["setting"]]
+    table["_order"] = [-1.0 if s == "off" else float(s.split()[0]) for s in table["setting"]]
     return table.sort_values(["speed_kmh", "_order"], ignore_index=True).drop(columns="_order")

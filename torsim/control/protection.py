@@ -32,19 +32,26 @@ Detector, per controller sample (math only, no allocation):
    Kaiser; exact for a sinusoid at Ω), held at its peak and decaying with ``envelope_time``.
 3. **Trip and release**: when the envelope exceeds ``threshold_nm`` the torque set value is
    capped at once at (1 − ``reduction``) × the set value delivered at the trip; the cap stays
-   until the envelope has been below ``release_ratio`` × threshold for ``hold_time``, then
-   rises back to the trip's set value over ``release_time`` and is lifted (a new trip during
-   the rise cuts again, from the set value then).
+   until the envelope has been below ``release_ratio`` × threshold for ``hold_time``, then rises
+   back to the trip's set value over ``release_time`` and is lifted (a new trip during the rise
+   cuts again, from the set value then).
 
 Composition: the wrapped controller (``inner``, default the Schwartz slip control) runs
-unchanged under the cap — it still reduces the torque further where a wheel slips — and only
-its output is capped. When the cap is lifted, the inner controller is started again from the
-set value the drive delivers (``start(m, torque)`` of the controller protocol: a bumpless
-transfer), because during the cut its own state ran on without effect: Schwartz's speed set
-value and stored torque peak rose above what was delivered (measured: resumed without the
-restart, it took the difference for a pass of the adhesion maximum and, at the held speed of a
-test ride, wound the torque down to zero over 4 s; given the cap as its own torque limit, it
-took the cut itself for such a pass).
+unchanged. If it has a torque limit (an attribute ``limit`` [Nm]: Schwartz's traction set value,
+its "release of speed increase" and anti-windup, slip.py item 4), the cap becomes that limit
+while it holds, so the slip control keeps working beneath the cap — a wheel that slips on wet
+rail under the cap is still slip-controlled; any other controller's output is capped. When the
+cap is lifted, the inner controller is started again from the set value the drive delivers
+(``start(m, torque)`` of the controller protocol: a bumpless transfer), because the cut has
+left its state (Schwartz's branch and stored torque peak) describing a drop it did not make.
+
+What was measured with other compositions (wet_intervals rides at 10 and 20 km/h, threshold
+10–20 kNm; peak |M_t| unprotected 126 and 91 kNm): the cap on the output only — the inner set
+value stays above the cap, the slipping wheel is no longer slip-controlled, and the limit cycle
+went on (147 kNm at 10 km/h); a factor on the output, with the restart — 107 and 78 kNm; without
+the restart, Schwartz took the cut for a pass of the adhesion maximum and, at the held speed of
+a test ride, wound the torque down to zero over 4 s. The cap as the inner limit with the
+restart (this module): 43 and 30 kNm.
 
 The detection delay (adhesion change → first reduction of
 the set value) is measured in tests/test_protection.py and stated in docs/open_questions.md.
@@ -144,6 +151,7 @@ class VibrationProtection:
         self.x1 = self.x2 = self.y1 = self.y2 = 0.0
         self.envelope, self.factor, self.hold, self.trips = 0.0, 1.0, 0.0, 0
         self.delivered = self.trip_torque = 0.0
+        self.driver_limit = getattr(inner, "limit", None)  # Schwartz: the traction set value
 
     def _signal(self, m: Measurement) -> float:
         if self.use_axle_torque:
@@ -160,10 +168,11 @@ class VibrationProtection:
 
     def step(self, m: Measurement) -> float:
         p = self.p
-        capped = self.factor < 1.0
-        torque = self.inner.step(m)
-        if capped and torque > self.trip_torque * self.factor:
-            torque = self.trip_torque * self.factor
+        reduced = self.factor < 1.0
+        cap = self.trip_torque * self.factor if reduced else math.inf
+        if self.driver_limit is not None:  # the inner control works under the cap
+            self.inner.limit = min(self.driver_limit, cap)
+        torque = min(self.inner.step(m), cap)
         # detector: resonator, energy-operator amplitude, peak hold
         x = self._signal(m)
         y = self.b0 * (x - self.x2) - self.a1 * self.y1 - self.a2 * self.y2
@@ -182,9 +191,11 @@ class VibrationProtection:
         elif self.hold > 0.0:
             if self.envelope < self.release_level:
                 self.hold -= self.sample_time
-        elif capped:
+        elif reduced:
             self.factor = min(1.0, self.factor + self.ramp)
             if self.factor == 1.0:  # released: the inner control goes on from what it delivers
+                if self.driver_limit is not None:
+                    self.inner.limit = self.driver_limit
                 self.inner.start(m, torque)
         self.delivered = torque
         return torque
