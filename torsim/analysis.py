@@ -38,6 +38,12 @@ Definitions (article Section 4, Figs. 13–15; Vogel: article eq. 1 and Section 
   [-] (< 1 left of the maximum, 1 at it, > 1 right of it, where the wheelset mode loses its
   damping, docs/stability.md); ``utilisation`` is the event wheel's tangential force before the
   change over the adhesion maximum of its rail then [-] (1: the drive at its adhesion limit).
+* **After the change**: ``growth_rate`` is the exponential growth rate [1/s] of the wheelset
+  mode's swing in the window (> 0 it swings up; :func:`event_growth_rate`); ``trip_delay_s`` the
+  time from the change to the first new trip of a vibration protection (control/protection.py;
+  NaN without one, or without a trip in the window); ``traction_mean_n`` the mean tangential
+  force of both wheels over the window [N] and ``window_s`` its length [s] — their weighted mean
+  over a ride's events is the traction a protection costs (docs/open_questions.md).
 """
 
 from __future__ import annotations
@@ -302,7 +308,7 @@ def torsional_events(result, axle_diameter: float | None = None) -> list[Event]:
                 utilisation=point[1],
                 growth_rate=event_growth_rate(tw, mw, _wheelset_frequency(modal)),
                 trip_delay_s=_trip_delay(d, win, te),
-                traction_mean_n=float((d["force_right"][win] + d["force_left"][win]).mean()),
+                traction_mean_n=_traction(d, win),
                 window_s=float(t_end - te),
             )
         )
@@ -317,7 +323,7 @@ def event_growth_rate(t: np.ndarray, torque: np.ndarray, frequency: float) -> fl
     which the same change excites and which decays more slowly left of the adhesion maximum,
     is then 30 dB down), fitted where the envelope is above 1 % of its largest value (a decay
     is followed until it meets the other modes' leakage); where the swing grows more than
-    threefold (a swing-up, which the contact saturates into a limit cycle) only the part below
+    30-fold (a swing-up, which the contact saturates into a limit cycle) only the part below
     30 % of its largest envelope is fitted — the linear range. NaN if the window is shorter
     than 0.3 s.
     """
@@ -328,10 +334,18 @@ def event_growth_rate(t: np.ndarray, torque: np.ndarray, frequency: float) -> fl
     if len(inner) < 10:
         return float("nan")
     largest = float(inner.max())
-    limit = 0.3 * largest if largest > 3.0 * inner[0] else float("inf")
+    limit = 0.3 * largest if largest > 30.0 * inner[0] else float("inf")
     return oscillation_growth_rate(
         t, torque, frequency, amplitude_max=limit, amplitude_min=0.01 * largest, order=4
     )
+
+
+def _traction(d: pd.DataFrame, win: np.ndarray) -> float:
+    """Mean tangential force of both wheels over the window [N]; NaN without force columns
+    (a measured ride)."""
+    if "force_right" not in d or "force_left" not in d:
+        return float("nan")
+    return float((d["force_right"][win] + d["force_left"][win]).mean())
 
 
 def _trip_delay(d: pd.DataFrame, win: np.ndarray, te: float) -> float:
@@ -552,8 +566,11 @@ def band_envelope(t, x, frequency: float, order: int = 2) -> np.ndarray:
     t, x = np.asarray(t, float), np.asarray(x, float)
     nyquist = 0.5 / float(np.median(np.diff(t)))
     band = [0.8 * frequency / nyquist, 1.2 * frequency / nyquist]
-    b, a = signal.butter(order, band, btype="band")
-    return np.abs(signal.hilbert(signal.filtfilt(b, a, x - np.mean(x))))
+    # second-order sections: a narrow band at 1 % of the sample rate in one transfer function
+    # of order 8 loses its precision (measured: a 4th-order band envelope of a clean swing-up
+    # then beats by ±50 %)
+    sos = signal.butter(order, band, btype="band", output="sos")
+    return np.abs(signal.hilbert(signal.sosfiltfilt(sos, x - np.mean(x))))
 
 
 def _wheelset_frequency(modal) -> float:

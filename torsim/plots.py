@@ -497,5 +497,5 @@ def plot_protection(table, path: Path, title: str = "") -> Path:
     bottom.set_xlabel("speed level [km/h]")
     for ax in (top, bottom):
         ax.grid(axis="y", alpha=0.3)
-        ax.legend(fontsize=8)
+    top.legend(fontsize=8)  # the same colours below
     return _save(fig, path)

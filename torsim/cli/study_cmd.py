@@ -58,7 +58,7 @@ def _fmt(value) -> str:
     if isinstance(value, bool):
         return "yes" if value else "no"
     if isinstance(value, float):
-        return "—" if value != value else f"{value:.4g}"
+        return "—" if value != value else f"{value:.3g}"
     return str(value)
 
 
@@ -96,7 +96,7 @@ def working_point(
         return
     _table(
         "working point: the wheelset mode after a 0.1 % adhesion drop",
-        table,
+        table.assign(peak_knm=table["peak_torque_nm"] / 1e3),
         {
             "speed_kmh": "V [km/h]",
             "working_point": "w/w(μmax) [-]",
@@ -106,7 +106,7 @@ def working_point(
             "right_of_critical": "right of critical",
             "swings_up": "swings up",
             "dt_max_s": "dt_max [s]",
-            "peak_torque_nm": "peak |M_t| [Nm]",
+            "peak_knm": "peak |M_t| [kNm]",
         },
     )
     for c in checks:
@@ -140,19 +140,29 @@ def protection(
     if json_out:
         print_json({"rows": table.to_dict(orient="records")})
         return
+    shown = table.assign(
+        peak_knm=table["peak_torque_nm"] / 1e3,
+        reduction_pct=100 * table["peak_reduction"],
+        traction_kn=table["traction_n"] / 1e3,
+        lost_pct=100 * table["traction_lost"],
+    )
     _table(
         "protection: wet_intervals rides without and with the vibration protection",
-        table,
+        shown,
         {
             "speed_kmh": "V [km/h]",
             "setting": "protection",
             "rides": "rides",
             "events": "events",
-            "peak_torque_nm": "peak |M_t| [Nm]",
-            "peak_reduction": "reduction [-]",
-            "traction_n": "traction [N]",
-            "traction_lost": "traction lost [-]",
+            "peak_knm": "peak |M_t| [kNm]",
+            "reduction_pct": "reduction [%]",
+            "traction_kn": "traction [kN]",
+            "lost_pct": "traction lost [%]",
             "trips": "trips",
-            "trip_delay_median_s": "delay [s]",
+            "trip_delay_median_s": "median delay [s]",
         },
+    )
+    typer.echo(
+        "traction: mean tangential force of the axle over the event windows; trips: events "
+        "followed by a trip (with the protection off: by a detection); delay: change → trip"
     )
