@@ -247,9 +247,12 @@ def test_no_false_trips_on_dry_rail():
     )
     d = Simulation(veh, ride).run().data
     assert d["protection_trips"].iloc[-1] == 0
-    assert d["detected_amplitude_nm"].max() < 0.2 * 10e3
-    # a start from halt on dry rail (the slip control hunting around the maximum, Fig. 12):
-    # trips only where the wheelset swings past the threshold
-    start = load_scenario("acceleration", [("duration", 4.0), ("output_step", 2e-4)])
-    d = Simulation(veh, start).run().data
+    assert d["detected_amplitude_nm"].max() < 0.01 * 10e3
+    # the same ride at the adhesion limit (300 kN asked): the slip control passes the maximum
+    # and the wheelset swings up by itself (unprotected: 84 kNm peak within 3 s) — the trip
+    # there is a true one: the wheelset really swings past the threshold
+    at_limit = load_scenario("wet_ride", [("duration", 2.5), ("spraying", None)])
+    d = Simulation(veh, at_limit).run().data
+    assert d["protection_trips"].iloc[-1] >= 1
     assert _true_trip(d, 10e3)
+    assert d["axle_torque"].abs().max() < 45e3
