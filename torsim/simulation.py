@@ -13,15 +13,24 @@ The Exudyn model (all coordinates ODE2, wheel side):
   rotor, the two Polach contact forces on wheels and vehicle, and the train resistance, and
   whose ``jacobianUserFunction`` gives their analytic derivative (``coupling.py``), so the
   stiff contact (slope ∝ 1/V) is in the implicit solver's Newton Jacobian;
-* the controller in ``preStep``, sampled at its own sample time (zero-order hold).
+* with transient creep (``contact.transient``, docs/contact.md): two creep coordinates in the
+  coupling object whose velocities are the creepages of the wheels (``coupling.py``);
+* the controller in ``preStep``, sampled by time on its own grid (zero-order hold).
 
-Solver: Exudyn's generalized-α (implicit; spectral radius 0.9) at the scenario's fixed step
+Solver: Exudyn's generalized-α (implicit; spectral radius 0.9) at the scenario's step
 (default 1e-4 s), modified Newton with the analytic Jacobian renewed on demand (see
-``solver_settings``). Why: the contact is stiff at low speed (eigenvalue ≈ −2.3e4/V 1/s on a
-wheel), which an explicit method could only follow with h ≈ 1e-5 s near standstill, and the
-307 Hz mode needs ~30 steps per period for accuracy. The step-halving convergence test keeps
-this choice honest (tests/test_simulation.py): halving 1e-4 s changes v(20 s) of the
-acceleration run by 0.004 % and its peak axle torque by 0.3 %.
+``solver_settings``). Where Newton fails — a wheel passing the adhesion limit at standstill,
+where the steady law's slope ∝ 1/v_min — the step is halved and retried and, after 10 steps that
+converge, doubled again until it is back at the nominal one; ``Result.metadata["solver"]
+["step_reductions"]`` counts the retries. A run fails only if the step would fall below
+h/1024, or for a physical reason: a wheel running away (slip > 20 m/s; the message names the
+wheel, the time and the slip) or a non-finite state.
+
+Why implicit: the contact is stiff at low speed (eigenvalue ≈ −2.3e4/V 1/s on a wheel), which an
+explicit method could only follow with h ≈ 1e-5 s near standstill, and the 307 Hz mode needs ~30
+steps per period for accuracy. The step-halving convergence test keeps this choice honest
+(tests/test_simulation.py): halving 1e-4 s changes v(20 s) of the acceleration run by 0.004 %
+and its peak axle torque by 0.3 %.
 
 The peak axle torque of a slip-controlled start is a fragile number: it is set by one torsional
 event in a switching sequence of the slip control, and which event is the largest changes with
@@ -38,7 +47,6 @@ as on torsional test rides. The tangential forces then act on the drive train on
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 
@@ -99,6 +107,7 @@ class Result:
                 float(d["slip_velocity_left"].iloc[-1]),
             ],
             "axle_torque_peak_nm": float(d["axle_torque"].abs().max()),
+            "step_reductions": self.metadata["solver"]["step_reductions"],
             "wall_time_s": self.metadata["wall_time_s"],
         }
 
@@ -366,23 +375,27 @@ class Simulation:
         meas = measure.initial(omega0, m0, angles)
         ctrl.start(meas, m0)
         t_s = ctrl.sample_time
-        state = {"sample": 0, "t0": -math.inf, "reductions": 0, "runaway": None}
+        state = {"sample": 0, "t0": 0.0, "t_end": 0.0, "reductions": 0, "runaway": None}
         next_report = [0.1]
         coords_t = exu.OutputVariableType.Coordinates_t
         coords_tt = exu.OutputVariableType.Coordinates_tt
         coords = exu.OutputVariableType.Coordinates
-        start_of_step = exu.ConfigurationType.StartOfStep
         tol = 1e-6 * h
-        get_time, node_output = mbs.systemData.GetTime, mbs.GetNodeOutput
+        node_output = mbs.GetNodeOutput
 
         def speed_now() -> float:
             return v0 if vehicle_node is None else node_output(vehicle_node, coords_t)
 
         def pre_step(mbs_, t):
-            t0 = get_time(start_of_step)
-            if t0 == state["t0"]:
-                state["reductions"] += 1  # the step from t0 failed and is retried shorter
-            state["t0"] = t0
+            # t is the end of the step about to be tried. Ending before the last try's end, it
+            # is a retry from the same start (the last try failed); else the last try succeeded
+            # and its end is this step's start. (No call into Exudyn: 0.4 µs a step saved.)
+            if t <= state["t_end"]:
+                state["reductions"] += 1
+            else:
+                state["t0"] = state["t_end"]
+            state["t_end"] = t
+            t0 = state["t0"]
             t_k = state["sample"] * t_s
             if t0 >= t_k - tol:
                 state["sample"] += 1
@@ -486,7 +499,10 @@ class Simulation:
         data["axle_torque"] = data[f"torque_{dtp.axle}"]
         frame = pd.DataFrame(data)
         rec = np.array(records)
-        idx = np.clip(np.searchsorted(rec[:, 0], t_out, side="right") - 1, 0, len(rec) - 1)
+        # each output sample gets the controller sample in force at its time; a sample instant
+        # k·T_s and Exudyn's accumulated time of the same instant may differ by rounding
+        idx = np.searchsorted(rec[:, 0], t_out + tol, side="right") - 1
+        idx = np.clip(idx, 0, len(rec) - 1)
         frame["motor_torque"] = motor.torque_array(t_out, *rec[idx, :4].T)
         frame["m_set"] = rec[idx, 1]
         for j, name in enumerate(ctrl.state_names):
