@@ -36,11 +36,13 @@ def protected(*settings):
         ("threshold_nm", math.nan, "finite"),
         ("band_hz", [60.0, 40.0], "band_hz"),
         ("signal", "rotor_speed", "vibration_protection.signal"),
+        ("inner", "nobody", "vibration_protection.inner"),
     ],
 )
 def test_parameters_are_validated(key, value, needle):
     with pytest.raises(TorsimInputError, match=needle):
-        protected((key, value))
+        veh = protected((key, value))
+        Simulation(veh, Scenario(duration=0.1, initial_speed_kmh=20.0, hold_speed=True))
 
 
 def test_unknown_key_and_block_and_nyquist():

@@ -19,6 +19,10 @@ out-of-range values are errors naming ``control.params.<kind>.<key>``), its defa
 in (so ``--set control.params.<kind>.<key>=...`` always finds the key), and the factory receives
 the validated model as its third argument. Kinds without a model get ``(vehicle, scenario)``.
 The built-ins are registered explicitly in ``torsim/control/__init__.py``.
+
+A controller may expose ``limit`` [Nm], the largest set value it gives (Schwartz: the driver's
+traction set value, with its anti-windup); a stage around it (control/protection.py) lowers that
+limit while it cuts the torque, so that the controller keeps working beneath the cut.
 """
 
 from __future__ import annotations

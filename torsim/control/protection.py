@@ -64,7 +64,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from torsim.control.base import Measurement, build_controller
+from torsim.control.base import Measurement, build_controller, controller_kinds
 from torsim.errors import TorsimInputError
 
 KIND = "vibration_protection"
@@ -96,13 +96,13 @@ class ProtectionParams(BaseModel):
         0.5, gt=0, le=1, description="release level as a fraction of the threshold [-]"
     )
     reduction: float = Field(
-        0.3, gt=0, le=1, description="fraction of the set value taken away while tripped [-]"
+        0.3, gt=0, le=1, description="fraction of the set value at the trip taken away [-]"
     )
     hold_time: float = Field(
         0.2, ge=0, description="time below the release level before the release starts [s]"
     )
     release_time: float = Field(
-        0.5, gt=0, description="ramp from the reduced back to the full set value [s]"
+        0.5, gt=0, description="rise of the cap back to the trip's set value [s]"
     )
     envelope_time: float = Field(
         0.02, gt=0, description="decay time constant of the peak-held envelope [s]"
@@ -209,6 +209,11 @@ def protection_factory(vehicle, scenario, params: ProtectionParams) -> Vibration
     key = f"control.params.{KIND}"
     if params.inner == KIND:
         raise TorsimInputError("the protection cannot wrap itself", key=f"{key}.inner")
+    if params.inner not in controller_kinds():
+        raise TorsimInputError(
+            f"unknown controller '{params.inner}'; expected one of {controller_kinds()}",
+            key=f"{key}.inner",
+        )
     inner = build_controller(params.inner, vehicle, scenario)
     dt = vehicle.drivetrain
     end_a, end_b, k, d = dt.reflected_springs()[dt.axle]
