@@ -258,3 +258,49 @@ def test_no_false_trips_on_dry_rail():
     assert d["protection_trips"].iloc[-1] >= 1
     assert _true_trip(d, 10e3)
     assert d["axle_torque"].abs().max() < 45e3
+
+
+def test_protection_campaign_and_study(tmp_path):
+    """The built-in programme expands to the wet_intervals rides × 4 settings; the study reads
+    a small campaign of the same name from the database and reports the peak it saves."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from torsim.campaigns.runner import run_campaign
+    from torsim.campaigns.spec import CampaignSpec, expand_cases, load_campaign
+    from torsim.cli.main import app
+    from torsim.db.store import Store
+    from torsim.studies import protection_setting, protection_table
+
+    cases = expand_cases(load_campaign("protection"))
+    labels = [protection_setting(c.params) for c in cases]
+    assert len(cases) == 128 and sorted(set(labels)) == ["10 kNm", "20 kNm", "40 kNm", "off"]
+    assert all(c.vehicle["control"]["kind"] == "vibration_protection" for c in cases)
+    spec = CampaignSpec.model_validate(
+        {
+            "name": "protection",
+            "scenario": "adhesion_step",
+            "set": {"vehicle.control.kind": "vibration_protection", "scenario.duration": 0.75},
+            "grid": {
+                "vehicle.control.params.vibration_protection": [
+                    {"enabled": False},
+                    {"threshold_nm": 10e3},
+                ]
+            },
+        }
+    )
+    db = str(tmp_path / "p.db")
+    assert run_campaign(spec, Store(db), workers=1).done == 2
+    table = protection_table(Store(db)).set_index("setting")
+    assert table.loc["off", "peak_reduction"] == 0.0
+    assert table.loc["10 kNm", "peak_reduction"] > 0.3
+    assert np.isfinite(table.loc["10 kNm", "traction_lost"])
+    assert table.loc["10 kNm", "trips"] == 1 and table.loc["off", "trips"] == 1  # detected
+    out = tmp_path / "figs"
+    res = CliRunner().invoke(
+        app, ["study", "protection", "--db", db, "--no-run", "--json", "--out", str(out)]
+    )
+    assert res.exit_code == 0, res.output
+    assert len(json.loads(res.stdout)["rows"]) == 2
+    assert (out / "protection.png").stat().st_size > 20_000
