@@ -139,7 +139,11 @@ class _Sensors:
     holds at the start of the step: every wheel's speed and every spring's torque (the axle's
     among them), besides the rotor speed and motor torque the caller gives. One Measurement per
     run, updated in place; two calls into Exudyn per sample (views of all coordinates and
-    velocities). ``bind`` after ``mbs.Assemble()`` (the coordinate indices exist from then on)."""
+    velocities). ``bind`` after ``mbs.Assemble()`` (the coordinate indices exist from then on).
+    After a step reduction the sample grid may lie a fraction of h (< 1e-4 s) before the step's
+    start: the rotor speed is then taken back to t_k (Simulation.run), the wheel speeds and
+    spring torques are those at the step's start (an error of O(δ ω') — small beside the 1 ms
+    sample)."""
 
     def __init__(self, nodes: dict, drivetrain):
         self.nodes = nodes
