@@ -1,4 +1,4 @@
-"""``torsim``: modal, identify, contact, simulate, campaign, db."""
+"""``torsim``: modal, identify, contact, simulate, campaign, db, study."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ from torsim.cli import (
     ride_cmd,
     simulate_cmd,
     stability_cmd,
+    study_cmd,
 )
 
 app = typer.Typer(
@@ -27,6 +28,7 @@ app.command("stability")(stability_cmd.stability)
 app.add_typer(campaign_cmd.app, name="campaign", help="Parameterised campaigns (test rides).")
 app.add_typer(campaign_cmd.db_app, name="db", help="Query the campaign database.")
 app.add_typer(ride_cmd.app, name="ride", help="Measured test rides: import, fit adhesion.")
+app.add_typer(study_cmd.app, name="study", help="The article's open questions, by campaign.")
 
 if __name__ == "__main__":  # pragma: no cover
     app()

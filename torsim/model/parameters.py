@@ -48,6 +48,7 @@ from pydantic import (
     ConfigDict,
     Field,
     ValidationError,
+    field_validator,
     model_validator,
 )
 
@@ -270,7 +271,10 @@ class Motor(_Strict):
 class Control(_Strict):
     """Drive/slip controller, chosen by ``kind``."""
 
-    kind: str = Field("schwartz", description="schwartz | constant_torque | open_loop | speed_hold")
+    kind: str = Field(
+        "schwartz",
+        description="schwartz | constant_torque | open_loop | speed_hold | vibration_protection",
+    )
     sample_time: float = Field(1e-3, ge=1e-5, le=1, description="controller sample time [s]")
     delta_a: float = Field(0.275, gt=0, le=100, description="Schwartz acceleration offset [m/s^2]")
     delta_m: float = Field(
@@ -291,6 +295,20 @@ class Control(_Strict):
     table: list[Pair] = Field(
         default_factory=list, description="open_loop: [time s, torque Nm wheel side] pairs"
     )
+    params: dict[str, dict[str, Any]] = Field(
+        default_factory=dict,
+        validate_default=True,
+        description="parameter blocks of the controllers that own their parameters, by kind "
+        "([control.params.<kind>], e.g. vibration_protection); each validated by its "
+        "controller's model, defaults filled in (torsim/control/base.py)",
+    )
+
+    @field_validator("params")
+    @classmethod
+    def _controller_params(cls, value: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+        from torsim.control.base import controller_params  # the registry (no import cycle)
+
+        return controller_params(value)
 
 
 class Train(_Strict):
