@@ -217,7 +217,10 @@ def test_kill_and_resume(tmp_path, sig):
     deadline = time.monotonic() + 30
     while alive(workers) and time.monotonic() < deadline:
         time.sleep(0.02)
-    assert not alive(workers), "workers outlived their campaign process"
+    orphans = alive(workers)
+    for pid in orphans:  # a failing run leaves no orphans behind
+        os.kill(pid, signal.SIGKILL)
+    assert not orphans, "workers outlived their campaign process"
     assert 2 <= count_runs(db) < 6
     if sig != signal.SIGKILL:
         return  # the resume below is the same after either signal: checked once
