@@ -283,19 +283,7 @@ class Store:
                 exudyn_version=record.get("exudyn_version", ""),
                 finished_at=datetime.now(UTC),
             )
-            for name, value in record["params"].items():
-                num = value if isinstance(value, float) else None
-                run.parameters.append(
-                    RunParameter(name=name, value=num, text=None if num is not None else str(value))
-                )
-            columns = set(EventRow.__table__.columns.keys()) - {"id", "run_id"}
-            for e in record.get("events", []):
-                row = {
-                    k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-                    for k, v in e.items()
-                    if k in columns
-                }  # NaN → NULL
-                run.events.append(EventRow(**row))
+            _add_children(run, record["params"], record.get("events", []))
             s.add(run)
             s.flush()
             return {"stored": True, "run_id": run.id, "campaign": campaign}
@@ -395,7 +383,14 @@ def _run_row(campaign_id: int, result: dict) -> Run:
         exudyn_version=result["exudyn_version"],
         finished_at=datetime.now(UTC),
     )
-    for name, value in varied.items():
+    _add_children(run, varied, result.get("events", []))
+    return run
+
+
+def _add_children(run: Run, params: dict, events: list[dict]) -> None:
+    """A run's parameter rows (numbers as ``value``, the rest as ``text``) and event rows
+    (the keys that are columns; NaN → NULL)."""
+    for name, value in params.items():
         num = (
             float(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
         )
@@ -403,14 +398,13 @@ def _run_row(campaign_id: int, result: dict) -> Run:
             RunParameter(name=name, value=num, text=None if num is not None else str(value))
         )
     columns = set(EventRow.__table__.columns.keys()) - {"id", "run_id"}
-    for e in result.get("events", []):
+    for e in events:
         row = {
             k: (None if isinstance(v, float) and not math.isfinite(v) else v)
             for k, v in e.items()
             if k in columns
-        }  # NaN → NULL
+        }
         run.events.append(EventRow(**row))
-    return run
 
 
 def _definition(spec: dict | None) -> dict:
