@@ -241,13 +241,15 @@ def b3(repeats: int = 3) -> dict:
 
 def b4() -> dict:
     code = (
-        "import resource; from torsim.campaigns.runner import run_case;"
+        "from torsim.campaigns.runner import run_case;"
         "from torsim.campaigns.spec import load_campaign, expand_cases;"
         "from torsim.campaigns.runner import _payload;"
         "s = load_campaign('acceleration'); c = expand_cases(s)[1];"
         "r = run_case(_payload(c, s)); assert r['status'] == 'done', r;"
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"
+        "print([int(x.split()[1]) for x in open('/proc/self/status') if x.startswith('VmHWM')][0])"
     )
+    # VmHWM, the peak RSS of this process's own memory map: getrusage's ru_maxrss survives
+    # fork + exec on Linux and reported the benchmark parent's size (942 MB after B1–B3)
     rss_kb = int(
         subprocess.run(
             [sys.executable, "-c", code], check=True, capture_output=True, text=True
