@@ -261,7 +261,7 @@ def test_cli_bad_contact_input(args, needles):
 
 def test_relaxation_length_of_the_class_120_patch(patch):
     """σ = G a b c11 / k_t with Mindlin's k_t = 4 G √(ab)/(2 − ν): G cancels, so
-    σ = c11 (2 − ν) √(ab) / 4 — about 14 mm, 1.6 a (physics.md's worked case)."""
+    σ = c11 (2 − ν) √(ab) / 4 — about 14 mm, 1.6 a (the worked case of docs/contact.md)."""
     assert patch.tangential_stiffness == pytest.approx(1.26e9, rel=0.01)
     expected = patch.c11 * (2.0 - 0.28) * math.sqrt(patch.a * patch.b) / 4.0
     assert patch.relaxation_length == pytest.approx(expected, rel=1e-12)

@@ -1,8 +1,8 @@
 """Schwartz's slip control (article Section 2.2.2, Table 2) and three simple controllers.
 
 The article describes the structure but not the block diagram (its Figure 6 is not in the text).
-This is torsim's reconstruction. Every assumption is listed here; physics.md §5 records what was
-measured with other readings.
+This is torsim's reconstruction. Every assumption is listed here, with what was measured (on
+the class 120 chain of br120.toml) when the other readings were tried.
 
 Structure (sampled every ``control.sample_time``, default 1 ms):
 
@@ -13,12 +13,12 @@ Structure (sampled every ``control.sample_time``, default 1 ms):
    with each new torque peak, and during the a₀ branch that stored value is used as ``a``
    (the filter restarts from it on the switch back). Reason: a slipping wheel's acceleration is
    not the vehicle's; an estimate that follows it makes the torque run away or collapse
-   (measured, physics.md §5). The set values are a₁,₀ = a ± Δa (eq. 9).
+   (measured on the class 120 chain). The set values are a₁,₀ = a ± Δa (eq. 9).
 2. **Rotation-speed controller.** The speed set value ω_set [rad/s, wheel side] integrates
    a₁ or a₀ (divided by r); the P element gives M_set = k_P · (ω_set − ω). **k_P is read on the
    wheel side** (Nm wheel torque per rad/s wheel speed): read on the motor side, k_P·i² ≈ 3.1e5
    Nm s/rad against the ≈ 460 kg m² rotor puts the loop crossover near 100 Hz, above the PT2's
-   30 Hz, and the loop oscillates (measured, physics.md §5). While the wheels adhere, M_set ramps
+   30 Hz, and the loop oscillates (measured). While the wheels adhere, M_set ramps
    at k_P·Δa/r ≈ 5.9 kNm/s.
 3. **Peak value storage and determination logic.** In a₁ the storage keeps the largest M_set
    since the last switch, in a₀ the smallest. When M_set falls ΔM below the stored maximum
