@@ -61,6 +61,33 @@ class CouplingFunctions(NamedTuple):
     invalidate: Callable[[], None]  # call when the motor's set value changes (preStep)
 
 
+def _step_cache(profile: AdhesionProfile, motor_torque, force: str, slopes: str):
+    """The per-step cache (module docstring) and its ``refresh(t, x)``: [t of the cached step,
+    M(t), force_R, C1_R, force_L, C1_L, slopes_R, slopes_L], the force and slope closures
+    named ``force`` and ``slopes`` of each wheel's law at (t, x)."""
+    lookup, static = profile.lookup, profile.is_static()
+
+    def laws(t: float, x: float) -> list:
+        (law_r, c1_r), (law_l, c1_l) = lookup(0, t, x), lookup(1, t, x)
+        return [
+            getattr(law_r, force),
+            c1_r,
+            getattr(law_l, force),
+            c1_l,
+            getattr(law_r, slopes),
+            getattr(law_l, slopes),
+        ]
+
+    cache = [math.nan, 0.0, *laws(0.0, 0.0)]
+
+    def refresh(t: float, x: float) -> None:
+        cache[0], cache[1] = t, motor_torque(t)
+        if not static:
+            cache[2:] = laws(t, x)
+
+    return cache, refresh
+
+
 def coupling_functions(
     radius: float,
     profile: AdhesionProfile,
@@ -82,27 +109,8 @@ def coupling_functions(
     f_roll, c_air, f_grade = resistance
     hold = hold_speed is not None
     v0 = hold_speed or 0.0
-    lookup, static = profile.lookup, profile.is_static()
     tanh, cosh = math.tanh, math.cosh
-
-    def laws(t: float, x: float) -> list:
-        (law_r, c1_r), (law_l, c1_l) = lookup(0, t, x), lookup(1, t, x)
-        return [
-            law_r.fast_force,
-            c1_r,
-            law_l.fast_force,
-            c1_l,
-            law_r.fast_slopes,
-            law_l.fast_slopes,
-        ]
-
-    # [t of the cached step, M(t), force_R, C1_R, force_L, C1_L, slopes_R, slopes_L]
-    cache = [math.nan, 0.0, *laws(0.0, 0.0)]
-
-    def refresh(t: float, x: float) -> None:
-        cache[0], cache[1] = t, motor_torque(t)
-        if not static:
-            cache[2:] = laws(t, x)
+    cache, refresh = _step_cache(profile, motor_torque, "fast_force", "fast_slopes")
 
     def forces(mbs, t, item, q, q_t):
         if hold:
@@ -156,29 +164,10 @@ def _transient_functions(radius, profile, motor_torque, resistance, hold_speed, 
     f_roll, c_air, f_grade = resistance
     hold = hold_speed is not None
     v0 = hold_speed or 0.0
-    lookup, static = profile.lookup, profile.is_static()
     tanh, cosh, sqrt = math.tanh, math.cosh, math.sqrt
     scale, vmin2 = creep.scale, creep.v_min * creep.v_min
     jr, jl = (3, 4) if hold else (4, 5)  # indices of the creep coordinates
-
-    def laws(t: float, x: float) -> list:
-        (law_r, c1_r), (law_l, c1_l) = lookup(0, t, x), lookup(1, t, x)
-        return [
-            law_r.fast_creep_force,
-            c1_r,
-            law_l.fast_creep_force,
-            c1_l,
-            law_r.fast_creep_slopes,
-            law_l.fast_creep_slopes,
-        ]
-
-    # [t of the cached step, M(t), force_R, C1_R, force_L, C1_L, slopes_R, slopes_L]
-    cache = [math.nan, 0.0, *laws(0.0, 0.0)]
-
-    def refresh(t: float, x: float) -> None:
-        cache[0], cache[1] = t, motor_torque(t)
-        if not static:
-            cache[2:] = laws(t, x)
+    cache, refresh = _step_cache(profile, motor_torque, "fast_creep_force", "fast_creep_slopes")
 
     def forces(mbs, t, item, q, q_t):
         if hold:
