@@ -77,6 +77,7 @@ SPECTRAL_RADIUS = 0.9
 RUNAWAY_SLIP = 20.0  # [m/s] a wheel slipping faster than this has run away: the run failed
 START_OF_STEP = exu.ConfigurationType.StartOfStep
 MIN_STEP_FRACTION = 2.0**-10  # smallest step the step reduction may reach, × the nominal step
+NEWTON_TOLERANCE = 1e-8  # Newton's residual reduction per step: Exudyn's default (see solver_settings)
 
 
 class SimulationFailed(RuntimeError):
@@ -136,26 +137,29 @@ COLUMNS_DOC = {
 
 class _Sensors:
     """What the drive control measures, read at each controller sample from the state Exudyn
-    holds at the start of the step: every wheel's speed and every spring's torque (the axle's
-    among them), besides the rotor speed and motor torque the caller gives. One Measurement per
-    run, updated in place; two calls into Exudyn per sample (views of all coordinates and
-    velocities). ``bind`` after ``mbs.Assemble()`` (the coordinate indices exist from then on).
-    After a step reduction the sample grid may lie a fraction of h (< 1e-4 s) before the step's
-    start: the rotor speed is then taken back to t_k (Simulation.run), the wheel speeds and
-    spring torques are those at the step's start (an error of O(δ ω') — small beside the 1 ms
-    sample)."""
+    holds at the start of the step: the rotor's and every wheel's speed, every spring's torque
+    (the axle's among them) and the vehicle speed. One Measurement per run, updated in place;
+    two calls into Exudyn per sample (views of all coordinates and velocities, no copies).
+    ``bind`` after ``mbs.Assemble()`` (the coordinate indices exist from then on).
+    After a step reduction the sample grid may lie a fraction δ of h (< h) before the step's
+    start: the rotor speed is then taken back to t_k with its acceleration (an error of
+    O(δ² ω'')); the wheel speeds and spring torques are those at the step's start (an error of
+    O(δ ω') — small beside the 1 ms sample)."""
 
-    def __init__(self, nodes: dict, drivetrain):
-        self.nodes = nodes
+    def __init__(self, nodes: dict, drivetrain, vehicle_node, v0: float):
+        self.nodes, self.vehicle_node, self.v0 = nodes, vehicle_node, v0
         self.springs_by_name = drivetrain.reflected_springs()
+        self.rotor_name = drivetrain.motor
         self.wheel_names = (drivetrain.right_wheel, drivetrain.left_wheel)
         self.names = tuple(self.springs_by_name)
         self.axle = self.names.index(drivetrain.axle)
-        self.system, self.wheels, self.springs = None, (), ()
+        self.system, self.rotor, self.vehicle, self.wheels, self.springs = None, 0, -1, (), ()
 
     def bind(self, mbs) -> None:
         index = {name: mbs.GetNodeODE2Index(node) for name, node in self.nodes.items()}
         self.system = mbs.systemData
+        self.rotor = index[self.rotor_name]
+        self.vehicle = -1 if self.vehicle_node is None else mbs.GetNodeODE2Index(self.vehicle_node)
         self.wheels = tuple(index[w] for w in self.wheel_names)
         self.springs = tuple(
             (index[a], index[b], k, d) for a, b, k, d in self.springs_by_name.values()
@@ -174,10 +178,15 @@ class _Sensors:
             spring_names=self.names,
         )
 
-    def update(self, m: Measurement, t: float, rotor_speed: float, motor_torque: float) -> None:
-        """Fill ``m`` in place for the sample at ``t`` [s]."""
-        q = self.system.GetODE2Coordinates(START_OF_STEP, copy=False)  # views, no copies
+    def update(self, m: Measurement, t: float, motor_torque: float, lag: float) -> float:
+        """Fill ``m`` in place for the sample at ``t`` [s], ``lag`` [s] before the step's start;
+        return the vehicle speed [m/s]."""
+        q = self.system.GetODE2Coordinates(START_OF_STEP, copy=False)
         v = self.system.GetODE2Coordinates_t(START_OF_STEP, copy=False)
+        rotor_speed = float(v[self.rotor])
+        if lag > 0.0:
+            a = self.system.GetODE2Coordinates_tt(START_OF_STEP, copy=False)
+            rotor_speed -= lag * float(a[self.rotor])
         m.time, m.rotor_speed, m.motor_torque = t, rotor_speed, motor_torque
         speeds = m.wheel_speeds
         speeds[0], speeds[1] = float(v[self.wheels[0]]), float(v[self.wheels[1]])
@@ -185,6 +194,7 @@ class _Sensors:
         for j, (a, b, k, d) in enumerate(self.springs):
             torques[j] = float(k * (q[a] - q[b]) + d * (v[a] - v[b]))
         m.axle_torque = torques[self.axle]
+        return self.v0 if self.vehicle < 0 else float(v[self.vehicle])
 
 
 class Simulation:
@@ -372,23 +382,16 @@ class Simulation:
         # O(δ² ω''), δ < h). A step that Exudyn retries with half the step after a Newton
         # failure starts at the same time: it is counted, and the sample is not taken twice.
         ctrl = self.controller
-        rotor_node = dt.nodes[veh.drivetrain.motor]
-        wheel_nodes = (dt.nodes[veh.drivetrain.right_wheel], dt.nodes[veh.drivetrain.left_wheel])
         records: list[tuple] = []
-        measure = _Sensors(dt.nodes, veh.drivetrain)
+        measure = _Sensors(dt.nodes, veh.drivetrain, vehicle_node, v0)
         meas = measure.initial(omega0, m0, angles)
         ctrl.start(meas, m0)
         t_s = ctrl.sample_time
         state = {"sample": 0, "t0": 0.0, "t_end": 0.0, "reductions": 0, "runaway": None}
         next_report = [0.1]
         coords_t = exu.OutputVariableType.Coordinates_t
-        coords_tt = exu.OutputVariableType.Coordinates_tt
         coords = exu.OutputVariableType.Coordinates
         tol = 1e-6 * h
-        node_output = mbs.GetNodeOutput
-
-        def speed_now() -> float:
-            return v0 if vehicle_node is None else node_output(vehicle_node, coords_t)
 
         def pre_step(mbs_, t):
             # t is the end of the step about to be tried. Ending before the last try's end, it
@@ -403,17 +406,14 @@ class Simulation:
             t_k = state["sample"] * t_s
             if t0 >= t_k - tol:
                 state["sample"] += 1
-                omega = node_output(rotor_node, coords_t)
-                if t0 - t_k > tol:
-                    omega -= (t0 - t_k) * node_output(rotor_node, coords_tt)
-                measure.update(meas, t_k, omega, motor_torque(t_k))
+                lag = t0 - t_k if t0 - t_k > tol else 0.0
+                speed = measure.update(meas, t_k, motor_torque(t_k), lag)
                 m_set = ctrl.step(meas)
                 motor.set_value(t_k, m_set)
                 coupling.invalidate()
                 records.append((t_k, m_set, motor.c_cos, motor.c_sin, *ctrl.state()))
-                speed = speed_now()
-                for side, node in zip(("right", "left"), wheel_nodes, strict=True):
-                    slip = node_output(node, coords_t) * r - speed
+                for side, omega in zip(("right", "left"), meas.wheel_speeds, strict=True):
+                    slip = omega * r - speed
                     if abs(slip) > RUNAWAY_SLIP:
                         state["runaway"] = (side, t0, slip)
                         return False  # stop: reported as a run-away below
@@ -602,6 +602,7 @@ def solver_settings(
     ti.newton.modifiedNewtonJacUpdatePerStep = jacobian_every_step
     if not jacobian_every_step:
         ti.newton.maxModifiedNewtonIterations = 1  # renew after one iteration that fails
+    ti.newton.relativeTolerance = NEWTON_TOLERANCE
     s.solution.file.write = False
     s.solution.sensors.writePeriod = output_step
     s.show.computationTime = False
