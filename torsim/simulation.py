@@ -59,7 +59,7 @@ from scipy.optimize import brentq
 import torsim
 from torsim.control.base import Controller, Measurement, make_controller
 from torsim.control.motor import PT2Motor
-from torsim.coupling import CreepRelaxation, coupling_functions
+from torsim.coupling import CouplingFunctions, CreepRelaxation, coupling_functions
 from torsim.errors import TorsimInputError
 from torsim.model.contact import (
     PolachLaw,
@@ -68,7 +68,7 @@ from torsim.model.contact import (
     regularised_speed,
     resolve_condition,
 )
-from torsim.model.drivetrain import add_drivetrain, chain_matrices
+from torsim.model.drivetrain import DriveTrainHandles, add_drivetrain, chain_matrices
 from torsim.model.parameters import Vehicle, stable_hash
 from torsim.model.resistance import resistance_coefficients, resistance_force
 from torsim.scenario import AdhesionProfile, Scenario
@@ -76,8 +76,8 @@ from torsim.scenario import AdhesionProfile, Scenario
 SPECTRAL_RADIUS = 0.9
 RUNAWAY_SLIP = 20.0  # [m/s] a wheel slipping faster than this has run away: the run failed
 START_OF_STEP = exu.ConfigurationType.StartOfStep
+SIDES = ("right", "left")  # the two wheels of the axle, in coupling order
 MIN_STEP_FRACTION = 2.0**-10  # smallest step the step reduction may reach, × the nominal step
-NEWTON_TOLERANCE = 1e-8  # Newton's residual reduction per step: Exudyn's default (see solver_settings)
 
 
 class SimulationFailed(RuntimeError):
@@ -197,6 +197,96 @@ class _Sensors:
         return self.v0 if self.vehicle < 0 else float(v[self.vehicle])
 
 
+@dataclass
+class _Model:
+    """The Exudyn system of one run (``Simulation._build``) and what the later stages need."""
+
+    ex: exu.SystemContainer  # owns the system: keep it alive while mbs is used
+    mbs: exu.MainSystem
+    dt: DriveTrainHandles
+    motor: PT2Motor
+    m0: float  # initial motor torque [Nm, wheel side]
+    angles: dict  # initial angles [rad] by inertia name
+    omega0: float  # initial common angular speed [rad/s]
+    resistance: tuple = (0.0, 0.0, 0.0)  # (F_roll [N], c_air [N s²/m²], F_grade [N]) per axle
+    vehicle_node: object = None  # None with a held speed (load vehicle)
+    creep_nodes: list = field(default_factory=list)  # transient creep: right, left
+    coupling: CouplingFunctions | None = None
+    sensors: dict = field(default_factory=dict)  # (key, "q"|"v") -> sensor number
+
+
+class _ControlSampler:
+    """The preStep user function: the controller sampled on its own time grid t_k = k T_s
+    (zero-order hold), by time — at the first step that starts at or after t_k.
+
+    On the nominal step grid that step starts at t_k exactly; after a step reduction the grid
+    may be offset by a fraction of h, and the rotor speed is then taken back to t_k with its
+    acceleration (``_Sensors.update``). A step that Exudyn retries with half the step after a
+    Newton failure starts at the same time: it is counted (``reductions``), and the sample is
+    not taken twice. Each sample is recorded (time, M_set, the PT2's coefficients, the
+    controller's state) for the Result; a wheel slipping faster than RUNAWAY_SLIP stops the
+    solve (``runaway``: side, time [s], slip [m/s]).
+    """
+
+    def __init__(self, sim: Simulation, model: _Model, progress=None):
+        sc, veh, ctrl, motor = sim.scenario, sim.vehicle, sim.controller, model.motor
+        self.tol = 1e-6 * sc.step_size  # [s] two instants closer than this are one
+        self.records: list[tuple] = []
+        measure = _Sensors(model.dt.nodes, veh.drivetrain, model.vehicle_node, sc.initial_speed)
+        measure.bind(model.mbs)
+        meas = measure.initial(model.omega0, model.m0, model.angles)
+        ctrl.start(meas, model.m0)
+        state = {"sample": 0, "t0": 0.0, "t_end": 0.0, "reductions": 0, "runaway": None}
+        self._state = state
+        records, invalidate, motor_torque = self.records, model.coupling.invalidate, motor.torque
+        t_s, tol, r, next_report = ctrl.sample_time, self.tol, veh.wheel.radius, [0.1]
+
+        def pre_step(mbs_, t):
+            # t is the end of the step about to be tried. Ending before the last try's end, it
+            # is a retry from the same start (the last try failed); else the last try succeeded
+            # and its end is this step's start. (No call into Exudyn: 0.4 µs a step saved.)
+            if t <= state["t_end"]:
+                state["reductions"] += 1
+            else:
+                state["t0"] = state["t_end"]
+            state["t_end"] = t
+            t0 = state["t0"]
+            t_k = state["sample"] * t_s
+            if t0 >= t_k - tol:
+                state["sample"] += 1
+                lag = t0 - t_k if t0 - t_k > tol else 0.0
+                speed = measure.update(meas, t_k, motor_torque(t_k), lag)
+                m_set = ctrl.step(meas)
+                motor.set_value(t_k, m_set)
+                invalidate()
+                records.append((t_k, m_set, motor.c_cos, motor.c_sin, *ctrl.state()))
+                for side, omega in zip(SIDES, meas.wheel_speeds, strict=True):
+                    slip = omega * r - speed
+                    if abs(slip) > RUNAWAY_SLIP:
+                        state["runaway"] = (side, t0, slip)
+                        return False  # stop: reported as a run-away by Simulation._solve
+            if progress is not None and t >= next_report[0]:
+                next_report[0] += 0.1
+                progress(t)
+            return True
+
+        self.pre_step = pre_step
+
+    @property
+    def reductions(self) -> int:
+        """Steps Exudyn retried with a smaller step after a Newton failure."""
+        return self._state["reductions"]
+
+    @property
+    def t0(self) -> float:
+        """Start of the last step tried [s]."""
+        return self._state["t0"]
+
+    @property
+    def runaway(self) -> tuple | None:
+        return self._state["runaway"]
+
+
 class Simulation:
     """One vehicle on one scenario, solved in Exudyn."""
 
@@ -303,137 +393,106 @@ class Simulation:
         angles -= angles[names.index(veh.drivetrain.left_wheel)]
         return dict(zip(names, angles, strict=True)), (v0 + slip) / r, forces
 
-    # ------------------------------------------------------------------ run
+    # ------------------------------------------------------------------ run: build, solve, collect
 
     def run(self, progress=None) -> Result:
         """Solve the scenario. ``progress(t_sim)`` is called every ~0.1 s of simulated time.
 
+        Three stages: ``_build`` makes the Exudyn system in its initial steady state,
+        ``_solve`` integrates it with the controller sampled in preStep, ``_collect`` turns the
+        sensors and the controller's record into the Result.
+
         Raises SimulationFailed if the solver fails, the state becomes non-finite or a wheel
         runs away (slip above 20 m/s).
         """
+        model = self._build()
+        sampler = _ControlSampler(self, model, progress)
+        wall = self._solve(model, sampler)
+        return self._collect(model, sampler, wall)
+
+    def _build(self) -> _Model:
+        """The Exudyn system at t = 0: drive train in its steady state, vehicle, creep
+        coordinates, the coupling object and the sensors, assembled."""
         veh, sc = self.vehicle, self.scenario
-        r, h = veh.wheel.radius, sc.step_size
         m0 = self.initial_torque()
         angles, omega0, _ = self._steady_state(m0)
-
         ex = exu.SystemContainer()
         mbs = ex.AddSystem()
         dt = add_drivetrain(mbs, veh.drivetrain)
         for name, node in dt.nodes.items():
             mbs.SetNodeParameter(node, "initialCoordinates", [float(angles[name])])
             mbs.SetNodeParameter(node, "initialVelocities", [float(omega0)])
-        motor = PT2Motor(veh.motor, m0)
-        motor_torque = motor.torque
-        v0 = sc.initial_speed
-        coupled = [
-            dt.nodes[veh.drivetrain.motor],
-            dt.nodes[veh.drivetrain.right_wheel],
-            dt.nodes[veh.drivetrain.left_wheel],
-        ]
-        vehicle_node = None
+        model = _Model(ex, mbs, dt, PT2Motor(veh.motor, m0), m0, angles, omega0)
+        model.resistance = resistance_coefficients(veh.train, sc.grade)
         if not sc.hold_speed:
-            vehicle_node = mbs.AddNode(
-                eii.Node1D(name="vehicle", referenceCoordinates=[0.0], initialVelocities=[v0])
+            model.vehicle_node = mbs.AddNode(
+                eii.Node1D(
+                    name="vehicle", referenceCoordinates=[0.0], initialVelocities=[sc.initial_speed]
+                )
             )
             mbs.AddObject(
                 eii.ObjectRotationalMass1D(
-                    name="train", nodeNumber=vehicle_node, inertia=veh.train.mass_per_axle
+                    name="train", nodeNumber=model.vehicle_node, inertia=veh.train.mass_per_axle
                 )
             )
-            coupled.append(vehicle_node)
-        creep_nodes = []
-        mass = [0.0] * len(coupled)
         if self.creep is not None:  # the creepage states: velocities of two creep coordinates
-            v_reg = regularised_speed(v0, veh.contact.v_min)
-            for side in ("right", "left"):
-                creep_nodes.append(
+            v0, r = sc.initial_speed, veh.wheel.radius
+            xi0 = (omega0 * r - v0) / regularised_speed(v0, veh.contact.v_min)  # steady: w/V_reg
+            for side in SIDES:
+                model.creep_nodes.append(
                     mbs.AddNode(
                         eii.Node1D(
                             name=f"creep_{side}",
                             referenceCoordinates=[0.0],
-                            initialVelocities=[(omega0 * r - v0) / v_reg],  # steady: w / V_reg
+                            initialVelocities=[xi0],
                         )
                     )
                 )
-            coupled += creep_nodes
+        self._add_coupling(model)
+        self._add_sensors(model)
+        mbs.Assemble()
+        return model
+
+    def _add_coupling(self, model: _Model) -> None:
+        """The coupling object over [rotor, right, left, (vehicle), (creep R, creep L)] with its
+        force and Jacobian user functions (coupling.py)."""
+        veh, sc, dtp = self.vehicle, self.scenario, self.vehicle.drivetrain
+        nodes = model.dt.nodes
+        coupled = [nodes[dtp.motor], nodes[dtp.right_wheel], nodes[dtp.left_wheel]]
+        if model.vehicle_node is not None:
+            coupled.append(model.vehicle_node)
+        mass = [0.0] * len(coupled)
+        if self.creep is not None:
+            coupled += model.creep_nodes
             mass += [self.creep.scale * self.creep.length] * 2
-        f_roll, c_air, f_grade = resistance_coefficients(veh.train, sc.grade)
-        coupling = coupling_functions(
-            r,
+        model.coupling = coupling_functions(
+            veh.wheel.radius,
             self.profile,
-            motor_torque,
-            (f_roll, c_air, f_grade),
-            v0 if sc.hold_speed else None,
+            model.motor.torque,
+            model.resistance,
+            sc.initial_speed if sc.hold_speed else None,
             self.creep,
         )
-        mbs.AddObject(
+        model.mbs.AddObject(
             eii.ObjectGenericODE2(
                 nodeNumbers=coupled,
                 massMatrix=np.diag(mass),
-                forceUserFunction=coupling.forces,
-                jacobianUserFunction=coupling.jacobian if self.analytic_jacobian else 0,
+                forceUserFunction=model.coupling.forces,
+                jacobianUserFunction=model.coupling.jacobian if self.analytic_jacobian else 0,
             )
         )
 
-        # controller, sampled on its own time grid t_k = k T_s (zero-order hold), by time: at the
-        # first step that starts at or after t_k. On the nominal step grid that step starts at
-        # t_k exactly; after a step reduction (below) the grid may be offset by a fraction of h,
-        # and the rotor speed is then taken back to t_k with its acceleration (an error of
-        # O(δ² ω''), δ < h). A step that Exudyn retries with half the step after a Newton
-        # failure starts at the same time: it is counted, and the sample is not taken twice.
-        ctrl = self.controller
-        records: list[tuple] = []
-        measure = _Sensors(dt.nodes, veh.drivetrain, vehicle_node, v0)
-        meas = measure.initial(omega0, m0, angles)
-        ctrl.start(meas, m0)
-        t_s = ctrl.sample_time
-        state = {"sample": 0, "t0": 0.0, "t_end": 0.0, "reductions": 0, "runaway": None}
-        next_report = [0.1]
-        coords_t = exu.OutputVariableType.Coordinates_t
-        coords = exu.OutputVariableType.Coordinates
-        tol = 1e-6 * h
-
-        def pre_step(mbs_, t):
-            # t is the end of the step about to be tried. Ending before the last try's end, it
-            # is a retry from the same start (the last try failed); else the last try succeeded
-            # and its end is this step's start. (No call into Exudyn: 0.4 µs a step saved.)
-            if t <= state["t_end"]:
-                state["reductions"] += 1
-            else:
-                state["t0"] = state["t_end"]
-            state["t_end"] = t
-            t0 = state["t0"]
-            t_k = state["sample"] * t_s
-            if t0 >= t_k - tol:
-                state["sample"] += 1
-                lag = t0 - t_k if t0 - t_k > tol else 0.0
-                speed = measure.update(meas, t_k, motor_torque(t_k), lag)
-                m_set = ctrl.step(meas)
-                motor.set_value(t_k, m_set)
-                coupling.invalidate()
-                records.append((t_k, m_set, motor.c_cos, motor.c_sin, *ctrl.state()))
-                for side, omega in zip(("right", "left"), meas.wheel_speeds, strict=True):
-                    slip = omega * r - speed
-                    if abs(slip) > RUNAWAY_SLIP:
-                        state["runaway"] = (side, t0, slip)
-                        return False  # stop: reported as a run-away below
-            if progress is not None and t >= next_report[0]:
-                next_report[0] += 0.1
-                progress(t)
-            return True
-
-        mbs.SetPreStepUserFunction(pre_step)
-
-        out_step = sc.output_step or h
-        sensor_nodes = {f"node:{k}": v for k, v in dt.nodes.items()}
-        if vehicle_node is not None:
-            sensor_nodes["vehicle"] = vehicle_node
-        for side, node in zip(("right", "left"), creep_nodes, strict=False):
-            sensor_nodes[f"creep_{side}"] = node
-        sensors = {}
-        for key, node in sensor_nodes.items():
+    def _add_sensors(self, model: _Model) -> None:
+        """Coordinate and velocity sensors of every node, stored internally (no files)."""
+        keys = {f"node:{k}": v for k, v in model.dt.nodes.items()}
+        if model.vehicle_node is not None:
+            keys["vehicle"] = model.vehicle_node
+        for side, node in zip(SIDES, model.creep_nodes, strict=False):
+            keys[f"creep_{side}"] = node
+        coords, coords_t = exu.OutputVariableType.Coordinates, exu.OutputVariableType.Coordinates_t
+        for key, node in keys.items():
             for var, tag in ((coords, "q"), (coords_t, "v")):
-                sensors[(key, tag)] = mbs.AddSensor(
+                model.sensors[(key, tag)] = model.mbs.AddSensor(
                     eii.SensorNode(
                         nodeNumber=node,
                         outputVariableType=var,
@@ -441,14 +500,19 @@ class Simulation:
                         writeToFile=False,
                     )
                 )
-        mbs.Assemble()
-        measure.bind(mbs)
 
-        settings = solver_settings(sc.end_time, h, out_step, self.jacobian_every_step)
+    def _solve(self, model: _Model, sampler: _ControlSampler) -> float:
+        """Integrate to the end time; return the wall time of Exudyn's solve [s]. Raises
+        SimulationFailed with the reason: a wheel that ran away, or the solver giving up."""
+        sc, h = self.scenario, self.scenario.step_size
+        model.mbs.SetPreStepUserFunction(sampler.pre_step)
+        settings = solver_settings(sc.end_time, h, sc.output_step or h, self.jacobian_every_step)
         exu.config.printToConsole = False  # Exudyn's per-run warnings
         wall = time.perf_counter()
         try:
-            ok = exu.SolveDynamic(mbs, settings, solverType=exu.DynamicSolverType.GeneralizedAlpha)
+            ok = exu.SolveDynamic(
+                model.mbs, settings, solverType=exu.DynamicSolverType.GeneralizedAlpha
+            )
         except Exception as exc:  # Exudyn raises on Newton failure or user-function errors
             ok, error = False, str(exc).strip()
         else:
@@ -456,68 +520,86 @@ class Simulation:
         finally:
             exu.config.printToConsole = True
         wall = time.perf_counter() - wall
-        if state["runaway"] is not None:
-            side, t_run, slip = state["runaway"]
+        if sampler.runaway is not None:
+            side, t_run, slip = sampler.runaway
             raise SimulationFailed(
                 f"{side} wheel ran away at t = {t_run:.3f} s: slip velocity {slip:.1f} m/s "
                 f"(above {RUNAWAY_SLIP:.0f} m/s; the torque exceeds what the rail can carry)"
             )
         if not ok:
             raise SimulationFailed(
-                f"solver stopped at t = {state['t0']:.4f} s after {state['reductions']} step "
+                f"solver stopped at t = {sampler.t0:.4f} s after {sampler.reductions} step "
                 f"reductions down to {h * MIN_STEP_FRACTION:.1e} s: {error}"
             )
+        return wall
+
+    def _collect(self, model: _Model, sampler: _ControlSampler, wall: float) -> Result:
+        """The Result: the time series of the sensors, the contact forces recomputed from them
+        by the same laws (vectorised), the controller's record, and the metadata."""
+        frame = self._state_frame(model)
+        rec = np.array(sampler.records)
+        t_out = frame["time"].to_numpy()
+        # each output sample gets the controller sample in force at its time; a sample instant
+        # k·T_s and Exudyn's accumulated time of the same instant may differ by rounding
+        idx = np.searchsorted(rec[:, 0], t_out + sampler.tol, side="right") - 1
+        idx = np.clip(idx, 0, len(rec) - 1)
+        frame["motor_torque"] = model.motor.torque_array(t_out, *rec[idx, :4].T)
+        frame["m_set"] = rec[idx, 1]
+        for j, name in enumerate(self.controller.state_names):
+            frame[name] = rec[idx, 4 + j]
+        frame["resistance"] = (
+            [resistance_force(s, *model.resistance) for s in frame["vehicle_speed"]]
+            if not self.scenario.hold_speed
+            else 0.0
+        )
+        self._check(frame)
+        metadata = self._metadata(model, sampler, wall)
+        changes = {side: self.profile.changes(k) for k, side in enumerate(SIDES)}
+        return Result(frame, metadata, self.vehicle, self.scenario, changes, self.profile)
+
+    def _state_frame(self, model: _Model) -> pd.DataFrame:
+        """Time, vehicle, wheel, slip, creepage, force, μ and spring-torque columns."""
+        veh, dtp, v0 = self.vehicle, self.vehicle.drivetrain, self.scenario.initial_speed
+        r, v_min = veh.wheel.radius, veh.contact.v_min
 
         def series(key, tag):
-            return mbs.GetSensorStoredData(sensors[(key, tag)])
+            return model.mbs.GetSensorStoredData(model.sensors[(key, tag)])
 
-        t_out = series(f"node:{veh.drivetrain.motor}", "q")[:, 0]
+        t_out = series(f"node:{dtp.motor}", "q")[:, 0]
         data = {"time": t_out}
-        if vehicle_node is not None:
+        if model.vehicle_node is not None:
             data["position"] = series("vehicle", "q")[:, 1]
             data["vehicle_speed"] = series("vehicle", "v")[:, 1]
         else:
             data["position"] = v0 * t_out
             data["vehicle_speed"] = np.full_like(t_out, v0)
-        q = {k: series(f"node:{k}", "q")[:, 1] for k in dt.nodes}
-        v = {k: series(f"node:{k}", "v")[:, 1] for k in dt.nodes}
-        dtp = veh.drivetrain
+        q = {k: series(f"node:{k}", "q")[:, 1] for k in model.dt.nodes}
+        v = {k: series(f"node:{k}", "v")[:, 1] for k in model.dt.nodes}
         data["rotor_speed"] = v[dtp.motor]
-        speed = data["vehicle_speed"]
-        for side, wname, wheel in (("right", dtp.right_wheel, 0), ("left", dtp.left_wheel, 1)):
+        speed, x = data["vehicle_speed"], data["position"]
+        wheels = zip(SIDES, (dtp.right_wheel, dtp.left_wheel), strict=True)
+        for wheel, (side, wname) in enumerate(wheels):
             data[f"wheel_speed_{side}"] = v[wname]
             slip = v[wname] * r - speed
             data[f"slip_velocity_{side}"] = slip
             if self.creep is None:
-                creepage = slip / np.sqrt(speed**2 + veh.contact.v_min**2)
+                creepage = slip / np.sqrt(speed**2 + v_min**2)
             else:
                 creepage = series(f"creep_{side}", "v")[:, 1]
             data[f"creepage_{side}"] = creepage
-            slide = creepage * np.sqrt(speed**2 + veh.contact.v_min**2)  # the patch's slip
-            force = self._forces_array(wheel, t_out, data["position"], slide, creepage)
+            slide = creepage * np.sqrt(speed**2 + v_min**2)  # the patch's slip
+            force = self._forces_array(wheel, t_out, x, slide, creepage)
             data[f"force_{side}"] = force
             data[f"mu_{side}"] = force / self.patch.load
-            data[f"mu_available_{side}"] = self._mu_available(wheel, t_out, data["position"], slip)
+            data[f"mu_available_{side}"] = self._mu_available(wheel, t_out, x, slip)
         for sname, (a, b, k, d) in dtp.reflected_springs().items():
             data[f"torque_{sname}"] = k * (q[a] - q[b]) + d * (v[a] - v[b])
         data["axle_torque"] = data[f"torque_{dtp.axle}"]
-        frame = pd.DataFrame(data)
-        rec = np.array(records)
-        # each output sample gets the controller sample in force at its time; a sample instant
-        # k·T_s and Exudyn's accumulated time of the same instant may differ by rounding
-        idx = np.searchsorted(rec[:, 0], t_out + tol, side="right") - 1
-        idx = np.clip(idx, 0, len(rec) - 1)
-        frame["motor_torque"] = motor.torque_array(t_out, *rec[idx, :4].T)
-        frame["m_set"] = rec[idx, 1]
-        for j, name in enumerate(ctrl.state_names):
-            frame[name] = rec[idx, 4 + j]
-        frame["resistance"] = (
-            [resistance_force(s, f_roll, c_air, f_grade) for s in speed]
-            if not sc.hold_speed
-            else 0.0
-        )
-        self._check(frame)
-        metadata = {
+        return pd.DataFrame(data)
+
+    def _metadata(self, model: _Model, sampler: _ControlSampler, wall: float) -> dict:
+        veh, sc, h = self.vehicle, self.scenario, self.scenario.step_size
+        return {
             "torsim_version": torsim.__version__,
             "exudyn_version": exu.config.Version(),
             "vehicle_hash": veh.param_hash(),
@@ -530,22 +612,20 @@ class Simulation:
                 "spectral_radius": SPECTRAL_RADIUS,
                 "pt2": "exact per controller sample (zero-order hold)",
                 "step_size": h,
-                "output_step": out_step,
+                "output_step": sc.output_step or h,
                 "steps": int(round(sc.end_time / h)),
-                "step_reductions": state["reductions"],
+                "step_reductions": sampler.reductions,
             },
             "contact": {
                 "transient": self.creep is not None,
                 "relaxation_length_m": None if self.creep is None else self.creep.length,
             },
-            "controller": type(ctrl).__name__,
-            "sample_time": ctrl.sample_time,
-            "initial_torque": m0,
+            "controller": type(self.controller).__name__,
+            "sample_time": self.controller.sample_time,
+            "initial_torque": model.m0,
             "wall_time_s": wall,
             "units": COLUMNS_DOC,
         }
-        changes = {side: self.profile.changes(k) for k, side in enumerate(("right", "left"))}
-        return Result(frame, metadata, veh, sc, changes, self.profile)
 
     def _forces_array(self, wheel, t, x, slip, creepage) -> np.ndarray:
         """Contact force per sample, the same laws as the user function (vectorised path)."""
@@ -602,7 +682,6 @@ def solver_settings(
     ti.newton.modifiedNewtonJacUpdatePerStep = jacobian_every_step
     if not jacobian_every_step:
         ti.newton.maxModifiedNewtonIterations = 1  # renew after one iteration that fails
-    ti.newton.relativeTolerance = NEWTON_TOLERANCE
     s.solution.file.write = False
     s.solution.sensors.writePeriod = output_step
     s.show.computationTime = False
