@@ -131,7 +131,7 @@ def run_campaign(
                 if on_result is not None:
                     on_result(result)
 
-            payloads = [_payload(c, spec) for c in todo]
+            payloads = sorted((_payload(c, spec) for c in todo), key=_longest_first)
             if client is not None:
                 _run_dask(payloads, client, keep)
             elif payloads:
@@ -148,6 +148,17 @@ def run_campaign(
         time.perf_counter() - t0,
         counts["elsewhere"],
     )
+
+
+def _longest_first(payload: dict) -> tuple[float, int]:
+    """Sort key: the case with the most integration steps first, then by case index. The
+    longest cases start first, so that no long case starts last while the other workers
+    idle (longest-processing-time-first scheduling; at 10 km/h a test ride of the same track
+    lasts six times longer than at 60 km/h). The order of storing does not change results."""
+    from torsim.scenario import Scenario
+
+    scenario = Scenario.model_validate(payload["scenario"])
+    return -scenario.end_time / scenario.step_size, payload["case_index"]
 
 
 def _run_local(payloads: list[dict], workers: int, keep: Callable[[dict], None]) -> None:
