@@ -60,11 +60,10 @@ import numpy as np
 import pandas as pd
 
 from torsim.model.drivetrain import chain_matrices
-from torsim.model.modal import modal_analysis
+from torsim.model.modal import modal_analysis, wheelset_mode
 
 WINDOW_MAX = 1.0  # [s] longest event window
 BEFORE = 0.02  # [s] averaging span before an event
-WHEELSET_MODE = 2  # index of the wheelset torsion mode (article: mode 3) in the modal analysis
 
 
 @dataclass
@@ -273,12 +272,15 @@ def torsional_events(result, axle_diameter: float | None = None) -> list[Event]:
         i = first_relative_max(mw, tol)
         nan = float("nan")
         t_peak, m_peak = refine_peak(tw, mw, i) if i >= 0 else (nan, nan)
-        freq = dominant_frequency(tw, mw)
+        if modal is None:
+            modal = modal_analysis(veh.drivetrain)
+            # the swing is in the elastic modes: slower content (the drive's and the slip
+            # control's response) is kept out of the frequency search
+            f_low = 0.5 * min(f for f in modal.frequencies_hz if f > 0.0)
+        freq = dominant_frequency(tw, mw, fmin=f_low)
         j_w = inertias[wheel_name[wheel]]
         vogel = vogel_torque(j_w, freq, d_vs, veh.wheel.radius) if math.isfinite(freq) else 0.0
         dyn = 0.5 * (m_peak - float(np.min(mw[: i + 1]))) if i >= 0 else nan
-        if modal is None:
-            modal = modal_analysis(veh.drivetrain)
         # operating slips the swing-up reaches: both wheels' mean over the window's last 50 ms
         late = win & (t >= t_end - 0.05)
         slips = (
@@ -316,7 +318,7 @@ def torsional_events(result, axle_diameter: float | None = None) -> list[Event]:
                 amplitude_before_nm=0.5 * float(np.ptp(mt_pre)),
                 working_point=point[0],
                 utilisation=point[1],
-                growth_rate=event_growth_rate(tw, mw, _wheelset_frequency(modal)),
+                growth_rate=event_growth_rate(tw, mw, _wheelset_frequency(modal, veh.drivetrain)),
                 trip_delay_s=_trip_delay(d, win, te),
                 traction_mean_n=_traction(d, win),
                 window_s=float(t_end - te),
@@ -418,7 +420,7 @@ def _energy_estimate(result, wheel: str, te: float, slips: tuple[float, float], 
     veh = result.vehicle
     dtp = veh.drivetrain
     names = modal.coordinates
-    mode = min(2, len(names) - 1)  # the wheelset torsion mode (article: mode 3)
+    mode = wheelset_mode(modal, dtp)  # the wheelset torsion mode (article: mode 3)
     raw = dict(zip(names, modal.mode_shapes[mode], strict=True))
     ref = raw[dtp.right_wheel if wheel == "right" else dtp.left_wheel]
     if ref == 0 or result.profile is None:
@@ -433,8 +435,9 @@ def _energy_estimate(result, wheel: str, te: float, slips: tuple[float, float], 
     laws = tuple(result.profile.lookup(k, te + 1e-9, x) for k in (0, 1))
     amps = (abs(phi[dtp.right_wheel]), abs(phi[dtp.left_wheel]))
     v_hat = energy_balance_amplitude(laws, slips, speed, omega, c_modal, amps, veh.wheel.radius)
-    twist = v_hat / (veh.wheel.radius * omega) * abs(phi[dtp.right_wheel] - phi[dtp.left_wheel])
-    return float(dtp.springs[dtp.axle].stiffness * twist)
+    end_a, end_b, k_axle, _ = dtp.reflected_springs()[dtp.axle]
+    twist = v_hat / (veh.wheel.radius * omega) * abs(phi[end_a] - phi[end_b])
+    return float(k_axle * twist)
 
 
 def events_frame(events: list[Event]) -> pd.DataFrame:
@@ -625,6 +628,6 @@ def band_envelope(t, x, frequency: float, order: int = 2) -> np.ndarray:
     return np.abs(signal.hilbert(signal.sosfiltfilt(sos, x - np.mean(x))))
 
 
-def _wheelset_frequency(modal) -> float:
+def _wheelset_frequency(modal, drivetrain) -> float:
     """Eigenfrequency [Hz] of the wheelset torsion mode (article: mode 3, 50.76 Hz)."""
-    return float(modal.frequencies_hz[min(WHEELSET_MODE, len(modal.frequencies_hz) - 1)])
+    return float(modal.frequencies_hz[wheelset_mode(modal, drivetrain)])

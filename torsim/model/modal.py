@@ -77,6 +77,28 @@ def modal_analysis(drivetrain: DriveTrain) -> ModalResult:
     )
 
 
+def wheelset_mode(modal: ModalResult, drivetrain: DriveTrain) -> int:
+    """Index of the wheelset torsion mode in ``modal``: the elastic mode that stores the largest
+    share of its strain energy in the axle spring (``drivetrain.axle``). For the class 120 that
+    is the article's mode 3, 50.76 Hz, with 81 % of its strain energy in the axle (the 21 Hz
+    mode has 19 %); for a drive whose gear sits on the axle it is the far wheel swinging
+    against the rest. Chosen by shape, not by position, so that any topology finds its own."""
+    index = {name: k for k, name in enumerate(modal.coordinates)}
+    springs = drivetrain.reflected_springs()
+    best, best_share = 0, -1.0
+    for m, (freq, shape) in enumerate(zip(modal.frequencies_hz, modal.mode_shapes, strict=True)):
+        if freq == 0.0:
+            continue
+        energy = {
+            name: k * (shape[index[a]] - shape[index[b]]) ** 2
+            for name, (a, b, k, _) in springs.items()
+        }
+        share = energy[drivetrain.axle] / sum(energy.values())
+        if share > best_share:
+            best, best_share = m, share
+    return best
+
+
 def frequencies_scipy(mass: np.ndarray, stiffness: np.ndarray) -> np.ndarray:
     """Undamped eigenfrequencies [Hz] of K φ = ω² M φ by scipy (sorted)."""
     w2 = scipy.linalg.eigh(stiffness, mass, eigvals_only=True)

@@ -26,7 +26,9 @@ axle stiffness). The bounds are in each field; the main ones:
 * time constants and the controller's sample time up to 10 s and 1 s.
 
 Conventions: SI units; drive-train quantities are reflected to the wheelset side unless an
-entry says ``side = "motor"``, in which case the builder multiplies by ``gear_ratio**2``.
+entry names the gear stage it is given on: ``side = "motor"`` (the builder multiplies by
+``gear_ratio**2``) or the name of one of ``drivetrain.stages`` (× that stage's ratio², for drives
+with more than one reduction).
 """
 
 from __future__ import annotations
@@ -56,7 +58,7 @@ from torsim.errors import TorsimInputError
 
 DATA_DIR = Path(str(files("torsim.model") / "data"))
 
-Side = Literal["wheel", "motor"]
+Side = Annotated[str, Field(min_length=1, max_length=64)]  # "wheel", "motor" or a stage name
 
 
 class _Strict(BaseModel):
@@ -102,7 +104,9 @@ class Inertia(_Strict):
     """One rotational inertia of the drive train."""
 
     inertia: float = Field(ge=1e-3, le=1e5, description="moment of inertia [kg m^2]")
-    side: Side = Field("wheel", description="'motor' if given on the motor side of the gear")
+    side: Side = Field(
+        "wheel", description="gear stage it is given on: 'wheel', 'motor' or a stages name"
+    )
 
 
 class Spring(_Strict):
@@ -111,13 +115,25 @@ class Spring(_Strict):
     between: NamePair = Field(description="names of the two inertias it connects")
     stiffness: float = Field(ge=1e3, le=1e12, description="torsional stiffness [Nm/rad]")
     damping: float = Field(ge=0, le=1e8, description="torsional damping rate [Nm s/rad]")
-    side: Side = Field("wheel", description="'motor' if given on the motor side of the gear")
+    side: Side = Field(
+        "wheel", description="gear stage it is given on: 'wheel', 'motor' or a stages name"
+    )
 
 
 class DriveTrain(_Strict):
-    """The rotational chain (or tree) from rotor to wheels."""
+    """The rotational chain (or tree) from rotor to wheels.
+
+    Any connected graph of inertias and spring-dampers; each value is given on its gear stage
+    (``side``) and reflected to the wheel side by that stage's ratio squared (equal kinetic and
+    strain energy: J_wheel = i² J, k_wheel = i² k, d_wheel = i² d). ``gear_ratio`` is the motor
+    stage's; ``stages`` holds further ones (e.g. the intermediate shaft of a two-stage gearbox).
+    """
 
     gear_ratio: float = Field(ge=0.1, le=30, description="motor speed / wheel speed [-]")
+    stages: dict[str, Annotated[float, Field(ge=0.1, le=30)]] = Field(
+        default_factory=dict,
+        description="further gear stages: name -> speed of that stage / wheel speed [-]",
+    )
     inertias: dict[str, Inertia] = Field(description="inertias by name, rotor first")
     springs: dict[str, Spring] = Field(description="spring-dampers by name")
     motor: str = Field("rotor", description="inertia the motor torque acts on")
@@ -137,6 +153,14 @@ class DriveTrain(_Strict):
                     f"{role} = '{getattr(self, role)}' is not an inertia; expected one of "
                     f"{sorted(names)}"
                 )
+        sides = {"wheel", "motor", *self.stages}
+        for kind, items in (("inertias", self.inertias), ("springs", self.springs)):
+            for name, item in items.items():
+                if item.side not in sides:
+                    raise ValueError(
+                        f"{kind}.{name}.side = '{item.side}' is not a gear stage; expected one "
+                        f"of {sorted(sides)} (add it to drivetrain.stages)"
+                    )
         if self.axle not in self.springs:
             raise ValueError(
                 f"axle = '{self.axle}' is not a spring; expected one of {sorted(self.springs)}"
@@ -164,17 +188,21 @@ class DriveTrain(_Strict):
             raise ValueError(f"inertias {sorted(names - reached)} are not connected to the motor")
         return self
 
+    def stage_ratio(self, side: str) -> float:
+        """Speed of the gear stage ``side`` / wheel speed [-]."""
+        if side == "wheel":
+            return 1.0
+        return self.gear_ratio if side == "motor" else self.stages[side]
+
     def reflected_inertias(self) -> dict[str, float]:
         """Inertias reflected to the wheel side [kg m^2], in chain order."""
-        i2 = self.gear_ratio**2
-        return {n: j.inertia * (i2 if j.side == "motor" else 1.0) for n, j in self.inertias.items()}
+        return {n: j.inertia * self.stage_ratio(j.side) ** 2 for n, j in self.inertias.items()}
 
     def reflected_springs(self) -> dict[str, tuple[str, str, float, float]]:
         """(end 1, end 2, stiffness [Nm/rad], damping [Nm s/rad]) reflected to the wheel side."""
-        i2 = self.gear_ratio**2
         out = {}
         for n, s in self.springs.items():
-            f = i2 if s.side == "motor" else 1.0
+            f = self.stage_ratio(s.side) ** 2
             out[n] = (s.between[0], s.between[1], s.stiffness * f, s.damping * f)
         return out
 
