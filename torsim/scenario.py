@@ -339,12 +339,22 @@ def load_scenario(name_or_path: str, overrides: list[tuple[str, object]] = ()) -
 
 
 class AdhesionProfile:
-    """Per wheel: which Polach law and which C1 factor hold at time t and position x.
+    """Per wheel: which contact law and which C1 factor hold at time t and position x.
 
+    ``default_law`` holds on the vehicle's rail (``contact.condition``); a section naming an
+    adhesion condition gets ``law_for_condition(name)`` — a law of the same kind
+    (``contact.law``, torsim/model/laws.py) for that condition, built once per name here.
     ``lookup`` is called in the Exudyn user function (twice per evaluation): ``bisect`` only.
     """
 
     def __init__(self, scenario: Scenario, default_law, law_for_condition):
+        self.laws_by_condition: dict[str, object] = {}
+
+        def law_for(name: str):
+            if name not in self.laws_by_condition:
+                self.laws_by_condition[name] = law_for_condition(name)
+            return self.laws_by_condition[name]
+
         self.wheels = []
         for wheel in WHEELS:
             secs = sorted(
@@ -361,7 +371,7 @@ class AdhesionProfile:
             # boundaries and the (law, factor) of each interval between them
             bounds, items = [-math.inf], [(default_law, 1.0)]
             for s in secs:
-                law = default_law if s.condition is None else law_for_condition(s.condition)
+                law = default_law if s.condition is None else law_for(s.condition)
                 if s.start > bounds[-1]:  # a stretch of default rail before this section
                     bounds.append(s.start)
                     items.append((law, s.mu_factor))
@@ -378,7 +388,7 @@ class AdhesionProfile:
             self.wheels.append((bounds, items, times, factors))
 
     def lookup(self, wheel: int, t: float, x: float):
-        """(PolachLaw, C1 factor) for wheel 0 (right) or 1 (left) at time t [s], position x [m]."""
+        """(contact law, C1 factor) for wheel 0 (right) or 1 (left) at time t [s], position x [m]."""
         bounds, items, times, factors = self.wheels[wheel]
         law, factor = items[bisect.bisect_right(bounds, x) - 1]
         return law, factor * factors[bisect.bisect_right(times, t) - 1]

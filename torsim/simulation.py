@@ -62,13 +62,14 @@ from torsim.control.motor import PT2Motor
 from torsim.coupling import CreepRelaxation, coupling_functions
 from torsim.errors import TorsimInputError
 from torsim.model.contact import (
-    PolachLaw,
+    adhesion_maximum,
     contact_patch,
     load_condition,
     regularised_speed,
     resolve_condition,
 )
 from torsim.model.drivetrain import add_drivetrain, chain_matrices
+from torsim.model.laws import ContactLawFactory, law_label, make_contact_law, require_transient
 from torsim.model.parameters import Vehicle, stable_hash
 from torsim.model.resistance import resistance_coefficients, resistance_force
 from torsim.scenario import AdhesionProfile, Scenario
@@ -197,24 +198,30 @@ class Simulation:
         controller: Controller | None = None,
         analytic_jacobian: bool = True,
         jacobian_every_step: bool = False,
+        contact_law: str | ContactLawFactory | None = None,
     ):
+        """``contact_law``: a registered law's name or a factory (patch, condition, contact) ->
+        law (torsim/model/laws.py) instead of the vehicle's ``contact.law``; one law is built
+        per rail condition of the scenario."""
         self.vehicle, self.scenario = vehicle, scenario
         self.analytic_jacobian = analytic_jacobian  # False: Exudyn differentiates numerically
         self.jacobian_every_step = jacobian_every_step  # True: the former policy (benchmarks)
         self.controller = controller or make_controller(vehicle, scenario)
         self.patch = contact_patch(vehicle.wheel)
-        v_min = vehicle.contact.v_min
+        self.contact_law = vehicle.contact.law if contact_law is None else contact_law
+        self.default_law = make_contact_law(
+            self.contact_law, self.patch, resolve_condition(vehicle.contact), vehicle.contact
+        )
         self.creep = None  # the steady law; with transient creep its relaxation (coupling.py)
         if vehicle.contact.transient:
+            require_transient(self.default_law, law_label(self.contact_law))
             length = vehicle.contact.relaxation_length or self.patch.relaxation_length
-            self.creep = CreepRelaxation(length, self.patch.kalker_stiffness, v_min)
-        self.default_law = PolachLaw(self.patch, resolve_condition(vehicle.contact), v_min)
-        self._laws: dict[str, PolachLaw] = {}
+            self.creep = CreepRelaxation(length, self.patch.kalker_stiffness, vehicle.contact.v_min)
         self.profile = AdhesionProfile(
             scenario,
             self.default_law,
-            lambda name: self._laws.setdefault(
-                name, PolachLaw(self.patch, load_condition(name), v_min)
+            lambda name: make_contact_law(
+                self.contact_law, self.patch, load_condition(name), vehicle.contact
             ),
         )
         ratio = self.controller.sample_time / scenario.step_size
@@ -228,17 +235,14 @@ class Simulation:
     # ------------------------------------------------------------------ initial state
 
     def _initial_laws(self):
-        """(PolachLaw, C1) of each wheel where the run starts."""
+        """(contact law, C1) of each wheel where the run starts."""
         return [self.profile.lookup(k, 0.0, 0.0) for k in (0, 1)]
 
     def _adhesion_maximum(self) -> tuple[float, float]:
         """(common slip velocity [m/s], total force of both wheels [N]) at the adhesion maximum
-        of the starting rail and speed (both wheels at one slip: a statically twisted axle)."""
-        w = np.linspace(0.0, 5.0, 5001)
-        v0 = self.scenario.initial_speed
-        total = sum(law.force_array(w, v0, c1) for law, c1 in self._initial_laws())
-        k = int(np.argmax(total))
-        return float(w[k]), float(total[k])
+        of the starting rail and speed (both wheels at one slip: a statically twisted axle);
+        with a law that has none (Kalker's linear law), the largest force up to 5 m/s."""
+        return adhesion_maximum(self._initial_laws(), self.scenario.initial_speed)
 
     def _initial_slip(self) -> float | None:
         """The scenario's given steady slip velocity at t = 0 [m/s] (``initial_slip``, or

@@ -7,8 +7,8 @@ and optionally the slip control's rotation-speed P loop — is linearised about 
 operating point and its eigenvalues λ give, per mode, the damped frequency Im λ / 2π and the
 damping ratio ζ = −Re λ / |λ|.
 
-Linearised contact: δF_j = ∂F/∂w (r δω_j − δV) + ∂F/∂V δV (analytic slopes of
-``PolachLaw.fast_slopes``). Beyond the adhesion maximum ∂F/∂w < 0: the contact then acts on
+Linearised contact: δF_j = ∂F/∂w (r δω_j − δV) + ∂F/∂V δV (the analytic slopes
+``fast_slopes`` of the contact law, ``contact.law`` or a factory: torsim/model/laws.py). Beyond the adhesion maximum ∂F/∂w < 0: the contact then acts on
 each wheel as a negative damper r²·|∂F/∂w| — the mechanism of the article's torsional vibration.
 
 Transient creep (``relaxation_length`` σ given, the vehicle's ``contact.transient``): each
@@ -40,15 +40,23 @@ import pandas as pd
 import scipy.linalg
 from scipy.optimize import linear_sum_assignment
 
-from torsim.model.contact import PolachLaw, contact_patch, regularised_speed, resolve_condition
+from torsim.model.contact import contact_patch, regularised_speed, resolve_condition
+from torsim.model.contact import adhesion_maximum as search_adhesion_maximum
 from torsim.model.drivetrain import chain_matrices
+from torsim.model.laws import (
+    ContactLaw,
+    ContactLawFactory,
+    law_label,
+    make_contact_law,
+    require_transient,
+)
 from torsim.model.parameters import Vehicle
 from torsim.model.resistance import resistance_coefficients
 
 
 def state_matrix(
     vehicle: Vehicle,
-    law: PolachLaw,
+    law: ContactLaw,
     speed: float,
     slip: float,
     control: bool = True,
@@ -136,13 +144,15 @@ def stability_map(
     control: bool = True,
     hold_speed: bool = False,
     transient: bool | None = None,
+    contact_law: str | ContactLawFactory | None = None,
 ) -> pd.DataFrame:
     """Tracked modes over slip velocity (m/s) for each speed (km/h): one row per
     (speed, slip, mode) with frequency_hz, damping_ratio, growth_rate [1/s], mu, slope.
-    ``transient``: with the creep states (default: the vehicle's ``contact.transient``)."""
+    ``transient``: with the creep states (default: the vehicle's ``contact.transient``);
+    ``contact_law``: a law's name or factory instead of the vehicle's ``contact.law``."""
     patch = contact_patch(vehicle.wheel)
     sigma = relaxation_length(vehicle, patch, transient)
-    law = PolachLaw(patch, resolve_condition(vehicle.contact, condition), vehicle.contact.v_min)
+    law = vehicle_law(vehicle, condition, contact_law, patch, transient=sigma is not None)
     names, mass, stiff, _ = chain_matrices(vehicle.drivetrain)
     n = len(names)
     w2, vecs = scipy.linalg.eigh(stiff, mass)
@@ -210,19 +220,39 @@ def critical_slip(frame: pd.DataFrame, mode: str | None = None) -> dict[float, f
     return out
 
 
-def adhesion_maximum(
-    vehicle: Vehicle, speed_kmh: float, condition: str | None = None, w_max: float = 5.0
-) -> tuple[float, float]:
-    """(slip velocity [m/s], μ) of the adhesion maximum at ``speed_kmh``."""
-    law = PolachLaw(
-        contact_patch(vehicle.wheel),
+def vehicle_law(
+    vehicle: Vehicle,
+    condition: str | None = None,
+    contact_law: str | ContactLawFactory | None = None,
+    patch=None,
+    transient: bool = False,
+) -> ContactLaw:
+    """The vehicle's contact law (``contact.law``, or ``contact_law``) on its rail
+    (``contact.condition``, or ``condition`` with the vehicle's overrides); ``transient``: one
+    that gives its force from a creepage state, else a clear refusal."""
+    choice = vehicle.contact.law if contact_law is None else contact_law
+    law = make_contact_law(
+        choice,
+        contact_patch(vehicle.wheel) if patch is None else patch,
         resolve_condition(vehicle.contact, condition),
-        vehicle.contact.v_min,
+        vehicle.contact,
     )
+    return require_transient(law, law_label(choice)) if transient else law
+
+
+def adhesion_maximum(
+    vehicle: Vehicle,
+    speed_kmh: float,
+    condition: str | None = None,
+    w_max: float = 5.0,
+    contact_law: str | ContactLawFactory | None = None,
+) -> tuple[float, float]:
+    """(slip velocity [m/s], μ) of the adhesion maximum at ``speed_kmh`` (grid of 20001
+    points up to ``w_max`` [m/s]; a law without a maximum gives the range's end)."""
+    law = vehicle_law(vehicle, condition, contact_law)
     w = np.linspace(0.0, w_max, 20001)
-    f = law.force_array(w, speed_kmh / 3.6)
-    k = int(np.argmax(f))
-    return float(w[k]), float(f[k] / law.patch.load)
+    slip, force = search_adhesion_maximum([(law, 1.0)], speed_kmh / 3.6, w)
+    return slip, force / law.patch.load
 
 
 def exudyn_eigenvalues(
@@ -231,6 +261,7 @@ def exudyn_eigenvalues(
     slip: float,
     condition: str | None = None,
     relaxation_length: float | None = None,
+    contact_law: str | ContactLawFactory | None = None,
 ) -> np.ndarray:
     """Complex eigenvalues [1/s] of the drive train on the linearised contacts, from Exudyn.
 
@@ -248,11 +279,7 @@ def exudyn_eigenvalues(
 
     from torsim.model.drivetrain import add_drivetrain
 
-    law = PolachLaw(
-        contact_patch(vehicle.wheel),
-        resolve_condition(vehicle.contact, condition),
-        vehicle.contact.v_min,
-    )
+    law = vehicle_law(vehicle, condition, contact_law, transient=relaxation_length is not None)
     r = vehicle.wheel.radius
     sc = exu.SystemContainer()
     mbs = sc.AddSystem()

@@ -28,7 +28,9 @@ app = typer.Typer(no_args_is_help=True)
 def curves(
     speeds: str = typer.Option("10,20,36,200", "--speeds", help="vehicle speeds, km/h"),
     condition: str = typer.Option(None, "--condition", help="adhesion condition name or TOML"),
-    law: str = typer.Option("polach", "--law", help="polach|fastsim|kalker, comma-separated"),
+    law: str = typer.Option(
+        None, "--law", help="polach|fastsim|kalker, comma-separated; default contact.law"
+    ),
     max_slip: float = typer.Option(5.0, "--max-slip", help="largest slip velocity, m/s"),
     vehicle: str = typer.Option("br120", "--vehicle", help="vehicle name or TOML file"),
     sets: list[str] = typer.Option(None, "--set", help="parameter override KEY=VALUE"),
@@ -38,39 +40,28 @@ def curves(
 ) -> None:
     """Adhesion coefficient over slip velocity for each vehicle speed."""
     # imported here, not at the top: scipy's import costs every other command ~0.4 s
-    from torsim.model.contact import LAWS, adhesion_curve, contact_patch, resolve_condition
+    import numpy as np
+
+    from torsim.model.contact import adhesion_curve, contact_patch, resolve_condition
+    from torsim.model.laws import contact_law_names, make_contact_law
 
     plot, csv = image_file(plot, "--plot"), output_file(csv, "--csv")
     kmh = parse_floats(speeds, "--speeds", 0.0, 600.0, "km/h")
     check_number(max_slip, "--max-slip", 1e-3, 100.0, "m/s")
     veh = load_vehicle(vehicle, parse_sets(sets))
+    law = veh.contact.law if law is None else law
     laws = [x.strip() for x in law.split(",") if x.strip()]
+    known = contact_law_names()
     if not laws:
-        raise TorsimInputError(f"expected one or more of {list(LAWS)}", source="--law")
+        raise TorsimInputError(f"expected one or more of {known}", source="--law")
     for name in laws:
-        if name not in LAWS:
-            raise TorsimInputError(
-                f"unknown law '{name}'; expected one of {list(LAWS)}", source="--law"
-            )
+        if name not in known:
+            raise TorsimInputError(f"unknown law '{name}'; expected one of {known}", source="--law")
     cond = resolve_condition(veh.contact, condition)
     patch = contact_patch(veh.wheel)
-    import numpy as np
-
     grid = max_slip * np.linspace(0.0, 1.0, 400) ** 2
-    result = [
-        adhesion_curve(
-            name,
-            patch,
-            cond,
-            v,
-            grid,
-            veh.contact.v_min,
-            veh.contact.fastsim_grid,
-            veh.contact.fastsim_pressure,
-        )
-        for name in laws
-        for v in kmh
-    ]
+    built = {name: make_contact_law(name, patch, cond, veh.contact) for name in laws}
+    result = [adhesion_curve(built[name], name, v, grid) for name in laws for v in kmh]
     if plot is not None:
         from torsim.plots import plot_adhesion_curves
 

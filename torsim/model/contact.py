@@ -32,9 +32,6 @@ from scipy.special import ellipe, ellipk
 from torsim.errors import TorsimInputError
 from torsim.model.parameters import DATA_DIR, ConditionFile, Contact, Wheel, read_toml, validate
 
-LAWS = ("polach", "fastsim", "kalker")
-
-
 # ----------------------------------------------------------------------------- Hertz
 
 
@@ -575,46 +572,43 @@ def default_slip_grid(max_slip: float = 5.0, n: int = 400) -> np.ndarray:
     return max_slip * np.linspace(0.0, 1.0, n) ** 2
 
 
-def adhesion_curve(
-    law: str,
-    patch: ContactPatch,
-    condition: AdhesionCondition,
-    speed_kmh: float,
-    slip_velocity: np.ndarray | None = None,
-    v_min: float = 0.1,
-    grid: int = 24,
-    pressure: str = "parabolic",
-) -> AdhesionCurve:
-    """Adhesion characteristic μ(w) at vehicle speed ``speed_kmh`` for ``law``.
+def adhesion_maximum(laws, speed: float, slips=None, refine: bool = False) -> tuple[float, float]:
+    """(slip velocity [m/s], total force [N]) where the summed force of ``laws`` — pairs
+    (law, C1), one per wheel at one common slip (a statically twisted axle) — is largest at
+    vehicle speed ``speed`` [m/s], over the grid ``slips`` [m/s] (default 0 … 5 m/s in 5001
+    points, 1 mm/s apart).
 
-    FASTSIM and Kalker's linear law use Kalker's coefficients reduced by Polach's initial factor
-    (kA + kS)/2, so that all three laws share the initial slope of the condition (article Fig. 5
+    ``refine``: where the maximum lies strictly inside the grid, search again between its
+    neighbours on 401 points. A law without a maximum in the range (Kalker's linear law rises
+    without bound, FASTSIM saturates on a plateau) returns the end of the range or the start of
+    the plateau: the largest force the search saw.
+    """
+    w = np.linspace(0.0, 5.0, 5001) if slips is None else np.asarray(slips, float)
+    total = sum(law.force_array(w, speed, c1) for law, c1 in laws)
+    k = int(np.argmax(total))
+    if refine and 0 < k < len(w) - 1 and total[k + 1] < total[k]:
+        ww = np.linspace(w[k - 1], w[k + 1], 401)
+        fine = sum(law.force_array(ww, speed, c1) for law, c1 in laws)
+        j = int(np.argmax(fine))
+        return float(ww[j]), float(fine[j])
+    return float(w[k]), float(total[k])
+
+
+def adhesion_curve(
+    law, name: str, speed_kmh: float, slip_velocity: np.ndarray | None = None
+) -> AdhesionCurve:
+    """Adhesion characteristic μ(w) = F/Q of the contact law ``law`` (any
+    :class:`~torsim.model.laws.ContactLaw`, labelled ``name``) at vehicle speed ``speed_kmh``.
+
+    The built-in FASTSIM and Kalker laws use Kalker's coefficients reduced by Polach's initial
+    factor (kA + kS)/2, so that all three share the condition's initial slope (article Fig. 5
     compares shapes, not stiffnesses); FASTSIM uses the constant friction coefficient μ0.
     """
-    if law not in LAWS:
-        raise TorsimInputError(f"unknown law '{law}'; expected one of {list(LAWS)}", key="--law")
     if speed_kmh < 0:
         raise TorsimInputError(f"speeds must be >= 0 km/h, got {speed_kmh}", key="--speeds")
     w = default_slip_grid() if slip_velocity is None else np.asarray(slip_velocity, float)
     speed = speed_kmh / 3.6
-    s = w / np.sqrt(speed**2 + v_min**2)
-    polach = PolachLaw(patch, condition, v_min)
-    reduction = 0.5 * (condition.k_a + condition.k_s)
-    if law == "polach":
-        force = polach.force_array(w, speed)
-    elif law == "kalker":
-        force = kalker_linear_force(patch, s, reduction)
-    else:
-        force = fastsim_force(
-            patch, s, condition.mu0, grid=grid, reduction=reduction, pressure=pressure
-        )
-    mu = force / patch.load
-    k = int(np.argmax(mu))
-    mu_max, w_max = float(mu[k]), float(w[k])
-    if law == "polach" and 0 < k < len(w) - 1:
-        # refine the maximum between the neighbouring grid points
-        ww = np.linspace(w[k - 1], w[k + 1], 401)
-        mm = polach.force_array(ww, speed) / patch.load
-        j = int(np.argmax(mm))
-        mu_max, w_max = float(mm[j]), float(ww[j])
-    return AdhesionCurve(law, speed_kmh, w, mu, mu_max, w_max)
+    load = law.patch.load
+    mu = law.force_array(w, speed) / load
+    w_max, f_max = adhesion_maximum([(law, 1.0)], speed, w, refine=True)
+    return AdhesionCurve(name, speed_kmh, w, mu, f_max / load, w_max)

@@ -200,7 +200,11 @@ class Wheel(_Strict):
 class Contact(_Strict):
     """Tangential contact law and adhesion condition."""
 
-    law: Literal["polach", "fastsim", "kalker"] = Field("polach", description="contact law")
+    law: str = Field(
+        "polach",
+        description="contact law: polach | fastsim | kalker, or a name registered with "
+        "torsim.model.laws.register_contact_law (docs/contact.md)",
+    )
     condition: ConditionName = Field(
         "article", description="adhesion condition: a built-in name or a TOML file path"
     )
@@ -230,6 +234,13 @@ class Contact(_Strict):
     fastsim_pressure: Literal["parabolic", "hertz"] = Field(
         "parabolic", description="FASTSIM traction bound: Kalker's parabolic or Hertzian pressure"
     )
+
+    @field_validator("law")
+    @classmethod
+    def _known_law(cls, value: str) -> str:
+        from torsim.model.laws import check_law_name  # the registry (imports no law module)
+
+        return check_law_name(value)
 
 
 class ConditionFile(_Strict):

@@ -1,0 +1,219 @@
+"""Contact laws as plug-ins: what a law must provide, and the registry that builds one by name.
+
+A contact law turns a wheel's slip into its tangential force. The coupling (Exudyn's user
+functions, torsim/coupling.py), its analytic Jacobian, the stability map (torsim/stability.py)
+and the post-processing (simulation.py, analysis.py) all use one law object per wheel and rail
+condition through :class:`ContactLaw`; the built-ins are
+
+* ``polach`` — Polach's closed form with falling friction (:class:`~torsim.model.contact.PolachLaw`,
+  the article's law and the default);
+* ``fastsim`` — Kalker's FASTSIM, tabulated once per patch, constant friction μ0·C1
+  (:class:`~torsim.model.creep_laws.FastsimLaw`);
+* ``kalker`` — Kalker's linear law F = C s, no saturation
+  (:class:`~torsim.model.creep_laws.KalkerLinearLaw`).
+
+Pick one by ``contact.law`` (``--set contact.law=fastsim``), or plug in your own:
+
+* by name, for vehicle files, ``--set`` and campaigns::
+
+      register_contact_law("mine", lambda patch, condition, contact: MyLaw(patch, ...))
+
+* or, through the API only, a factory of the same signature passed straight to a run:
+  ``Simulation(vehicle, scenario, contact_law=factory)`` (and ``stability_map(...,
+  contact_law=factory)``), as pvlib's ModelChain takes a name or a callable.
+
+A factory is called as ``factory(patch, condition, contact)`` — the
+:class:`~torsim.model.contact.ContactPatch` (Hertz ellipse, Kalker's coefficients, the load
+Q [N]), the :class:`~torsim.model.contact.AdhesionCondition` of the rail (Polach's five
+parameters) and the vehicle's ``contact`` block (``v_min``, the FASTSIM settings) — once per
+rail condition of a run. :class:`~torsim.model.creep_laws.CreepageLaw` is a base class that
+derives everything from a scalar F(s, w, C1) and μ(w, C1): the shortest way to a law of one's
+own (docs/contact.md).
+
+This module imports nothing heavy (the vehicle's validation asks it for the known names); the
+built-ins are registered explicitly at its end, each factory importing its module when called,
+so no module of a law imports this one: no import cycle.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+from torsim.errors import TorsimInputError
+
+if TYPE_CHECKING:  # for the annotations only
+    from torsim.model.contact import AdhesionCondition, ContactPatch
+    from torsim.model.parameters import Contact
+
+Force = Callable[[float, float, float], float]
+Slopes = Callable[[float, float, float], tuple[float, float]]
+
+
+@runtime_checkable
+class ContactLaw(Protocol):
+    """What torsim needs from a contact law (one wheel, one rail condition). Units: slip
+    velocity w = ω r − V [m/s], vehicle speed V [m/s], creepage s [-], force F [N] (positive in
+    traction), C1 [-] the scenario's factor on μ (wet sections, adhesion steps).
+
+    The per-step closures run ~10^5–10^6 times per run inside Exudyn's user functions: they
+    must use ``math`` only (no numpy, no attribute look-ups inside), take positional arguments
+    and return floats.
+    """
+
+    patch: ContactPatch  # ``patch.load`` Q [N] makes μ = F/Q; ``patch.kalker_stiffness`` scales
+    v_min: float  # [m/s] the creepage's regularisation: s = w / √(V² + v_min²)
+
+    fast_force: Force  # (w, V, C1) -> F [N]
+    fast_slopes: Slopes  # (w, V, C1) -> (∂F/∂w, ∂F/∂V) [N s/m], for the analytic Jacobian
+
+    def force(self, slip_velocity: float, speed: float, c1: float = 1.0) -> float:
+        """F [N] (scalar): initial state, steady points, the stability map."""
+
+    def force_array(self, slip_velocity, speed, c1=1.0):
+        """F [N] over numpy arrays (broadcasting): curves, adhesion maxima, analysis."""
+
+    def creep_force_array(self, creepage, slip_velocity, c1=1.0):
+        """F [N] from creepage s [-] and slip velocity w [m/s], vectorised: the output's force
+        columns (the steady law at s = w / V_reg, transient creep at the creepage state)."""
+
+    def mu_array(self, slip_velocity, c1=1.0, creepage=0.0):
+        """μ [-] the rail offers at slip velocity w (the output's ``mu_available``)."""
+
+
+@runtime_checkable
+class TransientContactLaw(ContactLaw, Protocol):
+    """A law that also gives its force from a creepage *state* ξ (transient creep,
+    ``contact.transient``, docs/contact.md): F(ξ, w_patch, C1) with the patch's slip velocity
+    w_patch = V_reg ξ, and (∂F/∂ξ [N], ∂F/∂w_patch at fixed ξ [N s/m]); the steady law is
+    F(w / V_reg, w, C1)."""
+
+    fast_creep_force: Force  # (ξ, w, C1) -> F [N]
+    fast_creep_slopes: Slopes  # (ξ, w, C1) -> (∂F/∂ξ [N], ∂F/∂w [N s/m])
+
+
+ContactLawFactory = Callable[["ContactPatch", "AdhesionCondition", "Contact"], ContactLaw]
+
+_REGISTRY: dict[str, ContactLawFactory] = {}
+
+
+def register_contact_law(name: str, factory: ContactLawFactory) -> None:
+    """Make ``contact.law = name`` build ``factory(patch, condition, contact)``."""
+    if not isinstance(name, str) or not name:
+        raise ValueError("a contact law's name must be a non-empty string")
+    _REGISTRY[name] = factory
+
+
+def contact_law_names() -> list[str]:
+    """The registered contact laws' names."""
+    return sorted(_REGISTRY)
+
+
+def check_law_name(name: str) -> str:
+    """``name`` if it is a registered law, else a ValueError naming the known ones (the
+    vehicle's validation reports it under ``contact.law``)."""
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown contact law '{name}'; expected one of {contact_law_names()}")
+    return name
+
+
+def law_label(law: str | ContactLawFactory) -> str:
+    """A name for messages: the registered name or the callable's qualified name."""
+    if isinstance(law, str):
+        return law
+    return getattr(law, "__qualname__", None) or type(law).__name__
+
+
+def make_contact_law(
+    law: str | ContactLawFactory,
+    patch: ContactPatch,
+    condition: AdhesionCondition,
+    contact: Contact,
+) -> ContactLaw:
+    """The law ``law`` — a registered name or a factory — for one patch and rail condition.
+
+    Raises TorsimInputError (key ``contact.law``) for an unknown name or a factory whose result
+    lacks a part of :class:`ContactLaw`.
+    """
+    if isinstance(law, str):
+        if law not in _REGISTRY:
+            raise TorsimInputError(
+                f"unknown contact law '{law}'; expected one of {contact_law_names()} "
+                "or, through the API, a factory (patch, condition, contact) -> law",
+                key="contact.law",
+            )
+        factory = _REGISTRY[law]
+    elif callable(law):
+        factory = law
+    else:
+        raise TorsimInputError(
+            f"expected a contact law's name or a factory, got {type(law).__name__}",
+            key="contact.law",
+        )
+    built = factory(patch, condition, contact)
+    missing = missing_parts(built)
+    if missing:
+        raise TorsimInputError(
+            f"the contact law '{law_label(law)}' lacks {', '.join(missing)} "
+            "(see torsim.model.laws.ContactLaw)",
+            key="contact.law",
+        )
+    return built
+
+
+STEADY_PARTS = (
+    "patch",
+    "v_min",
+    "fast_force",
+    "fast_slopes",
+    "force",
+    "force_array",
+    "creep_force_array",
+    "mu_array",
+)
+TRANSIENT_PARTS = ("fast_creep_force", "fast_creep_slopes")
+
+
+def missing_parts(law: Any, parts: tuple[str, ...] = STEADY_PARTS) -> list[str]:
+    """The parts of :class:`ContactLaw` (or ``parts``) that ``law`` does not have."""
+    return [n for n in parts if not hasattr(law, n)]
+
+
+def require_transient(law: ContactLaw, label: str) -> TransientContactLaw:
+    """``law`` if it gives its force from a creepage state, else a clear refusal."""
+    missing = missing_parts(law, TRANSIENT_PARTS)
+    if missing:
+        raise TorsimInputError(
+            f"transient creep needs a law with fast_creep_force and fast_creep_slopes (its force "
+            f"from a creepage state); the contact law '{label}' lacks {', '.join(missing)}",
+            key="contact.transient",
+        )
+    return law
+
+
+# ----------------------------------------------------------------------------- built-ins
+
+
+def _polach(patch, condition, contact):
+    from torsim.model.contact import PolachLaw
+
+    return PolachLaw(patch, condition, contact.v_min)
+
+
+def _fastsim(patch, condition, contact):
+    from torsim.model.creep_laws import FastsimLaw
+
+    return FastsimLaw(
+        patch, condition, contact.v_min, contact.fastsim_grid, contact.fastsim_pressure
+    )
+
+
+def _kalker(patch, condition, contact):
+    from torsim.model.creep_laws import KalkerLinearLaw
+
+    return KalkerLinearLaw(patch, condition, contact.v_min)
+
+
+register_contact_law("polach", _polach)
+register_contact_law("fastsim", _fastsim)
+register_contact_law("kalker", _kalker)
