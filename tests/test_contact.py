@@ -21,9 +21,11 @@ from torsim.model.contact import (
     kalker_coefficients,
     load_condition,
 )
+from torsim.model.laws import make_contact_law
 
 from .conftest import assert_clean_error, run_cli
 
+LAW_NAMES = ("polach", "fastsim", "kalker")
 LINEAR = AdhesionCondition("linear-check", mu0=0.36, k_a=1.0, k_s=1.0, polach_a=1.0, polach_b=0.0)
 
 
@@ -145,16 +147,17 @@ def test_fastsim_within_5_percent_of_polach_up_to_saturation(patch):
     )
 
 
-def test_fig5_equal_initial_slope(patch):
+def test_fig5_equal_initial_slope(br120, patch):
     cond = load_condition("article")
+    polach, fastsim = (make_contact_law(n, patch, cond, br120.contact) for n in LAW_NAMES[:2])
     w = np.array([1e-5, 2e-5])
-    p = adhesion_curve("polach", patch, cond, 36.0, w)
-    f = adhesion_curve("fastsim", patch, cond, 36.0, w)
+    p = adhesion_curve(polach, "polach", 36.0, w)
+    f = adhesion_curve(fastsim, "fastsim", 36.0, w)
     assert f.mu[0] == pytest.approx(p.mu[0], rel=0.02)
     # and beyond the maximum Polach falls while FASTSIM saturates
     w = np.linspace(0, 5, 200)
-    p = adhesion_curve("polach", patch, cond, 36.0, w)
-    f = adhesion_curve("fastsim", patch, cond, 36.0, w)
+    p = adhesion_curve(polach, "polach", 36.0, w)
+    f = adhesion_curve(fastsim, "fastsim", 36.0, w)
     assert p.mu[-1] < 0.8 * p.mu_max
     assert f.mu[-1] == pytest.approx(cond.mu0, rel=3e-3)
 

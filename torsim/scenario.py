@@ -388,7 +388,8 @@ class AdhesionProfile:
             self.wheels.append((bounds, items, times, factors))
 
     def lookup(self, wheel: int, t: float, x: float):
-        """(contact law, C1 factor) for wheel 0 (right) or 1 (left) at time t [s], position x [m]."""
+        """(contact law, C1 factor) for wheel 0 (right) or 1 (left) at time t [s] and
+        position x [m]."""
         bounds, items, times, factors = self.wheels[wheel]
         law, factor = items[bisect.bisect_right(bounds, x) - 1]
         return law, factor * factors[bisect.bisect_right(times, t) - 1]

@@ -8,8 +8,10 @@ operating point and its eigenvalues λ give, per mode, the damped frequency Im �
 damping ratio ζ = −Re λ / |λ|.
 
 Linearised contact: δF_j = ∂F/∂w (r δω_j − δV) + ∂F/∂V δV (the analytic slopes
-``fast_slopes`` of the contact law, ``contact.law`` or a factory: torsim/model/laws.py). Beyond the adhesion maximum ∂F/∂w < 0: the contact then acts on
-each wheel as a negative damper r²·|∂F/∂w| — the mechanism of the article's torsional vibration.
+``fast_slopes`` of the contact law — ``contact.law`` or a factory, torsim/model/laws.py).
+Beyond the adhesion maximum ∂F/∂w < 0: the contact then acts on each wheel as a negative
+damper r²·|∂F/∂w| — the mechanism of the article's torsional vibration. A law without a
+falling branch (FASTSIM, Kalker's linear law) never gives ∂F/∂w < 0: its map stays stable.
 
 Transient creep (``relaxation_length`` σ given, the vehicle's ``contact.transient``): each
 wheel's creepage is a state, σ δξ' = r δω − δV − V_reg δξ − (V/V_reg) ξ0 δV with ξ0 = w0/V_reg,
@@ -40,8 +42,8 @@ import pandas as pd
 import scipy.linalg
 from scipy.optimize import linear_sum_assignment
 
-from torsim.model.contact import contact_patch, regularised_speed, resolve_condition
 from torsim.model.contact import adhesion_maximum as search_adhesion_maximum
+from torsim.model.contact import contact_patch, regularised_speed, resolve_condition
 from torsim.model.drivetrain import chain_matrices
 from torsim.model.laws import (
     ContactLaw,

@@ -107,7 +107,7 @@ class KalkerLinearLaw(CreepageLaw):
     elastic bodies in rolling contact*, 1990, ch. 1: the limit of vanishing creepage).
 
     Valid where the whole patch adheres, i.e. for C |s| ≪ μ Q (on the class 120 patch and the
-    article's rail, |s| ≪ μ0 Q / C ≈ 3.5e-3, a slip of ≪ 2 cm/s at 20 km/h). It has **no
+    article's rail, |s| ≪ μ0 Q / C = 4.0e-3, a slip of ≪ 2 cm/s at 20 km/h). It has **no
     saturation**: the force grows without bound with the slip, so a slip control never finds
     an adhesion maximum — with this law it pulls its traction set value, and nothing limits
     the wheel's force. It knows no friction: C1 (wet sections, adhesion steps) and Polach's C3
@@ -187,9 +187,13 @@ class FastsimLaw(CreepageLaw):
     2049 nodes on a uniform grid over 0 … u_sat) and the closures evaluate the piecewise cubic
     Hermite interpolant with ``math`` only: the interval index is computed (uniform grid, no
     bisection), the cubic by Horner, the slopes from the interpolant's own derivative (so the
-    Jacobian is exact for the force the solver sees). Error against direct FASTSIM: below
-    2e-5 μQ over the table (tests/test_laws.py), far below FASTSIM's own discretisation (the
-    grid-24 FASTSIM differs from the semi-analytic simplified theory by up to 1 %).
+    Jacobian is exact for the force the solver sees). Error against direct FASTSIM, measured
+    on 40 001 points over the whole table on the class 120 patch: 3e-6 μQ with the parabolic
+    pressure (grid 24; 2e-6 at grid 48), 6e-5 μQ with the Hertzian one (grid 24; 4.5e-5 at
+    48), whose discrete force has more kinks at small creepage (one where each element
+    saturates; the √ bound is small near the patch's edges). Both are far below FASTSIM's own
+    discretisation error (grid 24 against the semi-analytic simplified theory: up to 1 %);
+    tests/test_laws.py holds it. A call costs ~0.45 µs, as much as Polach's.
 
     Physics it leaves out, on purpose: FASTSIM has **constant friction** μ0 · C1 — no falling
     branch (Polach's C3 does not apply): the force saturates at μ Q and stays there, however
