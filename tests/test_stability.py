@@ -111,3 +111,25 @@ def test_cli_stability_json_and_plots(tmp_path):
 def test_cli_stability_bad_input():
     assert_clean_error(run_cli("stability", "--slip-range", "1:0:5"), "--slip-range")
     assert_clean_error(run_cli("stability", "--speeds", "0"), "--speeds")
+
+
+def test_laws_without_falling_branch_never_destabilise_the_wheelset_mode(br120):
+    """The mechanism needs ∂F/∂w < 0: FASTSIM (saturates) and Kalker's linear law (rises) keep
+    the wheelset mode damped over the whole slip range where Polach's loses it; at vanishing
+    slip all three share the initial slope, so the mode's damping agrees."""
+    slips = np.concatenate([[2e-4], np.linspace(0.02, 1.5, 30)])
+    maps = {
+        law: stability_map(br120, [20.0], slips, contact_law=law)
+        for law in ("polach", "fastsim", "kalker")
+    }
+    mode = wheelset_mode(maps["polach"])
+    assert critical_slip(maps["polach"], mode)[20.0] is not None
+    smallest = {}
+    for law, frame in maps.items():
+        g = frame[frame["mode"] == mode].sort_values("slip_velocity")
+        smallest[law] = g["damping_ratio"].iloc[0]
+        if law != "polach":
+            assert critical_slip(frame, mode)[20.0] is None
+            assert g["damping_ratio"].min() > 0.0
+    assert smallest["fastsim"] == pytest.approx(smallest["polach"], rel=0.02)
+    assert smallest["kalker"] == pytest.approx(smallest["polach"], rel=0.02)
