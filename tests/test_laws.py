@@ -265,3 +265,18 @@ def test_incomplete_user_law_is_refused(patch, br120):
     veh = load_vehicle("br120", [("contact.transient", True)])
     with pytest.raises(TorsimInputError, match="transient creep needs a law with"):
         Simulation(veh, Scenario(duration=0.01), contact_law=steady_only)
+
+
+def test_working_point_needs_a_law_with_a_maximum():
+    """Kalker's linear law rises without bound: a start 'at 1.2 × the adhesion maximum's slip'
+    has nothing to refer to and is refused in one line naming the key; FASTSIM's plateau
+    begins at a slip that serves as its maximum."""
+    sc = Scenario(duration=0.01, initial_speed_kmh=20.0, hold_speed=True, initial_working_point=1.2)
+    kalker = load_vehicle("br120", [("contact.law", "kalker")])
+    with pytest.raises(TorsimInputError, match="has no adhesion maximum") as info:
+        Simulation(kalker, sc).initial_torque()
+    assert info.value.key == "scenario.initial_working_point"
+    fastsim = Simulation(load_vehicle("br120", [("contact.law", "fastsim")]), sc)
+    w_max, force = fastsim._adhesion_maximum()
+    assert 0.0 < w_max < 0.2
+    assert force == pytest.approx(2 * ARTICLE.mu0 * fastsim.patch.load, rel=2e-3)

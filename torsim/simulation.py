@@ -62,6 +62,7 @@ from torsim.control.motor import PT2Motor
 from torsim.coupling import CreepRelaxation, coupling_functions
 from torsim.errors import TorsimInputError
 from torsim.model.contact import (
+    ADHESION_SEARCH_END,
     adhesion_maximum,
     contact_patch,
     load_condition,
@@ -248,7 +249,15 @@ class Simulation:
         """The scenario's given steady slip velocity at t = 0 [m/s] (``initial_slip``, or
         ``initial_working_point`` × the slip at the adhesion maximum), None if not given."""
         if self.scenario.initial_working_point is not None:
-            return self.scenario.initial_working_point * self._adhesion_maximum()[0]
+            w_max = self._adhesion_maximum()[0]
+            if w_max >= ADHESION_SEARCH_END:  # Kalker's linear law: no maximum to refer to
+                raise TorsimInputError(
+                    f"the contact law '{law_label(self.contact_law)}' has no adhesion maximum "
+                    f"below {ADHESION_SEARCH_END:g} m/s to refer the working point to; give "
+                    "scenario.initial_slip instead",
+                    key="scenario.initial_working_point",
+                )
+            return self.scenario.initial_working_point * w_max
         return self.scenario.initial_slip
 
     def initial_torque(self) -> float:

@@ -572,6 +572,9 @@ def default_slip_grid(max_slip: float = 5.0, n: int = 400) -> np.ndarray:
     return max_slip * np.linspace(0.0, 1.0, n) ** 2
 
 
+ADHESION_SEARCH_END = 5.0  # [m/s] the default search for the adhesion maximum ends here
+
+
 def adhesion_maximum(laws, speed: float, slips=None, refine: bool = False) -> tuple[float, float]:
     """(slip velocity [m/s], total force [N]) where the summed force of ``laws`` — pairs
     (law, C1), one per wheel at one common slip (a statically twisted axle) — is largest at
@@ -583,7 +586,7 @@ def adhesion_maximum(laws, speed: float, slips=None, refine: bool = False) -> tu
     without bound, FASTSIM saturates on a plateau) returns the end of the range or the start of
     the plateau: the largest force the search saw.
     """
-    w = np.linspace(0.0, 5.0, 5001) if slips is None else np.asarray(slips, float)
+    w = np.linspace(0.0, ADHESION_SEARCH_END, 5001) if slips is None else np.asarray(slips, float)
     total = sum(law.force_array(w, speed, c1) for law, c1 in laws)
     k = int(np.argmax(total))
     if refine and 0 < k < len(w) - 1 and total[k + 1] < total[k]:
