@@ -36,8 +36,8 @@ class CreepageLaw:
     function) and ``mu(w, c1)``; define ``creep_slopes(s, w, c1) -> (∂F/∂s [N], ∂F/∂w [N s/m])``
     for an analytic Jacobian, else central differences are taken (relative step 1e-6). Then
     register a factory (torsim.model.laws) or pass one as ``Simulation(...,
-    contact_law=factory)``. The vectorised paths call the scalar ones per sample
-    (post-processing only); a law that needs speed may override them.
+    contact_law=factory)``. The vectorised paths call the scalar ones sample by sample (they
+    serve curves and post-processing, not the solver); override them where that is too slow.
     """
 
     def __init__(self, patch: ContactPatch, v_min: float = 0.1):
