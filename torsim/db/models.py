@@ -19,7 +19,15 @@ Tables and their column names are the public interface users' SQL relies on:
   swing's ``growth_rate`` [1/s], a vibration protection's ``trip_delay_s`` [s], the mean
   tangential force of the axle over the event's window ``traction_mean_n`` [N] and its length
   ``window_s`` [s], and the further metrics of :class:`torsim.analysis.Event`.
-* ``schema_info``: the schema version, checked on open.
+* ``run_metrics`` / ``event_metrics``: every further metric (one declared in
+  :mod:`torsim.db.metrics` without a column of its own) as (run_id | event_id, name, value,
+  text, unit) — a new metric needs no schema change.
+* ``schema_info``: the schema version, checked on open; ``alembic_version``: the Alembic
+  revision of the schema (``torsim/db/migrations``; revision ``schema<N>`` is version N).
+
+A change of these tables is a migration (``torsim/db/migrations/versions``) and a bump of
+``SCHEMA_VERSION``; ``tests/test_migrations.py`` checks that the migrations build exactly these
+tables.
 """
 
 from __future__ import annotations
@@ -29,7 +37,7 @@ from datetime import datetime
 from sqlalchemy import JSON, DateTime, Float, ForeignKey, Integer, String, Text, UniqueConstraint
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3  # version 3: run_metrics, event_metrics (Alembic revision schema3)
 
 
 class Base(DeclarativeBase):
@@ -87,6 +95,7 @@ class Run(Base):
         back_populates="run", cascade="all, delete-orphan"
     )
     parameters: Mapped[list[RunParameter]] = relationship(cascade="all, delete-orphan")
+    metrics: Mapped[list[RunMetric]] = relationship(cascade="all, delete-orphan")
 
 
 class RunParameter(Base):
@@ -130,3 +139,32 @@ class EventRow(Base):
     traction_mean_n: Mapped[float | None] = mapped_column(Float, nullable=True)
     window_s: Mapped[float | None] = mapped_column(Float, nullable=True)
     run: Mapped[Run] = relationship(back_populates="events")
+    metrics: Mapped[list[EventMetric]] = relationship(cascade="all, delete-orphan")
+
+
+class RunMetric(Base):
+    """A further per-run metric (:mod:`torsim.db.metrics`): a number in ``value`` or a text."""
+
+    __tablename__ = "run_metrics"
+    __table_args__ = (UniqueConstraint("run_id", "name"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"), index=True)
+    name: Mapped[str] = mapped_column(String(200))
+    value: Mapped[float | None] = mapped_column(Float, nullable=True)
+    text: Mapped[str | None] = mapped_column(Text, nullable=True)
+    unit: Mapped[str] = mapped_column(String(40))
+
+
+class EventMetric(Base):
+    """A further per-event metric (:mod:`torsim.db.metrics`): a number in ``value`` or a text."""
+
+    __tablename__ = "event_metrics"
+    __table_args__ = (UniqueConstraint("event_id", "name"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    event_id: Mapped[int] = mapped_column(
+        ForeignKey("events.id", ondelete="CASCADE"), index=True
+    )
+    name: Mapped[str] = mapped_column(String(200))
+    value: Mapped[float | None] = mapped_column(Float, nullable=True)
+    text: Mapped[str | None] = mapped_column(Text, nullable=True)
+    unit: Mapped[str] = mapped_column(String(40))

@@ -15,9 +15,17 @@ Several campaigns (several processes) may write to one database at once:
 * A case stored meanwhile by another process running the same campaign is skipped, not an
   error (``add_result`` returns False).
 
-The schema version is recorded in ``schema_info`` and checked on open; a database of another
-version is refused with a clear message. A read-only store (``readonly=True``: ``status``,
-``report``, ``plot``, ``db query``) opens SQLite files with ``mode=ro`` and writes nothing.
+The schema version is recorded in ``schema_info`` (and Alembic's revision in
+``alembic_version``) and checked on open. A writing store upgrades a database of an older
+version in place, by the migrations of :mod:`torsim.db.migrations`, in that same transaction:
+a failed upgrade leaves it as it was; ``upgraded_from`` then says from which version. A
+database newer than this torsim is refused, and so is an older one by a read-only store, with
+the command that upgrades it. A read-only store (``readonly=True``: ``status``, ``report``,
+``plot``, ``db query``) opens SQLite files with ``mode=ro`` and writes nothing.
+
+What is stored per run and per event is declared in :mod:`torsim.db.metrics`: the core
+metrics go into the columns of ``runs``/``events``, the further ones into ``run_metrics``/
+``event_metrics``; a key that no metric declares is refused (:class:`UndeclaredMetric`).
 """
 
 from __future__ import annotations
@@ -33,14 +41,17 @@ from sqlalchemy.engine import Connection
 from sqlalchemy.exc import DBAPIError, IntegrityError
 from sqlalchemy.orm import Session
 
+from torsim.db import metrics
 from torsim.db import readonly as user_sql
 from torsim.db.engine import SQLITE_BUSY_TIMEOUT_S, make_engine, resolve_url, sqlite_path
 from torsim.db.models import (
     SCHEMA_VERSION,
     Base,
     Campaign,
+    EventMetric,
     EventRow,
     Run,
+    RunMetric,
     RunParameter,
     SchemaInfo,
 )
@@ -76,6 +87,7 @@ class Store:
                 )
         self.engine = make_engine(self.url, readonly)
         self.backend = self.engine.dialect.name
+        self.upgraded_from: int | None = None  # schema version before this open upgraded it
         try:
             self._open_schema(create)
             if path is not None and not readonly:
@@ -99,12 +111,9 @@ class Store:
             )
             if version is not None:
                 if version != SCHEMA_VERSION:
-                    raise TorsimInputError(
-                        f"database schema version {version}, this torsim needs {SCHEMA_VERSION}",
-                        source=self.url,
-                    )
+                    self._upgrade(conn, version)
                 return
-            if tables - ours:
+            if tables - ours - {"alembic_version"}:
                 raise TorsimInputError(
                     f"'{self.url}' is not a torsim database: it holds other tables "
                     f"({', '.join(sorted(tables - ours)[:5])}); give another --db",
@@ -120,9 +129,40 @@ class Store:
 
     @staticmethod
     def _create(conn: Connection) -> None:
+        from torsim.db import migrations
+
         Base.metadata.create_all(conn)  # checkfirst: completes a half-created schema too
         conn.execute(SchemaInfo.__table__.delete())
         conn.execute(SchemaInfo.__table__.insert().values(id=1, version=SCHEMA_VERSION))
+        migrations.stamp_head(conn)
+
+    def _upgrade(self, conn: Connection, version: int) -> None:
+        """Migrate a database of schema ``version`` to ``SCHEMA_VERSION`` in ``conn``'s
+        transaction, or refuse: newer than this torsim, older than the baseline, read-only."""
+        from torsim.db import migrations
+
+        where = sqlite_path(self.url) or self.url
+        if version > SCHEMA_VERSION:
+            raise TorsimInputError(
+                f"database schema version {version} is newer than this torsim's "
+                f"{SCHEMA_VERSION}: open it with a newer torsim",
+                source=self.url,
+            )
+        if version < migrations.BASELINE_VERSION:
+            raise TorsimInputError(
+                f"database schema version {version} is older than any this torsim can upgrade "
+                f"(from {migrations.BASELINE_VERSION} on)",
+                source=self.url,
+            )
+        if self.readonly:
+            raise TorsimInputError(
+                f"database schema version {version} is older than this torsim's "
+                f"{SCHEMA_VERSION}: `torsim db upgrade --db {where}` upgrades it in place "
+                "(so does any writing command, e.g. `torsim campaign run`)",
+                source=self.url,
+            )
+        migrations.upgrade(conn, version)
+        self.upgraded_from = version
 
     def _sqlite_wal(self) -> None:
         """WAL journal (readers never block the writer); persistent in the file, so this
@@ -266,6 +306,7 @@ class Store:
                 )
             index = s.scalar(select(func.count(Run.id)).where(Run.campaign_id == camp.id))
             summary = record.get("summary") or {}
+            metrics.check_declared("run", summary, "the ride's summary")
             run = Run(
                 campaign_id=camp.id,
                 case_index=int(index),
@@ -276,14 +317,13 @@ class Store:
                 source_hash=record["source_hash"],
                 speed_kmh=record.get("speed_kmh"),
                 condition=record.get("condition"),
-                speed_end_kmh=summary.get("speed_end_kmh"),
-                axle_torque_peak_nm=summary.get("axle_torque_peak_nm"),
+                **_summary_columns(summary),
                 wall_time_s=record.get("wall_time_s"),
                 torsim_version=record["torsim_version"],
                 exudyn_version=record.get("exudyn_version", ""),
                 finished_at=datetime.now(UTC),
             )
-            _add_children(run, record["params"], record.get("events", []))
+            _add_children(run, record["params"], summary, record.get("events", []))
             s.add(run)
             s.flush()
             return {"stored": True, "run_id": run.id, "campaign": campaign}
@@ -339,27 +379,43 @@ class Store:
         return dict(zip(frame["status"], frame["n"].astype(int), strict=True)) if len(frame) else {}
 
     def events(self, name: str) -> pd.DataFrame:
-        """Every event of campaign ``name`` with its run's columns."""
-        return self._read(
+        """Every event of campaign ``name`` with its run's columns and its further metrics
+        (``event_metrics``, one column each)."""
+        frame = self._read(
             "select e.*, r.speed_kmh, r.adhesion_drop, r.train_mass_t, r.condition, r.params,"
             " r.case_index from events e join runs r on r.id = e.run_id join campaigns c"
             " on c.id = r.campaign_id where c.name = :name and r.status = 'done'"
             " order by r.case_index, e.time_s",
             {"name": name},
         )
+        further = self._read(
+            "select m.event_id as owner, m.name, m.value, m.text from event_metrics m"
+            " join events e on e.id = m.event_id join runs r on r.id = e.run_id"
+            " join campaigns c on c.id = r.campaign_id where c.name = :name",
+            {"name": name},
+        )
+        return _with_further(frame, further)
 
     def runs(self, name: str) -> pd.DataFrame:
-        """Every run of campaign ``name``."""
-        return self._read(
+        """Every run of campaign ``name`` with its further metrics (``run_metrics``)."""
+        frame = self._read(
             "select r.* from runs r join campaigns c on c.id = r.campaign_id"
             " where c.name = :name order by r.case_index",
             {"name": name},
         )
+        further = self._read(
+            "select m.run_id as owner, m.name, m.value, m.text from run_metrics m"
+            " join runs r on r.id = m.run_id join campaigns c on c.id = r.campaign_id"
+            " where c.name = :name",
+            {"name": name},
+        )
+        return _with_further(frame, further)
 
 
 def _run_row(campaign_id: int, result: dict) -> Run:
     """The ORM rows of one finished case."""
     summary = result.get("summary") or {}
+    metrics.check_declared("run", summary, "the run's summary")
     varied = result["params"]
     run = Run(
         campaign_id=campaign_id,
@@ -373,23 +429,32 @@ def _run_row(campaign_id: int, result: dict) -> Run:
         train_mass_t=result.get("train_mass_t"),
         condition=result.get("condition"),
         seed=result.get("seed"),
-        speed_end_kmh=summary.get("speed_end_kmh"),
-        max_total_tangential_force_kn=summary.get("max_total_tangential_force_kn"),
-        axle_torque_peak_nm=summary.get("axle_torque_peak_nm"),
-        controller_switches=summary.get("controller_switches"),
-        wall_time_s=result.get("wall_time_s"),
+        **_summary_columns(summary),
+        wall_time_s=result.get("wall_time_s"),  # the whole case's, not the summary's
         simulated_s=result.get("simulated_s"),
         torsim_version=result["torsim_version"],
         exudyn_version=result["exudyn_version"],
         finished_at=datetime.now(UTC),
     )
-    _add_children(run, varied, result.get("events", []))
+    _add_children(run, varied, summary, result.get("events", []))
     return run
 
 
-def _add_children(run: Run, params: dict, events: list[dict]) -> None:
-    """A run's parameter rows (numbers as ``value``, the rest as ``text``) and event rows
-    (the keys that are columns; NaN → NULL)."""
+def _summary_columns(summary: dict) -> dict:
+    """The core run metrics of ``summary`` that are columns of ``runs`` (NaN → NULL); the
+    case's own wall time (simulation and analysis) is set by the caller."""
+    core = metrics.declared("run")
+    return {
+        k: metrics.column_value(v)
+        for k, v in summary.items()
+        if core[k].column and k != "wall_time_s"
+    }
+
+
+def _add_children(run: Run, params: dict, summary: dict, events: list[dict]) -> None:
+    """A run's parameter rows (numbers as ``value``, the rest as ``text``), further run
+    metrics, and event rows: core metrics into columns (NaN → NULL), further ones as
+    ``event_metrics`` rows. A key no metric declares raises :class:`UndeclaredMetric`."""
     for name, value in params.items():
         num = (
             float(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
@@ -397,14 +462,27 @@ def _add_children(run: Run, params: dict, events: list[dict]) -> None:
         run.parameters.append(
             RunParameter(name=name, value=num, text=None if num is not None else str(value))
         )
-    columns = set(EventRow.__table__.columns.keys()) - {"id", "run_id"}
+    for row in metrics.long_rows("run", summary, "the run's summary"):
+        run.metrics.append(RunMetric(**row))
+    declared = metrics.declared("event")
     for e in events:
-        row = {
-            k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-            for k, v in e.items()
-            if k in columns
-        }
-        run.events.append(EventRow(**row))
+        further = metrics.long_rows("event", e, "an event")  # checks every key first
+        event = EventRow(
+            **{k: metrics.column_value(v) for k, v in e.items() if declared[k].column}
+        )
+        event.metrics.extend(EventMetric(**row) for row in further)
+        run.events.append(event)
+
+
+def _with_further(frame: pd.DataFrame, further: pd.DataFrame) -> pd.DataFrame:
+    """``frame`` (rows with an ``id``) with the long ``further`` metrics (owner, name, value,
+    text) pivoted into one column per name; NaN where a row has no such metric."""
+    if further.empty:
+        return frame
+    value = further["text"].where(further["text"].notna(), further["value"])
+    wide = further.assign(value=value).pivot(index="owner", columns="name", values="value")
+    wide.columns.name = None
+    return frame.merge(wide, left_on="id", right_index=True, how="left")
 
 
 def _definition(spec: dict | None) -> dict:
