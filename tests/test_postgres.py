@@ -143,6 +143,9 @@ def test_db_query_cannot_change_anything(pg, tmp_path):
         "runs",
         "run_parameters",
         "events",
+        "run_metrics",
+        "event_metrics",
+        "alembic_version",
     }
     assert reader.query("select count(*) as n from runs")["n"].tolist() == [1]
     with pytest.raises(TorsimInputError, match=r"time limit of 0.5 s \(--timeout\)"):

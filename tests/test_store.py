@@ -3,6 +3,7 @@ read-only opening, the guards of user SQL, JSON with non-finite floats, bound de
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 import multiprocessing
@@ -11,13 +12,16 @@ import sqlite3
 import pytest
 from sqlalchemy import create_engine
 
-from torsim.db import readonly
+from torsim.analysis import Event
+from torsim.db import metrics, readonly
 from torsim.db.engine import json_dumps, json_loads
-from torsim.db.models import SCHEMA_VERSION, Base
+from torsim.db.metrics import UndeclaredMetric
+from torsim.db.models import SCHEMA_VERSION, Base, EventRow, Run
 from torsim.db.store import Store
 from torsim.errors import TorsimInputError
 
 from .conftest import assert_clean_error, run_cli
+from .inprocess import invoke
 
 
 def file_digest(path) -> str:
@@ -69,8 +73,9 @@ def test_half_created_file_is_completed(tmp_path, left):
     Store(str(path))
     con = sqlite3.connect(path)
     names = {r[0] for r in con.execute("select name from sqlite_master where type = 'table'")}
-    assert names == set(Base.metadata.tables)
+    assert names == set(Base.metadata.tables) | {"alembic_version"}
     assert con.execute("select version from schema_info").fetchall() == [(SCHEMA_VERSION,)]
+    assert con.execute("select version_num from alembic_version").fetchall() == [("schema3",)]
     con.close()
 
 
@@ -225,3 +230,95 @@ def test_bad_db_locations_are_clean_errors(tmp_path):
         proc = run_cli("db", "query", "select 1", "--db", db)
         assert_clean_error(proc, *needles)
     assert not spec.exists()
+
+
+# ---------------------------------------------------------------- declared metrics
+
+
+@pytest.fixture()
+def registry(monkeypatch):
+    """The metric declarations, restored after the test (a test may declare its own)."""
+    monkeypatch.setattr(
+        metrics, "_DECLARED", {owner: dict(m) for owner, m in metrics._DECLARED.items()}
+    )
+    return metrics
+
+
+def test_metric_declarations_agree_with_the_tables():
+    """Every Event field is declared; the core metrics are exactly the columns of events and
+    columns of runs; further metrics never shadow a column."""
+    events, runs = metrics.declared("event"), metrics.declared("run")
+    assert {f.name for f in dataclasses.fields(Event)} <= set(events)
+    event_columns = set(EventRow.__table__.columns.keys()) - {"id", "run_id"}
+    assert {n for n, m in events.items() if m.column} == event_columns
+    run_columns = set(Run.__table__.columns.keys())
+    assert {n for n, m in runs.items() if m.column} <= run_columns
+    assert not {n for n, m in runs.items() if not m.column} & run_columns
+    assert all(m.unit and m.meaning for m in [*events.values(), *runs.values()])
+
+
+def _event(**extra) -> dict:
+    """An event's values as the analysis hands them over (numbers are placeholders)."""
+    values = {f.name: 1.0 for f in dataclasses.fields(Event)}
+    values.update(wheel="left", kind="time_step", change="dry->wet", rails="one", mode=3)
+    return {**values, **extra}
+
+
+def _result(events: list[dict], **summary) -> dict:
+    return {
+        "case_index": 0,
+        "param_hash": "h" * 64,
+        "params": {"scenario.adhesion_drop": 0.5},
+        "status": "done",
+        "summary": {"speed_end_kmh": 20.0, **summary},
+        "events": events,
+        "torsim_version": "t",
+        "exudyn_version": "e",
+    }
+
+
+def test_undeclared_key_is_refused_not_dropped(tmp_path, registry):
+    store = Store(str(tmp_path / "m.db"))
+    cid = store.campaign_id("c", spec={"name": "c"})
+    with pytest.raises(UndeclaredMetric, match=r"an event has the key 'swing_nm'.*declare"):
+        store.add_result(cid, _result([_event(swing_nm=3.0)]))
+    with pytest.raises(UndeclaredMetric, match="the run's summary has the key 'energy_j'"):
+        store.add_result(cid, _result([_event()], energy_j=1.0))
+    assert store.stored_hashes(cid) == set()  # nothing half-stored
+    registry.declare("event", "swing_nm", "Nm", "largest |M_t| over M_t before the change")
+    assert store.add_result(cid, _result([_event(swing_nm=3.0)]))
+    with pytest.raises(ValueError, match="already declared"):
+        registry.declare("event", "swing_nm", "kNm", "another unit under the same name")
+
+
+def test_a_declared_metric_lands_in_the_database(tmp_path, registry, monkeypatch):
+    """A new per-event metric — the swing of the axle torque over its value before the change —
+    is declared once and computed by the analysis; a campaign stores it in event_metrics, and
+    `db query` and Store.events read it back equal to the same difference of its core columns."""
+    from torsim.analysis import Event as EventClass
+    from torsim.campaigns.runner import run_campaign
+    from torsim.campaigns.spec import load_campaign
+
+    from .test_campaigns import small_campaign
+
+    registry.declare("event", "swing_nm", "Nm", "largest |M_t| over M_t before the change")
+    plain = EventClass.to_dict
+    monkeypatch.setattr(
+        EventClass, "to_dict", lambda e: {**plain(e), "swing_nm": e.mt_abs_max - e.mt_before}
+    )
+    path = tmp_path / "metric.db"
+    spec = load_campaign(str(small_campaign(tmp_path, "swing", "[0.3, 0.6]", 0.3)))
+    assert run_campaign(spec, Store(str(path)), workers=1).done == 2
+    sql = (
+        "select e.mt_abs_max - e.mt_before as expected, m.value, m.unit from events e"
+        " join event_metrics m on m.event_id = e.id and m.name = 'swing_nm' order by e.id"
+    )
+    result = invoke("db", "query", sql, "--db", path, "--format", "csv")
+    assert result.exit_code == 0, result.stderr
+    rows = [line.split(",") for line in result.stdout.strip().splitlines()[1:]]
+    assert len(rows) == 2 and {r[2] for r in rows} == {"Nm"}
+    assert [float(r[1]) for r in rows] == pytest.approx([float(r[0]) for r in rows], rel=1e-12)
+    events = Store(str(path), readonly=True).events("swing")
+    assert events["swing_nm"].tolist() == pytest.approx(
+        (events["mt_abs_max"] - events["mt_before"]).tolist(), rel=1e-12
+    )

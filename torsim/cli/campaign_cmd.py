@@ -1,4 +1,4 @@
-"""``torsim campaign run|list|status|plot|report`` and ``torsim db query``."""
+"""``torsim campaign run|list|status|plot|report`` and ``torsim db query|upgrade``."""
 
 from __future__ import annotations
 
@@ -39,6 +39,10 @@ def run(
     spec = load_campaign(campaign)
     store = Store(db)
     console = Console(stderr=True)
+    if store.upgraded_from is not None:
+        console.print(
+            f"database upgraded in place: schema {store.upgraded_from} -> {store.version}"
+        )
     state = {"failed": 0}
     # no auto-refresh thread: worker processes are forked while the bar is shown. The bar
     # starts once the campaign is checked (definition, scheduler), so a refusal is one line.
@@ -305,3 +309,20 @@ def query(
         for row in frame.itertuples(index=False):
             table.add_row(*[f"{v:.6g}" if isinstance(v, float) else str(v) for v in row])
         Console(width=200).print(table)
+
+
+@db_app.command("upgrade")
+@clean_errors
+def upgrade(db: str = typer.Option(None, "--db", help=DB_HELP)) -> None:
+    """Upgrade the database's schema to this torsim's, in place, in one transaction.
+
+    Nothing stored is changed; writing commands (campaign run, ride import) do the same when
+    they open an older database. A database newer than this torsim is refused.
+    """
+    from torsim.db.store import Store
+
+    store = Store(db, create=False)
+    if store.upgraded_from is None:
+        typer.echo(f"{store.url}: schema {store.version}, nothing to upgrade")
+    else:
+        typer.echo(f"{store.url}: upgraded from schema {store.upgraded_from} to {store.version}")

@@ -87,6 +87,7 @@ class Store:
                 )
         self.engine = make_engine(self.url, readonly)
         self.backend = self.engine.dialect.name
+        self.version = SCHEMA_VERSION  # the schema version of the database once opened
         self.upgraded_from: int | None = None  # schema version before this open upgraded it
         try:
             self._open_schema(create)
@@ -161,7 +162,14 @@ class Store:
                 "(so does any writing command, e.g. `torsim campaign run`)",
                 source=self.url,
             )
-        migrations.upgrade(conn, version)
+        from alembic.util import CommandError
+
+        try:
+            migrations.upgrade(conn, version)
+        except CommandError as exc:  # e.g. a revision this torsim does not know
+            raise TorsimInputError(
+                f"cannot upgrade database schema version {version}: {exc}", source=self.url
+            ) from None
         self.upgraded_from = version
 
     def _sqlite_wal(self) -> None:
@@ -467,9 +475,7 @@ def _add_children(run: Run, params: dict, summary: dict, events: list[dict]) -> 
     declared = metrics.declared("event")
     for e in events:
         further = metrics.long_rows("event", e, "an event")  # checks every key first
-        event = EventRow(
-            **{k: metrics.column_value(v) for k, v in e.items() if declared[k].column}
-        )
+        event = EventRow(**{k: metrics.column_value(v) for k, v in e.items() if declared[k].column})
         event.metrics.extend(EventMetric(**row) for row in further)
         run.events.append(event)
 

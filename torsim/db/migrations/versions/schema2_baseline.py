@@ -60,9 +60,9 @@ def upgrade() -> None:
         sa.Column("torsim_version", sa.String(length=40), nullable=False),
         sa.Column("exudyn_version", sa.String(length=40), nullable=False),
         sa.Column("finished_at", sa.DateTime(), nullable=False),
-        sa.ForeignKeyConstraint(["campaign_id"], ["campaigns.id"], ondelete="CASCADE"),
         sa.PrimaryKeyConstraint("id"),
         sa.UniqueConstraint("campaign_id", "param_hash"),
+        sa.ForeignKeyConstraint(["campaign_id"], ["campaigns.id"], ondelete="CASCADE"),
     )
     op.create_index("ix_runs_campaign_id", "runs", ["campaign_id"])
     op.create_index("ix_runs_source_hash", "runs", ["source_hash"])

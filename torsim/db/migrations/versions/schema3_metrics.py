@@ -27,9 +27,9 @@ def _metric_table(name: str, owner: str, owner_table: str) -> None:
         sa.Column("value", sa.Float(), nullable=True),
         sa.Column("text", sa.Text(), nullable=True),
         sa.Column("unit", sa.String(length=40), nullable=False),
-        sa.ForeignKeyConstraint([owner], [f"{owner_table}.id"], ondelete="CASCADE"),
         sa.PrimaryKeyConstraint("id"),
         sa.UniqueConstraint(owner, "name"),
+        sa.ForeignKeyConstraint([owner], [f"{owner_table}.id"], ondelete="CASCADE"),
     )
     op.create_index(f"ix_{name}_{owner}", name, [owner])
 
