@@ -235,3 +235,63 @@ def test_definition_binding_and_bad_urls(pg, tmp_path):
     assert sql(pg, "select params::text from runs") == [('{"scenario.adhesion_drop": 0.6}',)]
     missing = sqlalchemy_url(pg).set(database="torsim_no_such_db").render_as_string(False)
     assert_clean_error(run_cli("db", "query", "select 1", "--db", missing), "--db")
+
+
+def test_release_database_is_upgraded_by_migration(pg, monkeypatch):
+    """A PostgreSQL database of schema 2, as the release before migrations left it (built by
+    the baseline revision, no alembic_version, holding the rows of tests/data/schema2.db), is
+    upgraded in place on a writing open with every row and value kept; an upgrade that fails
+    half-way leaves it as it was (DDL is transactional on PostgreSQL)."""
+    from alembic import command
+    from sqlalchemy import select
+
+    from torsim.db import migrations
+    from torsim.db.engine import make_engine
+    from torsim.db.models import Base
+
+    from .test_migrations import RELEASE_DB, RELEASE_TABLES
+
+    release = make_engine(f"sqlite:///{RELEASE_DB}", readonly=True)
+    server = make_engine(pg, readonly=False)
+    tables = [Base.metadata.tables[t] for t in ("campaigns", "runs", "run_parameters", "events")]
+
+    def rows(engine) -> dict[str, list[tuple]]:
+        with engine.connect() as conn:
+            return {t.name: conn.execute(select(t).order_by(t.c.id)).all() for t in tables}
+
+    with server.begin() as conn:
+        command.upgrade(migrations.config(conn), "schema2")
+        conn.exec_driver_sql("drop table alembic_version")  # the release had none
+        stored = rows(release)
+        for table in tables:
+            conn.execute(table.insert(), [r._asdict() for r in stored[table.name]])
+    assert sql(pg, "select version from schema_info") == [(2,)]
+    assert_clean_error(run_cli("db", "query", "select 1", "--db", pg), "torsim db upgrade")
+
+    real = migrations.upgrade
+
+    def upgrade_then_fail(conn, version):
+        real(conn, version)
+        conn.exec_driver_sql("select * from no_such_table")
+
+    monkeypatch.setattr(migrations, "upgrade", upgrade_then_fail)
+    with pytest.raises(TorsimInputError, match="no_such_table"):
+        Store(pg)
+    public = "select tablename from pg_tables where schemaname = 'public' order by 1"
+    assert [t for (t,) in sql(pg, public)] == sorted(RELEASE_TABLES)
+    assert sql(pg, "select version from schema_info") == [(2,)]
+    monkeypatch.setattr(migrations, "upgrade", real)
+
+    store = Store(pg)
+    assert store.upgraded_from == 2
+    assert sql(pg, "select version from schema_info") == [(SCHEMA_VERSION,)]
+    assert sql(pg, "select version_num from alembic_version") == [("schema3",)]
+    assert rows(server) == stored  # every row, every value (JSON with inf included)
+    assert sum(len(v) for v in stored.values()) > 0
+    reader = Store(pg, readonly=True)
+    assert reader.status("release_v2") == {"done": 2, "failed": 1}
+    measured = {r.id for r in stored["runs"] if r.origin == "measured"}
+    assert len(reader.events("measured_ride")) == sum(
+        e.run_id in measured for e in stored["events"]
+    )
+    assert Store(pg).upgraded_from is None  # once
