@@ -205,5 +205,13 @@ def test_migrations_build_exactly_the_models(tmp_path, release_db):
             diff = compare_metadata(MigrationContext.configure(conn), Base.metadata)
         assert diff == [], (path.name, diff)
     created = tmp_path / "created.db"
-    Store(str(created))  # a new file: create_all + stamp, no migrations run
+    Store(str(created))  # a new file: create_all + torsim's stamp, no migrations run
     assert dump(created)["ddl"] == dump(head)["ddl"]
+    version_table = (
+        "select sql, (select group_concat(version_num) from alembic_version)"
+        " from sqlite_master where name = 'alembic_version'"
+    )
+    by_alembic, by_torsim = (
+        sqlite3.connect(p).execute(version_table).fetchall() for p in (head, created)
+    )
+    assert by_torsim == by_alembic == [(by_alembic[0][0], "schema3")]

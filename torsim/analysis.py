@@ -69,7 +69,8 @@ WHEELSET_MODE = 2  # index of the wheelset torsion mode (article: mode 3) in the
 
 @dataclass
 class Event:
-    """Metrics of one adhesion change at one wheel (names are the database's columns)."""
+    """Metrics of one adhesion change at one wheel; each field is declared, with its unit, in
+    :mod:`torsim.db.metrics` (the store refuses an undeclared one)."""
 
     wheel: str
     time_s: float

@@ -12,18 +12,26 @@ under the schema's advisory lock — so that a failed upgrade leaves the databas
 two processes never upgrade at once. Read-only commands refuse an older file and name the
 command that upgrades it.
 
-Alembic is imported only here, only when a database is created or upgraded: opening a current
-database does not pay for it.
+Alembic is imported only here, only when a database is upgraded: opening a current database or
+creating a new one does not pay for it.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
+from sqlalchemy import Column, MetaData, PrimaryKeyConstraint, String, Table
 from sqlalchemy.engine import Connection
 
 BASELINE_VERSION = 2  # the oldest schema version that can be upgraded
 _HERE = Path(__file__).parent
+# Alembic's version table, as alembic.runtime.migration.MigrationContext defines it
+_VERSION_TABLE = Table(
+    "alembic_version",
+    MetaData(),
+    Column("version_num", String(32), nullable=False),
+    PrimaryKeyConstraint("version_num", name="alembic_version_pkc"),
+)
 
 
 def revision_of(version: int) -> str:
@@ -49,10 +57,14 @@ def head() -> str:
 
 
 def stamp_head(connection: Connection) -> None:
-    """Record a schema just built from the models as the newest revision."""
-    from alembic import command
+    """Record a schema just built from the models as the newest revision: the table and row
+    ``alembic stamp head`` writes, written without importing Alembic (0.3 s of a new
+    database's first open; ``tests/test_migrations.py`` checks that both are the same)."""
+    from torsim.db.models import SCHEMA_VERSION
 
-    command.stamp(config(connection), "head")
+    _VERSION_TABLE.create(connection, checkfirst=True)
+    connection.execute(_VERSION_TABLE.delete())
+    connection.execute(_VERSION_TABLE.insert().values(version_num=revision_of(SCHEMA_VERSION)))
 
 
 def upgrade(connection: Connection, stored_version: int) -> None:
