@@ -4,8 +4,9 @@ A metric is a number (or a short text) that a case or an imported ride produces 
 ``Simulation.summary()`` for a run, a field of :class:`torsim.analysis.Event` for an event —
 and that the store writes into the database. Each is declared here, once, with its unit and
 a one-line meaning; the store refuses a key that is not declared (:class:`UndeclaredMetric`),
-so nothing a simulation computes is dropped on the way into the database without notice, and
-``tests/test_store.py`` checks that every ``Event`` field and every summary key is declared.
+so nothing a simulation computes is dropped on the way into the database without notice.
+``tests/test_store.py`` checks that every ``Event`` field is declared and that the core
+metrics are exactly the columns; every test that stores a campaign stores real summaries.
 
 Two kinds:
 

@@ -104,7 +104,7 @@ class Store:
             if self.backend == "postgresql" and not self.readonly:
                 conn.execute(text("select pg_advisory_xact_lock(:k)"), {"k": _SCHEMA_LOCK_KEY})
             tables = set(inspect(conn).get_table_names())
-            ours = set(Base.metadata.tables)
+            ours = set(Base.metadata.tables) | {"alembic_version"}
             version = (
                 conn.execute(select(SchemaInfo.version).where(SchemaInfo.id == 1)).scalar()
                 if "schema_info" in tables
@@ -114,7 +114,7 @@ class Store:
                 if version != SCHEMA_VERSION:
                     self._upgrade(conn, version)
                 return
-            if tables - ours - {"alembic_version"}:
+            if tables - ours:
                 raise TorsimInputError(
                     f"'{self.url}' is not a torsim database: it holds other tables "
                     f"({', '.join(sorted(tables - ours)[:5])}); give another --db",
@@ -314,7 +314,6 @@ class Store:
                 )
             index = s.scalar(select(func.count(Run.id)).where(Run.campaign_id == camp.id))
             summary = record.get("summary") or {}
-            metrics.check_declared("run", summary, "the ride's summary")
             run = Run(
                 campaign_id=camp.id,
                 case_index=int(index),
@@ -423,7 +422,6 @@ class Store:
 def _run_row(campaign_id: int, result: dict) -> Run:
     """The ORM rows of one finished case."""
     summary = result.get("summary") or {}
-    metrics.check_declared("run", summary, "the run's summary")
     varied = result["params"]
     run = Run(
         campaign_id=campaign_id,
@@ -450,7 +448,9 @@ def _run_row(campaign_id: int, result: dict) -> Run:
 
 def _summary_columns(summary: dict) -> dict:
     """The core run metrics of ``summary`` that are columns of ``runs`` (NaN → NULL); the
-    case's own wall time (simulation and analysis) is set by the caller."""
+    case's own wall time (simulation and analysis) is set by the caller. A key no metric
+    declares raises :class:`UndeclaredMetric`."""
+    metrics.check_declared("run", summary, "the run's summary")
     core = metrics.declared("run")
     return {
         k: metrics.column_value(v)
