@@ -243,6 +243,8 @@ def test_release_database_is_upgraded_by_migration(pg, monkeypatch):
     upgraded in place on a writing open with every row and value kept; an upgrade that fails
     half-way leaves it as it was (DDL is transactional on PostgreSQL)."""
     from alembic import command
+    from alembic.autogenerate import compare_metadata
+    from alembic.runtime.migration import MigrationContext
     from sqlalchemy import select
 
     from torsim.db import migrations
@@ -287,6 +289,8 @@ def test_release_database_is_upgraded_by_migration(pg, monkeypatch):
     assert sql(pg, "select version from schema_info") == [(SCHEMA_VERSION,)]
     assert sql(pg, "select version_num from alembic_version") == [("schema3",)]
     assert rows(server) == stored  # every row, every value (JSON with inf included)
+    with server.connect() as conn:  # the migrated schema is the models' (types, keys, indexes)
+        assert compare_metadata(MigrationContext.configure(conn), Base.metadata) == []
     assert sum(len(v) for v in stored.values()) > 0
     reader = Store(pg, readonly=True)
     assert reader.status("release_v2") == {"done": 2, "failed": 1}
