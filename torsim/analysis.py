@@ -68,7 +68,8 @@ BEFORE = 0.02  # [s] averaging span before an event
 
 @dataclass
 class Event:
-    """Metrics of one adhesion change at one wheel (names are the database's columns)."""
+    """Metrics of one adhesion change at one wheel; each field is declared, with its unit, in
+    :mod:`torsim.db.metrics` (the store refuses an undeclared one)."""
 
     wheel: str
     time_s: float
