@@ -135,12 +135,14 @@ def test_campaign_stores_events_per_wheel(tmp_path):
     assert proc.returncode == 0, proc.stderr
     con = sqlite3.connect(db)
     rows = con.execute(
-        "select r.adhesion_drop, e.wheel, e.d_mu from events e join runs r on e.run_id = r.id "
+        "select r.adhesion_drop, e.wheel, m.text, e.d_mu from events e "
+        "join runs r on e.run_id = r.id "
+        "join event_metrics m on m.event_id = e.id and m.name = 'wheel_inertia' "
         "order by r.adhesion_drop"
     ).fetchall()
     con.close()
-    assert [(drop, wheel) for drop, wheel, _ in rows] == [(0.2, "left"), (0.4, "left")]
-    assert rows[1][2] < rows[0][2] < 0  # the larger drop is the larger fall of μ
+    assert [row[:3] for row in rows] == [(0.2, "left", "left_wheel"), (0.4, "left", "left_wheel")]
+    assert rows[1][3] < rows[0][3] < 0  # the larger drop is the larger fall of μ
 
 
 def test_gear_stages_reflect_by_their_own_ratio(nose):

@@ -98,6 +98,7 @@ class Event:
     trip_delay_s: float = float("nan")  # [s] event → first trip of a vibration protection
     traction_mean_n: float = float("nan")  # [N] mean tangential force of both wheels, window
     window_s: float = float("nan")  # [s] length of the event's window
+    wheel_inertia: str = ""  # the drive train's inertia of ``wheel`` (e.g. "left_wheel")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -323,6 +324,7 @@ def torsional_events(result, axle_diameter: float | None = None) -> list[Event]:
                 trip_delay_s=_trip_delay(d, win, te),
                 traction_mean_n=_traction(d, win),
                 window_s=float(t_end - te),
+                wheel_inertia=wheel_name[wheel],
             )
         )
     return out

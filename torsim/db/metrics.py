@@ -216,3 +216,10 @@ for _name, _unit, _meaning in [
     ("window_s", "s", "length of the event's window"),
 ]:
     declare("event", _name, _unit, _meaning, column=True)
+
+declare(
+    "event",
+    "wheel_inertia",
+    "text",
+    "the drive train's inertia of the event's wheel (drivetrain.right_wheel / left_wheel)",
+)
