@@ -157,6 +157,82 @@ def pt2(t, t0, mset, cc, cs, sigma, wd):
     return mset + math.exp(-sigma * tau) * (cc * math.cos(wd * tau) + cs * math.sin(wd * tau))
 
 
+# Controller and motor state between samples (one float array, so that both references share
+# the sampling code): Schwartz's branch (1 = raising the torque), the speed set value [rad/s],
+# the filtered acceleration [m/s^2], the acceleration stored at the last torque peak, the torque
+# extremum of the current branch, the smoothed torque [Nm], the speed at the last sample, the
+# switch count; then the PT2's M(t) = M_set + e^(-σ(t-t0)) (c_c cos ω_d(t-t0) + c_s sin ...).
+BRANCH, SPEED_SET, ACCEL, STORED, PEAK, SMOOTH, PREV, SWITCHES, T0, MSET, CC, CS = range(12)
+
+
+@njit(cache=True)
+def control_start(speed, m0, ctrl):
+    """The controller state at the start (unloaded, raising branch)."""
+    c = np.zeros(12)
+    c[BRANCH], c[SPEED_SET] = 1.0, speed + m0 / ctrl[0]
+    c[PEAK] = c[SMOOTH] = c[MSET] = m0
+    c[PREV] = speed
+    return c
+
+
+@njit(cache=True)
+def control_sample(c, speed, t, ctrl, r, ts, sigma, wd):
+    """One controller sample at time ``t`` [s] on the measured wheel-side rotor ``speed``
+    [rad/s]; ctrl = [k_p, delta_a, delta_m_wheel, limit, alpha, beta, a_limit]. Updates ``c``
+    and hands the new torque set value to the PT2, carrying M and dM/dt over (exact PT2)."""
+    k_p, da, dm, lim, alpha, beta, alim = (
+        ctrl[0],
+        ctrl[1],
+        ctrl[2],
+        ctrl[3],
+        ctrl[4],
+        ctrl[5],
+        ctrl[6],
+    )
+    a_meas = r * (speed - c[PREV]) / ts
+    accel = c[ACCEL] + alpha * (a_meas - c[ACCEL])
+    accel = min(max(accel, -alim), alim)
+    c[ACCEL] = accel
+    a_set = accel + da if c[BRANCH] == 1.0 else c[STORED] - da
+    c[PREV] = speed
+    speed_set = c[SPEED_SET] + a_set / r * ts
+    torque = k_p * (speed_set - speed)
+    if torque > lim:
+        torque = lim
+        speed_set = speed + torque / k_p
+    elif torque < 0.0:
+        torque = 0.0
+        speed_set = speed
+    c[SPEED_SET] = speed_set
+    smooth = c[SMOOTH] + beta * (torque - c[SMOOTH])
+    c[SMOOTH] = smooth
+    if c[BRANCH] == 1.0:
+        if smooth > c[PEAK]:
+            c[PEAK] = smooth
+            c[STORED] = accel
+        elif smooth < c[PEAK] - dm:
+            c[BRANCH] = 0.0
+            c[PEAK] = smooth
+            c[SWITCHES] += 1.0
+    else:
+        if smooth < c[PEAK]:
+            c[PEAK] = smooth
+        if smooth > c[PEAK] + dm or torque == 0.0:
+            c[BRANCH] = 1.0
+            c[PEAK] = smooth
+            c[SWITCHES] += 1.0
+    # PT2: carry M, M' over to the new set value
+    tau = t - c[T0]
+    e = math.exp(-sigma * tau)
+    cos, sin = math.cos(wd * tau), math.sin(wd * tau)
+    cc, cs = c[CC], c[CS]
+    m_now = c[MSET] + e * (cc * cos + cs * sin)
+    rate = e * ((cs * wd - sigma * cc) * cos - (cc * wd + sigma * cs) * sin)
+    c[T0], c[MSET] = t, torque
+    c[CC] = m_now - torque
+    c[CS] = (rate + sigma * c[CC]) / wd
+
+
 @njit(cache=True)
 def simulate(y0, m0, t_end, h, ts, model, sigma, wd, ctrl, out_every, axle_k, axle_d):
     """Integrate; ctrl = [k_p, delta_a, delta_m_wheel, limit, alpha, beta, a_limit].
@@ -167,24 +243,7 @@ def simulate(y0, m0, t_end, h, ts, model, sigma, wd, ctrl, out_every, axle_k, ax
     y = y0.copy()
     nout = steps // out_every + 1
     out = np.zeros((nout, 6))
-    # PT2 state (exact per sample) and controller state
-    t0, mset, cc, cs = 0.0, m0, 0.0, 0.0
-    k_p, da, dm, lim, alpha, beta, alim = (
-        ctrl[0],
-        ctrl[1],
-        ctrl[2],
-        ctrl[3],
-        ctrl[4],
-        ctrl[5],
-        ctrl[6],
-    )
-    branch, speed_set = 1, y[n + im] + m0 / k_p
-    accel = 0.0
-    stored = 0.0
-    peak = m0
-    smooth = m0
-    prev = y[n + im]
-    switches = 0
+    c = control_start(y[n + im], m0, ctrl)
     size = 2 * n + 2
     f, g, base = np.zeros(size), np.zeros(size), np.zeros(size)
     z1, z2 = np.zeros(size), np.zeros(size)
@@ -194,53 +253,16 @@ def simulate(y0, m0, t_end, h, ts, model, sigma, wd, ctrl, out_every, axle_k, ax
     for step in range(steps):
         t = step * h
         if step % per_sample == 0:  # controller sample at the start of the step
-            speed = y[n + im]
-            a_meas = r * (speed - prev) / ts
-            accel += alpha * (a_meas - accel)
-            accel = min(max(accel, -alim), alim)
-            a_set = accel + da if branch == 1 else stored - da
-            prev = speed
-            speed_set += a_set / r * ts
-            torque = k_p * (speed_set - speed)
-            if torque > lim:
-                torque = lim
-                speed_set = speed + torque / k_p
-            elif torque < 0.0:
-                torque = 0.0
-                speed_set = speed
-            smooth += beta * (torque - smooth)
-            if branch == 1:
-                if smooth > peak:
-                    peak = smooth
-                    stored = accel
-                elif smooth < peak - dm:
-                    branch = 0
-                    peak = smooth
-                    switches += 1
-            else:
-                if smooth < peak:
-                    peak = smooth
-                if smooth > peak + dm or torque == 0.0:
-                    branch = 1
-                    peak = smooth
-                    switches += 1
-            # PT2: carry M, M' over to the new set value
-            tau = t - t0
-            e = math.exp(-sigma * tau)
-            c, s = math.cos(wd * tau), math.sin(wd * tau)
-            m_now = mset + e * (cc * c + cs * s)
-            rate = e * ((cs * wd - sigma * cc) * c - (cc * wd + sigma * cs) * s)
-            t0, mset = t, torque
-            cc = m_now - torque
-            cs = (rate + sigma * cc) / wd
+            control_sample(c, y[n + im], t, ctrl, r, ts, sigma, wd)
         if step % out_every == 0:
             fr = polach(y[n + ir] * r - y[2 * n + 1], y[2 * n + 1], pr)[0]
             fl = polach(y[n + il] * r - y[2 * n + 1], y[2 * n + 1], pl)[0]
             out[k_out, 0], out[k_out, 1] = t, y[2 * n + 1]
-            out[k_out, 2], out[k_out, 3], out[k_out, 4] = fr, fl, mset
+            out[k_out, 2], out[k_out, 3], out[k_out, 4] = fr, fl, c[MSET]
             out[k_out, 5] = axle_k * (y[ir] - y[il]) + axle_d * (y[n + ir] - y[n + il])
             k_out += 1
         # SDIRK2: stage 1 at t + γh, stage 2 at t + h (simplified Newton per stage)
+        t0, mset, cc, cs = c[T0], c[MSET], c[CC], c[CS]
         m1 = pt2(t + GAMMA * h, t0, mset, cc, cs, sigma, wd)
         z1[:] = y
         stage(z1, y, m1, model, GAMMA * h, f, jac, mat, piv, g)
@@ -250,11 +272,12 @@ def simulate(y0, m0, t_end, h, ts, model, sigma, wd, ctrl, out_every, axle_k, ax
         z2[:] = z1
         stage(z2, base, m2, model, GAMMA * h, f, jac, mat, piv, g)
         y[:] = z2
-    return out[:k_out], y, switches
+    return out[:k_out], y, int(c[SWITCHES])
 
 
-def reference_run(vehicle, scenario, step=1e-4, output_step=1e-3):
-    """Run the reference on a torsim Vehicle/Scenario (constant adhesion, vehicle free)."""
+def reference_inputs(vehicle, scenario) -> dict:
+    """The reference's numbers for a torsim Vehicle/Scenario (constant adhesion, vehicle free):
+    parameter values only, taken from torsim's parameter set; the equations are this module's."""
     from torsim.simulation import Simulation  # only for the steady initial state's numbers
 
     if scenario.hold_speed or scenario.all_sections() or scenario.all_steps():
@@ -317,30 +340,53 @@ def reference_run(vehicle, scenario, step=1e-4, output_step=1e-3):
         ]
     )
     axle = dt.springs[dt.axle]
-    start = time.perf_counter()
-    model = (n, jinv, kmat, dmat, im, ir, il, r, train.mass_per_axle, p, p, res)
-    out, y, switches = simulate(
-        y0,
-        m0,
-        scenario.end_time,
-        step,
-        c.sample_time,
-        model,
-        sigma,
-        wd,
-        ctrl,
-        int(round(output_step / step)),
-        axle.stiffness,
-        axle.damping,
-    )
-    wall = time.perf_counter() - start
     return {
-        "speed_end_kmh": float(y[2 * n + 1] * 3.6),
+        "y0": y0,
+        "m0": m0,
+        "t_end": scenario.end_time,
+        "ts": c.sample_time,
+        "model": (n, jinv, kmat, dmat, im, ir, il, r, train.mass_per_axle, p, p, res),
+        "sigma": sigma,
+        "wd": wd,
+        "ctrl": ctrl,
+        "axle_k": axle.stiffness,
+        "axle_d": axle.damping,
+        "driven_axles": train.driven_axles,
+    }
+
+
+def summarise(out, speed_end, switches, driven_axles, wall) -> dict:
+    """The figures both references report, from the output columns of :func:`simulate`."""
+    return {
+        "speed_end_kmh": float(speed_end * 3.6),
         "max_total_tangential_force_kn": float(
-            (out[:, 2] + out[:, 3]).max() * train.driven_axles / 1e3
+            (out[:, 2] + out[:, 3]).max() * driven_axles / 1e3
         ),
         "controller_switches": int(switches),
         "axle_torque_peak_nm": float(np.abs(out[:, 5]).max()),
         "wall_time_s": wall,
         "series": out,
     }
+
+
+def reference_run(vehicle, scenario, step=1e-4, output_step=1e-3):
+    """Run the SDIRK2 reference at the fixed ``step`` [s] on a torsim Vehicle/Scenario."""
+    i = reference_inputs(vehicle, scenario)
+    n = i["model"][0]
+    start = time.perf_counter()
+    out, y, switches = simulate(
+        i["y0"],
+        i["m0"],
+        i["t_end"],
+        step,
+        i["ts"],
+        i["model"],
+        i["sigma"],
+        i["wd"],
+        i["ctrl"],
+        int(round(output_step / step)),
+        i["axle_k"],
+        i["axle_d"],
+    )
+    wall = time.perf_counter() - start
+    return summarise(out, y[2 * n + 1], switches, i["driven_axles"], wall)
