@@ -359,9 +359,7 @@ def summarise(out, speed_end, switches, driven_axles, wall) -> dict:
     """The figures both references report, from the output columns of :func:`simulate`."""
     return {
         "speed_end_kmh": float(speed_end * 3.6),
-        "max_total_tangential_force_kn": float(
-            (out[:, 2] + out[:, 3]).max() * driven_axles / 1e3
-        ),
+        "max_total_tangential_force_kn": float((out[:, 2] + out[:, 3]).max() * driven_axles / 1e3),
         "controller_switches": int(switches),
         "axle_torque_peak_nm": float(np.abs(out[:, 5]).max()),
         "wall_time_s": wall,
