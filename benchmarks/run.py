@@ -1,28 +1,42 @@
 """torsim benchmarks B1–B6 (run on demand, not part of the test suite).
 
     .venv/bin/pip install -e ".[bench,dask]" && .venv/bin/python -m benchmarks.run
+    .venv/bin/python -m benchmarks.run --only B2,B3 [--baseline COMMIT|none]
 
 B1  acceleration scenario, 20 s simulated, at the converged step: wall time (median of 5 runs)
     and real-time factor; beside it, in the same loop, the run with transient creep
-    (``contact.transient = true``) and the former Newton policy;
-B2  the same equations in an independent compiled reference (benchmarks/reference_numba.py),
-    each at its own converged step: the ratio torsim / reference and how far the results agree;
-B3  the adhesion_drop campaign (20 runs) with 1 and 2 workers: wall time and speed-up;
+    (``contact.transient = true``) and the former Newton policy; and against the baseline
+    commit (``--baseline``, default today's main 510804b), each tree in a process of its own,
+    runs interleaved: current / baseline (target ≤ 0.5);
+B2  the same equations in two independent compiled references, each converged: explicit
+    Dormand–Prince 5(4) with step-size control (benchmarks/reference_dopri.py; the ratio
+    torsim / reference, target ≤ 4) and SDIRK2 at a fixed step (benchmarks/reference_numba.py);
+    how far the results agree, and the explicit reference's tolerance halved in the same run;
+B3  the adhesion_drop campaign (20 runs) with 1 and 2 workers: in-process local workers, and on
+    a real Dask cluster (``dask scheduler`` and ``dask worker`` started from the command line,
+    ``torsim campaign run --scheduler``): wall time, speed-up (target ≥ 1.7) and whether the
+    stored results are identical, row by row, to a local run's;
 B4  peak RSS of one worker running one case, and the database size after wet_intervals;
 B5  Polach force per scalar call (µs), the user-function path and the plain method;
 B6  campaign throughput: the whole `torsim campaign run` command on 2 workers for
     adhesion_drop and wet_intervals (the main job; target: wet_intervals within 2 minutes),
-    wall time (median of 3) and cases per minute.
+    wall time (median of 3) and cases per minute, against the baseline commit in the same run,
+    interleaved (target: throughput ≥ 3× the baseline's).
 
 Timings are medians, ratios are taken within the same run. Results are printed as a table and
-written to benchmarks/results/<date>.json with a description of the machine.
+written to benchmarks/results/<date>.json (``--only``: <date>-B2-B3.json) with a description of
+the machine. The baseline is checked out into a temporary git worktree and removed afterwards
+(benchmarks/trees.py); each campaign run goes into a fresh temporary database.
 """
 
 from __future__ import annotations
 
+import argparse
+import contextlib
 import json
 import os
 import platform
+import sqlite3
 import statistics
 import subprocess
 import sys
@@ -35,13 +49,16 @@ from pathlib import Path
 import exudyn
 
 import torsim
-from torsim.campaigns.spec import expand_cases, load_campaign
+from benchmarks.trees import AccelerationRunner, Tree, baseline_tree, current_tree
+from torsim.campaigns.spec import load_campaign
 from torsim.model.contact import PolachLaw, contact_patch, load_condition
 from torsim.model.parameters import load_vehicle
 from torsim.scenario import load_scenario
 from torsim.simulation import Simulation
 
 RESULTS = Path(__file__).parent / "results"
+ALL = ("B1", "B2", "B3", "B4", "B5", "B6")
+BASELINE = "510804b"  # main before issue 18
 
 
 def machine() -> dict:
@@ -106,6 +123,7 @@ def b1(repeats: int = 5) -> dict:
         "speed_end_kmh": summary["speed_end_kmh"],
         "axle_torque_peak_nm": summary["axle_torque_peak_nm"],
         "max_total_tangential_force_kn": summary["max_total_tangential_force_kn"],
+        "controller_switches": summary["controller_switches"],
         "step_halving": {
             "speed_end_rel": _rel(summary["speed_end_kmh"], fine["speed_end_kmh"]),
             "axle_torque_peak_rel": _rel(
@@ -113,6 +131,32 @@ def b1(repeats: int = 5) -> dict:
             ),
         },
     }
+
+
+def b1_against(trees: list[Tree], repeats: int = 5) -> dict:
+    """B1 of each tree in a process of its own, the runs interleaved (benchmarks/trees.py)."""
+    runners = [AccelerationRunner(tree) for tree in trees]
+    runs: list[list[dict]] = [[] for _ in trees]
+    try:
+        for _ in range(repeats):
+            for runner, done in zip(runners, runs, strict=True):
+                done.append(runner.run())
+    finally:
+        for runner in runners:
+            runner.close()
+    out = {}
+    for tree, runner, done in zip(trees, runners, runs, strict=True):
+        walls = [r["wall_s"] for r in done]
+        out[tree.label] = {
+            "torsim_file": runner.torsim_file,
+            "wall_s_median": statistics.median(walls),
+            "wall_s_all": walls,
+            **{k: v for k, v in done[0].items() if k != "wall_s"},
+        }
+    current, baseline = (out[t.label]["wall_s_median"] for t in trees)
+    out["ratio_current_over_baseline"] = current / baseline
+    out["target"] = "ratio <= 0.5"
+    return out
 
 
 def _rel(a: float, b: float) -> float:
@@ -130,102 +174,218 @@ def _peak_ensemble(run, perturbations) -> dict:
     return {"median_nm": statistics.median(peaks), "min_nm": min(peaks), "max_nm": max(peaks)}
 
 
-def b2(torsim_b1: dict, repeats: int = 5) -> dict:
+def _torsim_b1(repeats: int = 5) -> dict:
+    """B1's figures when B1 itself is not run (``--only B2``)."""
+    veh, sc = load_vehicle(), load_scenario("acceleration")
+    runs = [_timed_run(veh, sc) for _ in range(repeats)]
+    return {"wall_s_median": statistics.median(w for w, _ in runs), **runs[0][1]}
+
+
+def _early_diff(a, b, column) -> float:
+    """Largest difference of an output column over the common samples, relative to b's
+    largest magnitude; column 2 stands for the total tangential force (F_R + F_L)."""
+    n = min(len(a), len(b))
+    if column == 2:
+        a, b = a[:n, 2] + a[:n, 3], b[:n, 2] + b[:n, 3]
+    else:
+        a, b = a[:n, column], b[:n, column]
+    return float(abs(a - b).max() / abs(b).max())
+
+
+def _torsim_series(veh, sc):
+    """torsim's output in the references' columns (t, V, F_R, F_L, -, axle torque)."""
+    import numpy as np
+
+    d = Simulation(veh, sc).run().data
+    cols = ("time", "vehicle_speed", "force_right", "force_left", "time", "axle_torque")
+    return np.column_stack([d[c].to_numpy() for c in cols])
+
+
+def b2(torsim_b1: dict | None = None, repeats: int = 5) -> dict:
+    from benchmarks.reference_dopri import TOL, dopri_run
     from benchmarks.reference_numba import reference_run
 
     veh, sc = load_vehicle(), load_scenario("acceleration")
-    reference_run(veh, load_scenario("acceleration", [("duration", 0.01)]))  # JIT compile
-    runs = [reference_run(veh, sc, step=1e-4) for _ in range(repeats)]
-    fine = reference_run(veh, sc, step=5e-5)
-    wall = statistics.median(r["wall_time_s"] for r in runs)
-    ref = runs[0]
-    perturbations = [k * 1e-4 for k in range(-4, 5)]
-    ours = _peak_ensemble(lambda s: _timed_run(veh, s)[1]["axle_torque_peak_nm"], perturbations)
-    theirs = _peak_ensemble(
-        lambda s: reference_run(veh, s, step=1e-4)["axle_torque_peak_nm"], perturbations
-    )
-    # before the switching sequences part (the window of tests/test_reference.py): the same
-    # trajectory, compared sample by sample
+    short = load_scenario("acceleration", [("duration", 0.01)])
+    reference_run(veh, short)  # JIT compile (or load numba's cache) before any timing
+    dopri_run(veh, short)
+    if torsim_b1 is None:
+        torsim_b1 = _torsim_b1(repeats)
+    explicit, sdirk2 = [], []
+    for _ in range(repeats):  # interleaved
+        explicit.append(dopri_run(veh, sc))
+        sdirk2.append(reference_run(veh, sc, step=1e-4))
+    ref, ref2 = explicit[0], sdirk2[0]
+    wall = statistics.median(r["wall_time_s"] for r in explicit)
+    wall2 = statistics.median(r["wall_time_s"] for r in sdirk2)
+    # convergence, in this run: the explicit reference at half its tolerance, SDIRK2 at h/2
+    half = dopri_run(veh, sc, tol=TOL / 2)
+    fine2 = reference_run(veh, sc, step=5e-5)
     early = load_scenario("acceleration", [("duration", 9.5)])
-    ours_axle = Simulation(veh, early).run().data["axle_torque"].to_numpy()
-    ref_axle = reference_run(veh, early, step=1e-4)["series"][:, 5]
-    n = min(len(ours_axle), len(ref_axle))
-    early_diff = max(abs(a - b) for a, b in zip(ours_axle[:n], ref_axle[:n], strict=True))
-    early_diff /= max(abs(ref_axle[:n]))
-    return {
-        "reference_wall_s_median": wall,
-        "reference_step_s": 1e-4,
-        "reference_method": "SDIRK2 (Alexander), fixed step, Newton with analytic Jacobian",
-        "ratio_torsim_over_reference": torsim_b1["wall_s_median"] / wall,
-        "ratio_note": "torsim: whole run() incl. set-up and post-processing; reference: its "
-        "integration loop only",
-        "reference_convergence": {
-            "speed_end_rel": _rel(ref["speed_end_kmh"], fine["speed_end_kmh"]),
-            "axle_torque_peak_rel": _rel(ref["axle_torque_peak_nm"], fine["axle_torque_peak_nm"]),
-        },
-        "agreement": {
-            "speed_end_rel": _rel(torsim_b1["speed_end_kmh"], ref["speed_end_kmh"]),
+    early_ref = dopri_run(veh, early)["series"]
+    early_half = dopri_run(veh, early, tol=TOL / 2)["series"]
+    early_sdirk2 = reference_run(veh, early, step=1e-4)["series"]
+    early_torsim = _torsim_series(veh, early)
+    perturbations = [k * 1e-4 for k in range(-4, 5)]
+    ensembles = {
+        "torsim": _peak_ensemble(
+            lambda s: _timed_run(veh, s)[1]["axle_torque_peak_nm"], perturbations
+        ),
+        "explicit": _peak_ensemble(
+            lambda s: dopri_run(veh, s)["axle_torque_peak_nm"], perturbations
+        ),
+        "sdirk2": _peak_ensemble(
+            lambda s: reference_run(veh, s, step=1e-4)["axle_torque_peak_nm"], perturbations
+        ),
+    }
+
+    def agreement(run: dict, early_series) -> dict:
+        return {
+            "speed_end_rel": _rel(run["speed_end_kmh"], ref["speed_end_kmh"]),
             "max_force_rel": _rel(
-                torsim_b1["max_total_tangential_force_kn"], ref["max_total_tangential_force_kn"]
+                run["max_total_tangential_force_kn"], ref["max_total_tangential_force_kn"]
             ),
-            "axle_torque_peak_rel": _rel(
-                torsim_b1["axle_torque_peak_nm"], ref["axle_torque_peak_nm"]
-            ),
-            "axle_torque_peak_median_rel": _rel(ours["median_nm"], theirs["median_nm"]),
-            "axle_torque_first_9_5_s_max_diff_rel": float(early_diff),
+            "controller_switches": [run["controller_switches"], ref["controller_switches"]],
+            "first_9_5_s_force_max_diff_rel": _early_diff(early_series, early_ref, 2),
+            "first_9_5_s_axle_torque_max_diff_rel": _early_diff(early_series, early_ref, 5),
+        }
+
+    return {
+        "torsim_wall_s_median": torsim_b1["wall_s_median"],
+        "explicit": {
+            "method": "Dormand–Prince 5(4), PI step control, each 1 ms controller period "
+            "integrated on its own",
+            "tol": TOL,
+            "wall_s_median": wall,
+            "wall_s_all": [r["wall_time_s"] for r in explicit],
+            "steps_accepted": ref["steps_accepted"],
+            "steps_rejected": ref["steps_rejected"],
+            "evaluations": ref["evaluations"],
+            "speed_end_kmh": ref["speed_end_kmh"],
+            "max_total_tangential_force_kn": ref["max_total_tangential_force_kn"],
+            "controller_switches": ref["controller_switches"],
+            "axle_torque_peak_nm": ref["axle_torque_peak_nm"],
+            "convergence_tol_halved": {
+                "speed_end_rel": _rel(half["speed_end_kmh"], ref["speed_end_kmh"]),
+                "max_force_rel": _rel(
+                    half["max_total_tangential_force_kn"], ref["max_total_tangential_force_kn"]
+                ),
+                "controller_switches": [half["controller_switches"], ref["controller_switches"]],
+                "first_9_5_s_force_max_diff_rel": _early_diff(early_half, early_ref, 2),
+                "first_9_5_s_axle_torque_max_diff_rel": _early_diff(early_half, early_ref, 5),
+            },
+        },
+        "sdirk2": {
+            "method": "SDIRK2 (Alexander), fixed step 1e-4 s, Newton with analytic Jacobian",
+            "wall_s_median": wall2,
+            "wall_s_all": [r["wall_time_s"] for r in sdirk2],
+            "speed_end_kmh": ref2["speed_end_kmh"],
+            "convergence_step_halved": {
+                "speed_end_rel": _rel(ref2["speed_end_kmh"], fine2["speed_end_kmh"]),
+                "axle_torque_peak_rel": _rel(
+                    ref2["axle_torque_peak_nm"], fine2["axle_torque_peak_nm"]
+                ),
+            },
+        },
+        "ratio_torsim_over_explicit": torsim_b1["wall_s_median"] / wall,
+        "ratio_torsim_over_sdirk2": torsim_b1["wall_s_median"] / wall2,
+        "target": "ratio_torsim_over_explicit <= 4",
+        "ratio_note": "torsim: whole run() incl. set-up and post-processing; references: their "
+        "integration loop only (compiled before timing)",
+        "agreement_with_explicit": {
+            "torsim": agreement(torsim_b1, early_torsim),
+            "sdirk2": agreement(ref2, early_sdirk2),
         },
         "axle_torque_peak_ensemble": {
             "traction_perturbations": perturbations,
-            "torsim": ours,
-            "reference": theirs,
+            **ensembles,
+            "torsim_over_explicit_median_rel": _rel(
+                ensembles["torsim"]["median_nm"], ensembles["explicit"]["median_nm"]
+            ),
+            "sdirk2_over_explicit_median_rel": _rel(
+                ensembles["sdirk2"]["median_nm"], ensembles["explicit"]["median_nm"]
+            ),
         },
-        "reference_speed_end_kmh": ref["speed_end_kmh"],
-        "reference_axle_torque_peak_nm": ref["axle_torque_peak_nm"],
     }
 
 
-def _campaign_wall(name: str, workers: int) -> tuple[float, Path]:
+def _campaign_cmd(name: str, db: Path, workers: int, *extra: str) -> list[str]:
+    return [
+        sys.executable,
+        *("-m", "torsim.cli.main", "campaign", "run", name),
+        *("--db", str(db), "--workers", str(workers), *extra),
+    ]
+
+
+def _stored(db: Path) -> int:
+    con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+    try:
+        return con.execute("select count(*) from runs where status = 'done'").fetchone()[0]
+    finally:
+        con.close()
+
+
+def _campaign_wall(name: str, workers: int, tree: Tree, *extra: str) -> tuple[float, Path]:
+    """The whole ``torsim campaign run`` command of ``tree`` into a fresh database."""
     db = Path(tempfile.mkdtemp()) / "bench.db"
     start = time.perf_counter()
     subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "torsim.cli.main",
-            "campaign",
-            "run",
-            name,
-            "--db",
-            str(db),
-            "--workers",
-            str(workers),
-        ],
+        _campaign_cmd(name, db, workers, *extra),
         check=True,
         capture_output=True,
+        env=tree.env(),
+        cwd=tree.root,
     )
     return time.perf_counter() - start, db
 
 
-def _runner_wall(workers: int) -> float:
+def _runner_wall(workers: int | None = None, scheduler: str | None = None) -> float:
     """The campaign runner alone (in this process, fresh database): what scales with cores."""
     from torsim.campaigns.runner import run_campaign
-    from torsim.campaigns.spec import load_campaign
     from torsim.db.store import Store
 
     store = Store(str(Path(tempfile.mkdtemp()) / "bench.db"))
     start = time.perf_counter()
-    report = run_campaign(load_campaign("adhesion_drop"), store, workers=workers)
+    report = run_campaign(
+        load_campaign("adhesion_drop"), store, workers=workers, scheduler=scheduler
+    )
     assert report.done == 20, report
     return time.perf_counter() - start
 
 
 def b3(repeats: int = 3) -> dict:
+    from benchmarks.cluster import Cluster, differences
+
+    tree = current_tree()
     one = [_runner_wall(1) for _ in range(repeats)]
     two = [_runner_wall(2) for _ in range(repeats)]
-    cli1 = [_campaign_wall("adhesion_drop", 1)[0] for _ in range(repeats)]
-    cli2 = [_campaign_wall("adhesion_drop", 2)[0] for _ in range(repeats)]
+    cli1 = [_campaign_wall("adhesion_drop", 1, tree)[0] for _ in range(repeats)]
+    cli2 = [_campaign_wall("adhesion_drop", 2, tree)[0] for _ in range(repeats)]
     m1, m2 = statistics.median(one), statistics.median(two)
     c1, c2 = statistics.median(cli1), statistics.median(cli2)
+    _, local_db = _campaign_wall("adhesion_drop", 2, tree)
+    dask: dict[int, dict] = {}
+    warm = ("torsim.campaigns.runner", "torsim.simulation", "torsim.analysis")
+    with Cluster() as cluster:
+        for workers in (1, 2):
+            cluster.add_worker()
+            cluster.wait_for_workers(workers, warm)
+            runner = [_runner_wall(scheduler=cluster.address) for _ in range(repeats)]
+            cli, dbs = [], []
+            for _ in range(repeats):
+                wall, db = _campaign_wall("adhesion_drop", 1, tree, "--scheduler", cluster.address)
+                cli.append(wall)
+                dbs.append(db)
+            diffs = [d for db in dbs for d in differences(local_db, db)]
+            dask[workers] = {
+                "runner_wall_s_median": statistics.median(runner),
+                "runner_wall_s_all": runner,
+                "cli_wall_s_median": statistics.median(cli),
+                "cli_wall_s_all": cli,
+                "stored_runs": [_stored(db) for db in dbs],
+                "identical_to_local": not diffs,
+                "differences": diffs[:10],
+            }
     return {
         "runs": 20,
         "wall_s_1_worker": m1,
@@ -234,8 +394,19 @@ def b3(repeats: int = 3) -> dict:
         "cli_wall_s_1_worker": c1,
         "cli_wall_s_2_workers": c2,
         "cli_speed_up": c1 / c2,
-        "note": "runner: run_campaign in-process; cli: whole `torsim campaign run` command "
-        "including interpreter start and imports (~1.5 s fixed)",
+        "dask_cluster": {
+            "address": "tcp://127.0.0.1 (dask scheduler; dask worker --nworkers 1 --nthreads 1)",
+            "1_worker": dask[1],
+            "2_workers": dask[2],
+            "speed_up": dask[1]["runner_wall_s_median"] / dask[2]["runner_wall_s_median"],
+            "cli_speed_up": dask[1]["cli_wall_s_median"] / dask[2]["cli_wall_s_median"],
+            "identical_to_local": dask[1]["identical_to_local"] and dask[2]["identical_to_local"],
+        },
+        "note": "runner: run_campaign in-process (local processes, or a client of the cluster); "
+        "cli: whole `torsim campaign run` command including interpreter start and imports; "
+        "identical: runs, run_parameters and events row by row against a local 2-worker run, "
+        "all columns but ids, wall times and timestamps; cluster runs 1 worker then 2 (not "
+        "interleaved), workers warmed by importing torsim",
     }
 
 
@@ -255,7 +426,7 @@ def b4() -> dict:
             [sys.executable, "-c", code], check=True, capture_output=True, text=True
         ).stdout.split()[-1]
     )
-    wall, db = _campaign_wall("wet_intervals", 2)
+    wall, db = _campaign_wall("wet_intervals", 2, current_tree())
     size = sum(p.stat().st_size for p in db.parent.glob(db.name + "*"))
     return {
         "worker_peak_rss_mb": rss_kb / 1024,
@@ -278,92 +449,196 @@ def b5(number: int = 200_000) -> dict:
     }
 
 
-def b6(repeats: int = 3) -> dict:
+def b6(trees: list[Tree], repeats: int = 3) -> dict:
+    """Each tree's whole command, interleaved run by run; each counts its own stored cases
+    (a baseline runs its own builtin definition of the campaign)."""
     out = {}
     for name in ("adhesion_drop", "wet_intervals"):
-        walls = [_campaign_wall(name, 2)[0] for _ in range(repeats)]
-        wall = statistics.median(walls)
-        cases = len(expand_cases(load_campaign(name)))
-        out[name] = {
-            "cases": cases,
-            "wall_s_median": wall,
-            "wall_s_all": walls,
-            "cases_per_minute": 60.0 * cases / wall,
-        }
+        walls: dict[str, list[float]] = {t.label: [] for t in trees}
+        cases: dict[str, int] = {}
+        for _ in range(repeats):
+            for tree in trees:
+                wall, db = _campaign_wall(name, 2, tree)
+                walls[tree.label].append(wall)
+                cases[tree.label] = _stored(db)
+        out[name] = {}
+        for tree in trees:
+            wall = statistics.median(walls[tree.label])
+            out[name][tree.label] = {
+                "cases": cases[tree.label],
+                "wall_s_median": wall,
+                "wall_s_all": walls[tree.label],
+                "cases_per_minute": 60.0 * cases[tree.label] / wall,
+            }
+        if len(trees) == 2:
+            now, then = (out[name][t.label]["cases_per_minute"] for t in trees)
+            out[name]["throughput_current_over_baseline"] = now / then
+    out["trees"] = {t.label: str(t.root) for t in trees}
     out["note"] = "whole command on 2 workers, fresh database, interpreter start included"
+    out["target"] = "throughput_current_over_baseline >= 3"
     return out
 
 
-def main() -> None:
-    print("torsim benchmarks on", machine()["cpu"], flush=True)
+def _parse(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks.run", description=__doc__.split("\n")[0]
+    )
+    parser.add_argument("names", nargs="*", help="benchmarks to run (as --only)")
+    parser.add_argument("--only", default="", help="comma-separated benchmarks, e.g. B2,B3")
+    parser.add_argument(
+        "--baseline",
+        default=BASELINE,
+        help=f"commit whose B1 and B6 are measured in the same run (default {BASELINE}; "
+        "'none': skip)",
+    )
+    args = parser.parse_args(argv)
+    names = [n.strip().upper() for n in [*args.names, *args.only.split(",")] if n.strip()]
+    unknown = sorted(set(names) - set(ALL))
+    if unknown:
+        parser.error(
+            f"--only: unknown benchmark(s) {', '.join(unknown)}; expected {', '.join(ALL)}"
+        )
+    args.selected = [n for n in ALL if n in names] if names else list(ALL)
+    return args
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = _parse(argv)
+    print("torsim benchmarks on", machine()["cpu"], "—", ", ".join(args.selected), flush=True)
     results = {"machine": machine(), "date": datetime.now(UTC).isoformat()}
-    results["B1"] = b1()
-    print("B1", json.dumps(results["B1"]), flush=True)
-    if sys.argv[1:] == ["B1"]:  # python -m benchmarks.run B1: the acceleration runs only
-        return
-    results["B2"] = b2(results["B1"])
-    print("B2", json.dumps(results["B2"]), flush=True)
-    results["B3"] = b3()
-    print("B3", json.dumps(results["B3"]), flush=True)
-    results["B4"] = b4()
-    print("B4", json.dumps(results["B4"]), flush=True)
-    results["B5"] = b5()
-    print("B5", json.dumps(results["B5"]), flush=True)
-    results["B6"] = b6()
-    print("B6", json.dumps(results["B6"]), flush=True)
+    wants_baseline = args.baseline.lower() != "none" and {"B1", "B6"} & set(args.selected)
+    with contextlib.ExitStack() as stack:
+        trees = [current_tree()]
+        if wants_baseline:
+            trees.append(stack.enter_context(baseline_tree(args.baseline)))
+        results["trees"] = {t.label: t.check_import() for t in trees}
+        print("trees:", json.dumps(results["trees"]), flush=True)
+        for name in args.selected:
+            if name == "B1":
+                results["B1"] = b1()
+                if len(trees) == 2:
+                    results["B1"]["against_baseline"] = b1_against(trees)
+            elif name == "B2":
+                results["B2"] = b2(results.get("B1"))
+            elif name == "B6":
+                results["B6"] = b6(trees)
+            else:
+                results[name] = {"B3": b3, "B4": b4, "B5": b5}[name]()
+            print(name, json.dumps(results[name]), flush=True)
     RESULTS.mkdir(exist_ok=True)
-    path = RESULTS / f"{datetime.now(UTC):%Y-%m-%d}.json"
+    suffix = "" if args.selected == list(ALL) else "-" + "-".join(args.selected)
+    path = RESULTS / f"{datetime.now(UTC):%Y-%m-%d}{suffix}.json"
     path.write_text(json.dumps(results, indent=2))
-    r = results
-    agree = r["B2"]["agreement"]
-    rows = [
-        (
-            "B1 acceleration 20 s (median of 5)",
-            f"{r['B1']['wall_s_median']:.2f} s",
-            f"real-time factor {r['B1']['real_time_factor']:.1f}; "
-            f"{r['B1']['speed_up_over_baseline']:.2f}× the per-step-Jacobian baseline "
-            f"({r['B1']['baseline_jacobian_every_step_s_median']:.2f} s)",
-        ),
-        (
-            "B1 same run, transient creep",
-            f"{r['B1']['transient_creep']['wall_s_median']:.2f} s",
-            f"{r['B1']['transient_creep']['ratio_to_steady']:.2f}× the steady law; "
-            f"v(20 s) {r['B1']['transient_creep']['speed_end_kmh']:.1f} km/h, "
-            f"{r['B1']['transient_creep']['max_total_tangential_force_kn']:.1f} kN, "
-            f"{r['B1']['transient_creep']['controller_switches']} switches",
-        ),
-        (
-            "B2 compiled reference (median of 5)",
-            f"{r['B2']['reference_wall_s_median']:.2f} s",
-            f"torsim / reference = {r['B2']['ratio_torsim_over_reference']:.1f}; axle torque "
-            f"first 9.5 s within {100 * agree['axle_torque_first_9_5_s_max_diff_rel']:.1f} %, "
-            f"20 s peak medians {100 * agree['axle_torque_peak_median_rel']:.1f} % apart",
-        ),
-        (
-            "B3 adhesion_drop runner, 1 → 2 workers",
-            f"{r['B3']['wall_s_1_worker']:.1f} → {r['B3']['wall_s_2_workers']:.1f} s",
-            f"speed-up {r['B3']['speed_up']:.2f} (whole command {r['B3']['cli_speed_up']:.2f})",
-        ),
-        (
-            "B4 one worker peak RSS",
-            f"{r['B4']['worker_peak_rss_mb']:.0f} MB",
-            f"wet_intervals DB {r['B4']['wet_intervals_db_mb']:.2f} MB",
-        ),
-        (
-            "B5 Polach force per scalar call",
-            f"{r['B5']['fast_force_us']:.2f} µs",
-            f"plain method {r['B5']['force_us']:.2f} µs",
-        ),
-        (
-            "B6 wet_intervals, whole command, 2 workers",
-            f"{r['B6']['wet_intervals']['wall_s_median']:.1f} s",
-            f"{r['B6']['wet_intervals']['cases_per_minute']:.0f} cases/min; adhesion_drop "
-            f"{r['B6']['adhesion_drop']['cases_per_minute']:.0f} cases/min",
-        ),
-    ]
-    for row in rows:
-        print(f"{row[0]:40s} {row[1]:>16s}   {row[2]}")
+    for row in _rows(results, trees):
+        print(f"{row[0]:44s} {row[1]:>16s}   {row[2]}")
     print("written to", path)
+
+
+def _rows(r: dict, trees: list[Tree]) -> list[tuple[str, str, str]]:
+    rows = []
+    if "B1" in r:
+        b = r["B1"]
+        rows.append(
+            (
+                "B1 acceleration 20 s (median of 5)",
+                f"{b['wall_s_median']:.2f} s",
+                f"real-time factor {b['real_time_factor']:.1f}; "
+                f"{b['speed_up_over_baseline']:.2f}× the per-step-Jacobian policy "
+                f"({b['baseline_jacobian_every_step_s_median']:.2f} s)",
+            )
+        )
+        if "against_baseline" in b:
+            a = b["against_baseline"]
+            now, then = (a[t.label]["wall_s_median"] for t in trees)
+            rows.append(
+                (
+                    f"B1 against {trees[1].label}",
+                    f"{now:.2f} / {then:.2f} s",
+                    f"current / baseline = {a['ratio_current_over_baseline']:.2f} (target ≤ 0.5)",
+                )
+            )
+        t = b["transient_creep"]
+        rows.append(
+            (
+                "B1 same run, transient creep",
+                f"{t['wall_s_median']:.2f} s",
+                f"{t['ratio_to_steady']:.2f}× the steady law; v(20 s) {t['speed_end_kmh']:.1f} "
+                f"km/h, {t['max_total_tangential_force_kn']:.1f} kN, "
+                f"{t['controller_switches']} switches",
+            )
+        )
+    if "B2" in r:
+        b = r["B2"]
+        a = b["agreement_with_explicit"]["torsim"]
+        ens = b["axle_torque_peak_ensemble"]
+        rows.append(
+            (
+                "B2 explicit compiled reference (median of 5)",
+                f"{b['explicit']['wall_s_median']:.3f} s",
+                f"torsim / reference = {b['ratio_torsim_over_explicit']:.1f} (target ≤ 4); "
+                f"v(20 s) {100 * a['speed_end_rel']:.3f} %, max force "
+                f"{100 * a['max_force_rel']:.4f} %, switches {a['controller_switches']}, "
+                f"axle torque first 9.5 s {100 * a['first_9_5_s_axle_torque_max_diff_rel']:.1f} "
+                f"%, peak medians {100 * ens['torsim_over_explicit_median_rel']:.1f} % apart",
+            )
+        )
+        rows.append(
+            (
+                "B2 SDIRK2 compiled reference (median of 5)",
+                f"{b['sdirk2']['wall_s_median']:.3f} s",
+                f"torsim / reference = {b['ratio_torsim_over_sdirk2']:.1f}",
+            )
+        )
+    if "B3" in r:
+        b = r["B3"]
+        d = b["dask_cluster"]
+        rows.append(
+            (
+                "B3 adhesion_drop runner, 1 → 2 workers",
+                f"{b['wall_s_1_worker']:.1f} → {b['wall_s_2_workers']:.1f} s",
+                f"speed-up {b['speed_up']:.2f} (whole command {b['cli_speed_up']:.2f})",
+            )
+        )
+        rows.append(
+            (
+                "B3 same on a Dask cluster, 1 → 2 workers",
+                f"{d['1_worker']['runner_wall_s_median']:.1f} → "
+                f"{d['2_workers']['runner_wall_s_median']:.1f} s",
+                f"speed-up {d['speed_up']:.2f} (whole command {d['cli_speed_up']:.2f}); "
+                f"identical to the local run: {d['identical_to_local']}",
+            )
+        )
+    if "B4" in r:
+        rows.append(
+            (
+                "B4 one worker peak RSS",
+                f"{r['B4']['worker_peak_rss_mb']:.0f} MB",
+                f"wet_intervals DB {r['B4']['wet_intervals_db_mb']:.2f} MB",
+            )
+        )
+    if "B5" in r:
+        rows.append(
+            (
+                "B5 Polach force per scalar call",
+                f"{r['B5']['fast_force_us']:.2f} µs",
+                f"plain method {r['B5']['force_us']:.2f} µs",
+            )
+        )
+    if "B6" in r:
+        for name in ("wet_intervals", "adhesion_drop"):
+            b = r["B6"][name]
+            now = b[trees[0].label]
+            text = f"{now['cases_per_minute']:.0f} cases/min"
+            if "throughput_current_over_baseline" in b:
+                then = b[trees[1].label]
+                text += (
+                    f"; baseline {then['wall_s_median']:.1f} s, {then['cases_per_minute']:.0f} "
+                    f"cases/min: {b['throughput_current_over_baseline']:.2f}× (target ≥ 3)"
+                )
+            rows.append(
+                (f"B6 {name}, whole command, 2 workers", f"{now['wall_s_median']:.1f} s", text)
+            )
+    return rows
 
 
 if __name__ == "__main__":
