@@ -55,7 +55,6 @@ from benchmarks.reference_numba import (
     T0,
     control_sample,
     control_start,
-    polach,
     pt2,
     reference_inputs,
     summarise,
@@ -88,23 +87,37 @@ TOL = 5e-8  # rtol, and atol / scale: converged (module docstring)
 
 
 @njit(cache=True)
-def rhs(y, torque, model, f):
+def creep_force(w, v, p):
+    """Polach's creep force [N] at slip w [m/s] and vehicle speed v [m/s]: the force of the
+    SDIRK2 reference's ``polach`` without its derivatives; p = [mu0, kA, kS, A, B, v_min,
+    eps_coef, 2Q/pi, c1]. The creepage w / sqrt(v² + v_min²) is regularised at standstill."""
+    mu = p[0] * p[8] * ((1.0 - p[3]) * math.exp(-p[4] * abs(w)) + p[3])
+    e = p[6] * w / math.sqrt(v * v + p[5] * p[5]) / mu
+    ke = p[1] * e
+    return p[7] * mu * (ke / (1.0 + ke * ke) + math.atan(p[2] * e))
+
+
+@njit(cache=True)
+def rhs(y, torque, model, springs, f):
     """dy/dt into ``f`` for y = [θ, ω, V]; ``torque`` [Nm] on the rotor (wheel side).
 
     model = (n, 1/J, K, D, rotor, right, left, r, mass, Polach right, Polach left, resistance)
-    as in the SDIRK2 reference; Polach's force is its ``polach(w, V, p)[0]``.
+    as in the SDIRK2 reference; ``springs`` rows [i, j, stiffness, damping] are the chain's
+    spring-dampers (the off-diagonal entries of K and D), cheaper than the dense products.
     """
-    n, jinv, kmat, dmat, im, ir, il, r, mass, pr, pl, res = model
+    n, jinv, _, _, im, ir, il, r, mass, pr, pl, res = model
     v = y[2 * n]
     for i in range(n):
         f[i] = y[n + i] - y[n + ir]
-        acc = 0.0
-        for j in range(n):
-            acc -= kmat[i, j] * y[j] + dmat[i, j] * y[n + j]
-        f[n + i] = acc
+        f[n + i] = 0.0
+    for s in range(springs.shape[0]):
+        i, j = int(springs[s, 0]), int(springs[s, 1])
+        moment = springs[s, 2] * (y[i] - y[j]) + springs[s, 3] * (y[n + i] - y[n + j])
+        f[n + i] -= moment
+        f[n + j] += moment
     f[n + im] += torque
-    fr = polach(y[n + ir] * r - v, v, pr)[0]
-    fl = polach(y[n + il] * r - v, v, pl)[0]
+    fr = creep_force(y[n + ir] * r - v, v, pr)
+    fl = creep_force(y[n + il] * r - v, v, pl)
     f[n + ir] -= fr * r
     f[n + il] -= fl * r
     for i in range(n):
@@ -114,7 +127,9 @@ def rhs(y, torque, model, f):
 
 
 @njit(cache=True)
-def simulate(y0, m0, t_end, ts, model, sigma, wd, ctrl, out_every, axle_k, axle_d, tol, scale):
+def simulate(
+    y0, m0, t_end, ts, model, springs, sigma, wd, ctrl, out_every, axle_k, axle_d, tol, scale
+):
     """Integrate sample period by sample period. Output columns as the SDIRK2 reference's
     (t, V, F_R, F_L, M_set, axle torque) at every ``out_every``-th sample; also returns the
     final state, the switch count and [accepted steps, rejected steps, force evaluations]."""
@@ -136,13 +151,13 @@ def simulate(y0, m0, t_end, ts, model, sigma, wd, ctrl, out_every, axle_k, axle_
         if sample % out_every == 0:
             v = y[2 * n]
             out[k_out, 0], out[k_out, 1] = t, v
-            out[k_out, 2] = polach(y[n + ir] * r - v, v, pr)[0]
-            out[k_out, 3] = polach(y[n + il] * r - v, v, pl)[0]
+            out[k_out, 2] = creep_force(y[n + ir] * r - v, v, pr)
+            out[k_out, 3] = creep_force(y[n + il] * r - v, v, pl)
             out[k_out, 4] = c[MSET]
             out[k_out, 5] = axle_k * (y[ir] - y[il]) + axle_d * (y[n + ir] - y[n + il])
             k_out += 1
         t0, mset, cc, cs = c[T0], c[MSET], c[CC], c[CS]
-        rhs(y, pt2(t, t0, mset, cc, cs, sigma, wd), model, k1)
+        rhs(y, pt2(t, t0, mset, cc, cs, sigma, wd), model, springs, k1)
         evaluations += 1
         was_rejected = False
         last = False
@@ -152,26 +167,26 @@ def simulate(y0, m0, t_end, ts, model, sigma, wd, ctrl, out_every, axle_k, axle_
                 step, last = t_stop - t, True
             for i in range(size):
                 z[i] = y[i] + step * A21 * k1[i]
-            rhs(z, pt2(t + C2 * step, t0, mset, cc, cs, sigma, wd), model, k2)
+            rhs(z, pt2(t + C2 * step, t0, mset, cc, cs, sigma, wd), model, springs, k2)
             for i in range(size):
                 z[i] = y[i] + step * (A31 * k1[i] + A32 * k2[i])
-            rhs(z, pt2(t + C3 * step, t0, mset, cc, cs, sigma, wd), model, k3)
+            rhs(z, pt2(t + C3 * step, t0, mset, cc, cs, sigma, wd), model, springs, k3)
             for i in range(size):
                 z[i] = y[i] + step * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i])
-            rhs(z, pt2(t + C4 * step, t0, mset, cc, cs, sigma, wd), model, k4)
+            rhs(z, pt2(t + C4 * step, t0, mset, cc, cs, sigma, wd), model, springs, k4)
             for i in range(size):
                 z[i] = y[i] + step * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i])
-            rhs(z, pt2(t + C5 * step, t0, mset, cc, cs, sigma, wd), model, k5)
+            rhs(z, pt2(t + C5 * step, t0, mset, cc, cs, sigma, wd), model, springs, k5)
             for i in range(size):
                 z[i] = y[i] + step * (
                     A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]
                 )
-            rhs(z, pt2(t + step, t0, mset, cc, cs, sigma, wd), model, k6)
+            rhs(z, pt2(t + step, t0, mset, cc, cs, sigma, wd), model, springs, k6)
             for i in range(size):
                 y_new[i] = y[i] + step * (
                     B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i]
                 )
-            rhs(y_new, pt2(t + step, t0, mset, cc, cs, sigma, wd), model, k7)
+            rhs(y_new, pt2(t + step, t0, mset, cc, cs, sigma, wd), model, springs, k7)
             evaluations += 6
             err = 0.0
             for i in range(size):
@@ -219,6 +234,15 @@ def dopri_run(vehicle, scenario, tol=TOL, output_step=1e-3):
     if np.abs(kmat.sum(axis=1)).max() > 1e-9 * np.abs(kmat).max():
         raise ValueError("relative angles need a chain without a spring to the ground (K·1 = 0)")
     ir = i["model"][5]
+    dmat = i["model"][3]
+    springs = np.array(
+        [
+            [a, b, -kmat[a, b], -dmat[a, b]]
+            for a in range(n)
+            for b in range(a + 1, n)
+            if kmat[a, b] or dmat[a, b]
+        ]
+    )
     ts = i["ts"]
     out_every = int(round(output_step / ts))
     if out_every < 1 or abs(out_every * ts - output_step) > 1e-9 * ts:
@@ -235,6 +259,7 @@ def dopri_run(vehicle, scenario, tol=TOL, output_step=1e-3):
         i["t_end"],
         ts,
         i["model"],
+        springs,
         i["sigma"],
         i["wd"],
         i["ctrl"],
