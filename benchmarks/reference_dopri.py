@@ -11,7 +11,7 @@ Step-size control: Gustafsson's PI controller in the form of Hairer's DOPRI5 cod
 (h_new = h · 0.9 · err^-0.17 · err_old^0.04, clamped to [0.2 h, 10 h]; no growth right after a
 rejection). The error norm is the root mean square of e_i / (atol_i + rtol · max(|y_i|, |ŷ_i|))
 with one tolerance ``tol``: rtol = tol and atol_i = tol × a scale per kind of state — 1e-3 rad
-for the angles (the axle twist at ~8 kNm), 1 rad/s for the speeds of rotation, 1 m/s for V.
+for the angles (the axle twist at 7 kNm), 1 rad/s for the speeds of rotation, 1 m/s for V.
 
 Each controller period is integrated on its own: the step never crosses a sample, so the
 controller sees the state at the sample exactly as in the SDIRK2 reference and in torsim. A step
