@@ -16,6 +16,7 @@ import socket
 import sqlite3
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 DASK = Path(sys.executable).parent / "dask"
@@ -30,51 +31,68 @@ def free_port() -> int:
 
 
 class Cluster:
-    """``with Cluster() as c: c.add_worker(); ... c.address``: a scheduler on 127.0.0.1 and as
-    many single-process, single-thread workers as added; all killed on exit."""
+    """``with Cluster() as c: c.set_workers(2); ... c.address``: a scheduler on 127.0.0.1 and as
+    many single-process, single-thread workers as asked for; all killed on exit."""
 
     def __init__(self):
         if not DASK.exists():
             raise SystemExit(f"B3: no dask command next to {sys.executable} (pip install dask)")
         self.port = free_port()
         self.address = f"tcp://127.0.0.1:{self.port}"
-        self.procs: list[subprocess.Popen] = []
+        self.scheduler: subprocess.Popen | None = None
+        self.workers: list[subprocess.Popen] = []
 
-    def _start(self, *args: str) -> None:
-        self.procs.append(
-            subprocess.Popen(
-                [str(DASK), *args],
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL,
-                start_new_session=True,
-            )
+    @staticmethod
+    def _start(*args: str) -> subprocess.Popen:
+        return subprocess.Popen(
+            [str(DASK), *args],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,  # its own process group: a worker's nanny and its child
         )
 
+    @staticmethod
+    def _kill(proc: subprocess.Popen) -> None:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+
     def __enter__(self) -> Cluster:
-        self._start("scheduler", "--host", "127.0.0.1", "--port", str(self.port), "--no-dashboard")
+        self.scheduler = self._start(
+            "scheduler", "--host", "127.0.0.1", "--port", str(self.port), "--no-dashboard"
+        )
         return self
 
-    def add_worker(self) -> None:
-        self._start("worker", self.address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard")
-
-    def wait_for_workers(self, n: int, warm: tuple[str, ...] = ()) -> None:
-        """Block until ``n`` workers are connected; import the modules ``warm`` on each, so
-        that no timing includes a worker's first imports."""
+    def set_workers(self, n: int, warm: tuple[str, ...] = ()) -> None:
+        """Start or kill workers until ``n`` run, and wait until the scheduler counts exactly
+        ``n``; import the modules ``warm`` on each, so that no timing includes a worker's first
+        imports."""
         import importlib
 
         from dask.distributed import Client
 
+        while len(self.workers) < n:
+            self.workers.append(
+                self._start(
+                    "worker", self.address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard"
+                )
+            )
+        while len(self.workers) > n:
+            self._kill(self.workers.pop())
         with Client(self.address, timeout=60) as client:
             client.wait_for_workers(n, timeout=120)
+            deadline = time.monotonic() + 60
+            while len(client.scheduler_info()["workers"]) != n:  # a killed one still listed
+                if time.monotonic() > deadline:
+                    raise SystemExit(f"B3: the scheduler does not count {n} worker(s)")
+                time.sleep(0.1)
             for module in warm:
                 client.run(importlib.import_module, module)
 
     def __exit__(self, *exc) -> None:
-        for proc in reversed(self.procs):  # workers first, then the scheduler
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(proc.pid, signal.SIGKILL)
-        for proc in self.procs:
-            proc.wait()
+        for proc in [*reversed(self.workers), self.scheduler]:  # workers first
+            if proc is not None:
+                self._kill(proc)
 
 
 def table_rows(db: Path) -> dict[str, tuple[list[str], list[tuple]]]:

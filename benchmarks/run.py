@@ -364,28 +364,30 @@ def b3(repeats: int = 3) -> dict:
     m1, m2 = statistics.median(one), statistics.median(two)
     c1, c2 = statistics.median(cli1), statistics.median(cli2)
     _, local_db = _campaign_wall("adhesion_drop", 2, tree)
-    dask: dict[int, dict] = {}
     warm = ("torsim.campaigns.runner", "torsim.simulation", "torsim.analysis")
+    runner: dict[int, list[float]] = {1: [], 2: []}
+    cli: dict[int, list[float]] = {1: [], 2: []}
+    dbs: dict[int, list[Path]] = {1: [], 2: []}
     with Cluster() as cluster:
-        for workers in (1, 2):
-            cluster.add_worker()
-            cluster.wait_for_workers(workers, warm)
-            runner = [_runner_wall(scheduler=cluster.address) for _ in range(repeats)]
-            cli, dbs = [], []
-            for _ in range(repeats):
+        for _ in range(repeats):  # 1 and 2 workers interleaved: the second one killed, restarted
+            for workers in (1, 2):
+                cluster.set_workers(workers, warm)
+                runner[workers].append(_runner_wall(scheduler=cluster.address))
                 wall, db = _campaign_wall("adhesion_drop", 1, tree, "--scheduler", cluster.address)
-                cli.append(wall)
-                dbs.append(db)
-            diffs = [d for db in dbs for d in differences(local_db, db)]
-            dask[workers] = {
-                "runner_wall_s_median": statistics.median(runner),
-                "runner_wall_s_all": runner,
-                "cli_wall_s_median": statistics.median(cli),
-                "cli_wall_s_all": cli,
-                "stored_runs": [_stored(db) for db in dbs],
-                "identical_to_local": not diffs,
-                "differences": diffs[:10],
-            }
+                cli[workers].append(wall)
+                dbs[workers].append(db)
+    dask: dict[int, dict] = {}
+    for workers in (1, 2):
+        diffs = [d for db in dbs[workers] for d in differences(local_db, db)]
+        dask[workers] = {
+            "runner_wall_s_median": statistics.median(runner[workers]),
+            "runner_wall_s_all": runner[workers],
+            "cli_wall_s_median": statistics.median(cli[workers]),
+            "cli_wall_s_all": cli[workers],
+            "stored_runs": [_stored(db) for db in dbs[workers]],
+            "identical_to_local": not diffs,
+            "differences": diffs[:10],
+        }
     return {
         "runs": 20,
         "wall_s_1_worker": m1,
@@ -405,8 +407,8 @@ def b3(repeats: int = 3) -> dict:
         "note": "runner: run_campaign in-process (local processes, or a client of the cluster); "
         "cli: whole `torsim campaign run` command including interpreter start and imports; "
         "identical: runs, run_parameters and events row by row against a local 2-worker run, "
-        "all columns but ids, wall times and timestamps; cluster runs 1 worker then 2 (not "
-        "interleaved), workers warmed by importing torsim",
+        "all columns but ids, wall times and timestamps; on the cluster 1 and 2 workers "
+        "interleaved, workers warmed by importing torsim",
     }
 
 

@@ -83,11 +83,11 @@ def baseline_tree(commit: str) -> Iterator[Tree]:
     try:
         yield Tree(f"baseline {sha}", root, sha)
     finally:
-        with contextlib.suppress(subprocess.CalledProcessError):
+        try:
             _git("worktree", "remove", "--force", str(root))
+        except subprocess.CalledProcessError as exc:  # never prune: other worktrees share .git
+            print(f"could not remove the worktree {root}: {exc.stderr.strip()}", file=sys.stderr)
         shutil.rmtree(folder, ignore_errors=True)
-        with contextlib.suppress(subprocess.CalledProcessError):
-            _git("worktree", "prune")
 
 
 class AccelerationRunner:
