@@ -63,8 +63,8 @@ def test_exudyn_model_matches_compiled_reference(early):
 def test_explicit_reference_matches_sdirk2_reference_and_exudyn_model(br120, early):
     """The explicit reference (converged in its tolerance) against SDIRK2 at 1e-4 s, and against
     torsim. torsim at its 1e-4 s step is 0.9 % (force) and 1.6 % (axle torque) off the converged
-    trajectory at 9.5 s — the self-excited 50 Hz swing growing past the adhesion maximum, slightly
-    damped by the implicit integrator — so it is compared at 5e-5 s, and its distance to the
+    trajectory at 9.5 s — the step's error on the self-excited 50 Hz swing that grows past the
+    adhesion maximum — so it is compared at 5e-5 s, and its distance to the
     explicit reference must fall with the step like a 2nd-order method's (h²)."""
     sc, ours, sdirk2 = early
     dopri = dopri_run(br120, sc, output_step=1e-3)
