@@ -8,7 +8,7 @@ F2  F1 plus a coupling object whose Python user function returns constants (the 
 F3  the 20 s acceleration run (B1) with its counts: force evaluations and Jacobian renewals
     per step (modified Newton at Exudyn's default tolerance);
 F4  the step the physics needs: the acceleration run at h = 1e-4, 2e-4 and 2.5e-4 s against
-    the independent compiled reference at 1e-4 s (benchmarks/reference_numba.py) over the
+    the converged explicit compiled reference (benchmarks/reference_dopri.py) over the
     first 9.5 s — the largest deviation of the total contact force, at the first slip
     breakaway (2.9 m/s: the contact's time constant J V / (r² C) ≈ 0.1 ms there) — and the
     swing-up time dt_max of the article's adhesion drop at 20 km/h;
@@ -173,10 +173,10 @@ def f3(veh, repeats: int) -> dict:
 
 
 def f4(veh) -> dict:
-    from benchmarks.reference_numba import reference_run
+    from benchmarks.reference_dopri import dopri_run
 
     base = [("duration", 9.5), ("output_step", 1e-3)]
-    ref = reference_run(veh, load_scenario("acceleration", base), step=1e-4, output_step=1e-3)
+    ref = dopri_run(veh, load_scenario("acceleration", base), output_step=1e-3)
     series = ref["series"]
     out = {}
     for h in (1e-4, 2e-4, 2.5e-4):
