@@ -1,6 +1,9 @@
-"""The one exception type for bad user input.
+"""torsim's own exceptions: bad user input, and a run that failed for physical reasons.
 
-The CLI turns it into one line on stderr and exit code 2, never a traceback.
+The CLI turns :class:`TorsimInputError` into one line on stderr and exit code 2, and
+:class:`SimulationFailed` into one line and exit code 1, never a traceback. A campaign stores a
+case that raised either as ``failed`` with the message as its reason (no traceback: the message
+says it all) and goes on.
 """
 
 
@@ -24,3 +27,8 @@ class TorsimInputError(ValueError):
         parts = [p for p in (source, key) if p]
         prefix = ": ".join(parts)
         super().__init__(f"{prefix}: {message}" if prefix else message)
+
+
+class SimulationFailed(RuntimeError):
+    """The run diverged or the solver gave up; the message says why (a wheel that ran away:
+    the wheel, the time and its slip velocity)."""

@@ -46,8 +46,8 @@ from torsim.model.parameters import (
     named_toml,
     names_in,
     read_toml,
-    set_dotted,
     validate,
+    with_overrides,
 )
 
 SCENARIO_DIR = DATA_DIR / "scenarios"
@@ -331,10 +331,9 @@ def load_scenario(name_or_path: str, overrides: list[tuple[str, object]] = ()) -
     path = scenario_path(name_or_path)
     scenario = validate(Scenario, read_toml(path), source=str(path))
     if overrides:
-        data = scenario.model_dump(mode="python")
-        for key, value in overrides:
-            set_dotted(data, key, value, source="--set scenario")
-        scenario = validate(Scenario, data, source=f"{path} with --set")
+        scenario = with_overrides(
+            scenario, overrides, source=f"{path} with --set", key_source="--set scenario"
+        )
     return scenario
 
 

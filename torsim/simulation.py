@@ -60,7 +60,7 @@ import torsim
 from torsim.control.base import Controller, Measurement, make_controller
 from torsim.control.motor import PT2Motor
 from torsim.coupling import CreepRelaxation, coupling_functions
-from torsim.errors import TorsimInputError
+from torsim.errors import SimulationFailed, TorsimInputError
 from torsim.model.contact import (
     PolachLaw,
     contact_patch,
@@ -77,10 +77,6 @@ SPECTRAL_RADIUS = 0.9
 RUNAWAY_SLIP = 20.0  # [m/s] a wheel slipping faster than this has run away: the run failed
 START_OF_STEP = exu.ConfigurationType.StartOfStep
 MIN_STEP_FRACTION = 2.0**-10  # smallest step the step reduction may reach, × the nominal step
-
-
-class SimulationFailed(RuntimeError):
-    """The run diverged or the solver gave up; the message says why."""
 
 
 @dataclass

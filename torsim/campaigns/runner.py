@@ -26,7 +26,7 @@ from dataclasses import asdict, dataclass
 
 from torsim.campaigns.spec import CampaignSpec, Case, expand_cases
 from torsim.db.store import Store
-from torsim.errors import TorsimInputError
+from torsim.errors import SimulationFailed, TorsimInputError
 
 
 def run_case(payload: dict) -> dict:
@@ -62,7 +62,7 @@ def run_case(payload: dict) -> dict:
     except Exception as exc:  # a failed case is data, not a crash of the campaign
         out["status"] = "failed"
         out["error"] = f"{type(exc).__name__}: {exc}".strip()
-        if not isinstance(exc, TorsimInputError) and type(exc).__name__ != "SimulationFailed":
+        if not isinstance(exc, TorsimInputError | SimulationFailed):  # else: a bug, locate it
             out["error"] += "\n" + traceback.format_exc(limit=3)
     out["wall_time_s"] = time.perf_counter() - start
     return out

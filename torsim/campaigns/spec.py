@@ -44,12 +44,11 @@ from torsim.model.parameters import (
     named_toml,
     names_in,
     read_toml,
-    set_dotted,
     stable_hash,
     validate,
     with_overrides,
 )
-from torsim.scenario import Scenario, load_scenario
+from torsim.scenario import load_scenario
 
 BUILTIN_DIR = Path(__file__).parent / "builtin"
 METRICS = ("summary", "events")
@@ -201,10 +200,7 @@ def expand_cases(spec: CampaignSpec, check_runnable: bool = True) -> list[Case]:
         except TorsimInputError as exc:
             raise _case_error(spec, index, varied, "vehicle", exc) from None
         try:
-            scen_data = base_scenario.model_dump(mode="python")
-            for key, value in sc_over.items():
-                set_dotted(scen_data, key, value, source="scenario")
-            scenario = validate(Scenario, scen_data, source="scenario")
+            scenario = with_overrides(base_scenario, sc_over, "scenario", key_source="scenario")
         except TorsimInputError as exc:
             raise _case_error(spec, index, varied, "scenario", exc) from None
         if check_runnable:

@@ -35,11 +35,12 @@ import copy
 import hashlib
 import json
 import tomllib
+from collections.abc import Iterable, Mapping
 from functools import cache
 from importlib.resources import files
 from pathlib import Path
 from types import UnionType
-from typing import Annotated, Any, Literal, Union, get_args, get_origin
+from typing import Annotated, Any, Literal, TypeVar, Union, get_args, get_origin
 
 from pydantic import (
     AfterValidator,
@@ -55,6 +56,7 @@ from pydantic import (
 from torsim.errors import TorsimInputError
 
 DATA_DIR = Path(str(files("torsim.model") / "data"))
+M = TypeVar("M", bound=BaseModel)
 
 Side = Literal["wheel", "motor"]
 
@@ -532,19 +534,31 @@ def load_vehicle(name_or_path: str = "br120", overrides: list[tuple[str, Any]] =
     Raises TorsimInputError naming the file and key on any problem.
     """
     path = vehicle_path(name_or_path)
-    data = read_toml(path)
-    vehicle = validate(Vehicle, data, source=str(path))
+    vehicle = validate(Vehicle, read_toml(path), source=str(path))
     if overrides:
-        full = vehicle.model_dump(mode="python")
-        for key, value in overrides:
-            set_dotted(full, key, value)
-        vehicle = validate(Vehicle, full, source=f"{path} with --set")
+        vehicle = with_overrides(vehicle, overrides, source=f"{path} with --set")
     return vehicle
 
 
-def with_overrides(vehicle: Vehicle, overrides: dict[str, Any]) -> Vehicle:
-    """A copy of ``vehicle`` with dotted-path overrides applied and validated."""
-    full = copy.deepcopy(vehicle.model_dump(mode="python"))
-    for key, value in overrides.items():
-        set_dotted(full, key, value)
-    return validate(Vehicle, full, source=f"{vehicle.name} with overrides")
+def with_overrides(
+    model: M,
+    overrides: Mapping[str, Any] | Iterable[tuple[str, Any]],
+    source: str | None = None,
+    key_source: str = "--set",
+) -> M:
+    """A copy of ``model`` (a vehicle, a scenario, any model here) with dotted-path overrides
+    applied to its full tree and the result validated as a whole — the one override path of
+    ``--set``, of a campaign's ``[set]``/``[grid]`` and of the API.
+
+    ``overrides``: ``{"a.b": value}`` or ``[("a.b", value), ...]``, applied in order.
+    A key that is not in the tree is a TorsimInputError naming ``key_source`` and the key
+    (:func:`set_dotted`); a value the model refuses, one naming ``source`` (default: the
+    model's name "with overrides")."""
+    items = overrides.items() if isinstance(overrides, Mapping) else overrides
+    # deep copy: the dump may share mutable values with ``model``, which must stay unchanged
+    tree = copy.deepcopy(model.model_dump(mode="python"))
+    for key, value in items:
+        set_dotted(tree, key, value, source=key_source)
+    if source is None:
+        source = f"{getattr(model, 'name', type(model).__name__)} with overrides"
+    return validate(type(model), tree, source=source)
