@@ -48,7 +48,6 @@ from torsim.model.parameters import (
     validate,
     with_overrides,
 )
-from torsim.scenario import load_scenario
 
 BUILTIN_DIR = Path(__file__).parent / "builtin"
 METRICS = ("summary", "events")
@@ -182,6 +181,8 @@ def expand_cases(spec: CampaignSpec, check_runnable: bool = True) -> list[Case]:
     that cannot start — an unknown condition or controller, a step that does not divide the
     controller's sample time, overlapping sections — refuses the campaign before anything is
     stored (~2 ms per case)."""
+    from torsim.scenario import load_scenario  # here: numpy only where cases are built
+
     if check_runnable:
         from torsim.simulation import Simulation  # here: Exudyn and scipy only when needed
     base_vehicle = load_vehicle(spec.vehicle)

@@ -5,17 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from rich.console import Console
-from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-from rich.table import Table
 
-from torsim.cli.common import clean_errors, output_dir, print_json
+from torsim.cli.common import DB_HELP, clean_errors, output_dir, print_json
 from torsim.errors import TorsimInputError
 
 app = typer.Typer(no_args_is_help=True)
 db_app = typer.Typer(no_args_is_help=True)
-DB_HELP = "database: SQLAlchemy URL or SQLite file (default TORSIM_DB or ./torsim.db)"
 
 
 @app.command("run")
@@ -30,6 +25,15 @@ def run(
     ),
 ) -> None:
     """Run every case of a campaign that is not stored yet; store peak torques and events."""
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeRemainingColumn,
+    )
+
     from torsim.campaigns.runner import run_campaign
     from torsim.campaigns.spec import load_campaign
     from torsim.db.store import Store
@@ -184,6 +188,10 @@ def report(
     """Per speed level, kind of change, rails and wheel (and campaign, where several are
     given): the fits of |dμ| over dv_s and M_t over dt_max (events at the adhesion limit on a
     resting axle), dt_max, mode and peak torque."""
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
     from torsim.analysis import GROUP_KEYS, EventSelection, group_report, linear_fit
 
     events = _events(db, names)
@@ -287,6 +295,9 @@ def query(
     timeout: float = typer.Option(30.0, "--timeout", help="time limit of the query [s]"),
 ) -> None:
     """Run one read-only SQL statement (SELECT, WITH, VALUES, EXPLAIN) on the database."""
+    from rich.console import Console
+    from rich.table import Table
+
     from torsim.db.store import Store
 
     if fmt not in ("table", "csv", "json"):

@@ -14,9 +14,13 @@ from typing import Any
 import typer
 
 from torsim.errors import TorsimInputError
-from torsim.model.parameters import split_override
 
 EXIT_BAD_INPUT = 2
+VEHICLE_HELP = "vehicle: a shipped name (br120) or a TOML file path"
+SET_HELP = (
+    "override a parameter by dotted path, e.g. drivetrain.springs.wheelset_axle.stiffness=7e6"
+)
+DB_HELP = "database: SQLAlchemy URL or SQLite file (default TORSIM_DB or ./torsim.db)"
 
 
 def one_line(text: str) -> str:
@@ -161,4 +165,6 @@ def check_number(value: float, what: str, low: float, high: float, unit: str = "
 
 def parse_sets(items: list[str] | None) -> list[tuple[str, Any]]:
     """``--set KEY=VALUE`` items → [(dotted key, value)]."""
+    from torsim.model.parameters import split_override
+
     return [split_override(i) for i in (items or [])]

@@ -5,8 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from rich.console import Console
-from rich.table import Table
 
 from torsim.cli.common import (
     check_number,
@@ -18,7 +16,6 @@ from torsim.cli.common import (
     print_json,
 )
 from torsim.errors import TorsimInputError
-from torsim.model.parameters import load_vehicle
 
 app = typer.Typer(no_args_is_help=True)
 
@@ -37,8 +34,12 @@ def curves(
     csv: Path = typer.Option(None, "--csv", help="write the curves to this CSV"),
 ) -> None:
     """Adhesion coefficient over slip velocity for each vehicle speed."""
-    # imported here, not at the top: scipy's import costs every other command ~0.4 s
+    import numpy as np
+    from rich.console import Console
+    from rich.table import Table
+
     from torsim.model.contact import LAWS, adhesion_curve, contact_patch, resolve_condition
+    from torsim.model.parameters import load_vehicle
 
     plot, csv = image_file(plot, "--plot"), output_file(csv, "--csv")
     kmh = parse_floats(speeds, "--speeds", 0.0, 600.0, "km/h")
@@ -54,8 +55,6 @@ def curves(
             )
     cond = resolve_condition(veh.contact, condition)
     patch = contact_patch(veh.wheel)
-    import numpy as np
-
     grid = max_slip * np.linspace(0.0, 1.0, 400) ** 2
     result = [
         adhesion_curve(

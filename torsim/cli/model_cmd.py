@@ -5,10 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from rich.console import Console
-from rich.table import Table
 
 from torsim.cli.common import (
+    SET_HELP,
+    VEHICLE_HELP,
     check_number,
     clean_errors,
     image_file,
@@ -17,12 +17,6 @@ from torsim.cli.common import (
     print_json,
 )
 from torsim.errors import TorsimInputError
-from torsim.model.parameters import load_vehicle
-
-VEHICLE_HELP = "vehicle: a shipped name (br120) or a TOML file path"
-SET_HELP = (
-    "override a parameter by dotted path, e.g. drivetrain.springs.wheelset_axle.stiffness=7e6"
-)
 
 
 def register(app: typer.Typer) -> None:
@@ -38,7 +32,11 @@ def modal(
     plot: Path = typer.Option(None, "--plot", help="write the mode shapes to this PNG"),
 ) -> None:
     """Eigenfrequencies, damping ratios and mode shapes of the levitating drive train."""
-    from torsim.model.modal import modal_analysis  # here: keeps scipy out of other commands
+    from rich.console import Console
+    from rich.table import Table
+
+    from torsim.model.modal import modal_analysis
+    from torsim.model.parameters import load_vehicle
 
     plot = image_file(plot, "--plot")
     veh = load_vehicle(vehicle, parse_sets(sets))
@@ -79,7 +77,11 @@ def identify(
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
 ) -> None:
     """Fit the inertias (equal wheels) to measured eigenfrequencies; list every exact solution."""
+    from rich.console import Console
+    from rich.table import Table
+
     from torsim.model.modal import choose_physical, identify_inertias
+    from torsim.model.parameters import load_vehicle
 
     target_hz = parse_floats(targets, "--targets", 0.0, 1e5, "Hz", low_open=True)
     check_number(starts, "--starts", 1, 10_000)

@@ -5,14 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from rich.console import Console
 
-from torsim.cli.common import clean_errors, print_json
-from torsim.cli.model_cmd import VEHICLE_HELP
+from torsim.cli.common import DB_HELP, VEHICLE_HELP, clean_errors, print_json
 from torsim.errors import TorsimInputError
 
 app = typer.Typer(no_args_is_help=True)
-DB_HELP = "database: SQLAlchemy URL or SQLite file (default TORSIM_DB or ./torsim.db)"
 MAP_HELP = "channel map TOML: which channel is which quantity, units, scale (docs/rides.md)"
 
 
@@ -29,6 +26,8 @@ def import_(
     """Import a measured ride: its torsional events into the database (origin 'measured').
 
     The same event analysis as simulated runs; a file already stored is not stored again."""
+    from rich.console import Console
+
     from torsim.model.parameters import load_vehicle
     from torsim.rides.importer import import_ride
 
@@ -73,6 +72,8 @@ def fit_adhesion(
     """Fit Polach's μ0, k_A, k_S, A, B to measured creep force over slip (a slip sweep).
 
     The left wheel's force; --out writes a condition TOML usable as contact.condition."""
+    from rich.console import Console
+
     from torsim.model.contact import contact_patch
     from torsim.model.parameters import load_vehicle
     from torsim.rides.channels import load_channel_map
@@ -135,11 +136,14 @@ def example(
 
     A simulated run with sensor noise and a torque offset (torsim/rides/synthetic.py), not a
     measurement."""
+    from rich.console import Console
+
     from torsim.cli.simulate_cmd import run_with_progress, split_sets
+    from torsim.errors import SimulationFailed
     from torsim.model.parameters import load_vehicle
     from torsim.rides.synthetic import channel_map_text, synthetic_ride, write_ride
     from torsim.scenario import load_scenario
-    from torsim.simulation import Simulation, SimulationFailed
+    from torsim.simulation import Simulation
 
     if fmt not in ("mf4", "csv", "parquet"):
         raise TorsimInputError(f"expected mf4, csv or parquet, got '{fmt}'", source="--format")

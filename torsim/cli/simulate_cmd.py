@@ -5,13 +5,16 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-from torsim.cli.common import clean_errors, one_line, output_dir, parse_sets, print_json
-from torsim.cli.model_cmd import SET_HELP, VEHICLE_HELP
-from torsim.model.parameters import load_vehicle
-from torsim.scenario import load_scenario
+from torsim.cli.common import (
+    SET_HELP,
+    VEHICLE_HELP,
+    clean_errors,
+    one_line,
+    output_dir,
+    parse_sets,
+    print_json,
+)
 
 
 def split_sets(sets: list[str] | None):
@@ -26,6 +29,9 @@ def run_with_progress(sim, label: str, quiet: bool = False):
     """Run ``sim`` with a rich progress bar on stderr (simulated time)."""
     if quiet:
         return sim.run()
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
     duration = sim.scenario.end_time
     with Progress(
         TextColumn("[bold]{task.description}"),
@@ -49,7 +55,13 @@ def simulate(
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
 ) -> None:
     """Simulate one scenario in the time domain (drive train + contact + motor + control)."""
-    from torsim.simulation import Simulation, SimulationFailed
+    from rich.console import Console
+
+    from torsim.analysis import torsional_events
+    from torsim.errors import SimulationFailed
+    from torsim.model.parameters import load_vehicle
+    from torsim.scenario import load_scenario
+    from torsim.simulation import Simulation
 
     out = output_dir(out, "--out")
     vehicle_sets, scenario_sets = split_sets(sets)
@@ -62,12 +74,11 @@ def simulate(
         typer.echo(f"torsim: simulation failed: {one_line(exc)}", err=True)
         raise typer.Exit(1) from None
     summary = result.summary()
-    from torsim.analysis import torsional_events
-
-    events = [e.to_dict() for e in torsional_events(result)]
+    found = torsional_events(result)
+    events = [e.to_dict() for e in found]
     summary["events"] = events
     if out is not None:
-        write_outputs(result, out, csv)
+        write_outputs(result, out, csv, found)
         summary["out"] = str(out)
     if as_json:
         print_json(summary)
@@ -84,9 +95,11 @@ def simulate(
         )
 
 
-def write_outputs(result, out: Path, csv: bool = False) -> None:
-    """Time series (Parquet, CSV on request) and the article's figures for this run."""
+def write_outputs(result, out: Path, csv: bool = False, events=None) -> None:
+    """Time series (Parquet, CSV on request) and the article's figures for this run;
+    ``events``: its torsional events (``analysis.torsional_events``), found here if not given."""
     from torsim import plots
+    from torsim.analysis import torsional_events
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -97,4 +110,6 @@ def write_outputs(result, out: Path, csv: bool = False) -> None:
     plots.plot_mu_over_slip(result, out / "fig11_mu_over_slip.png")
     plots.plot_forces(result, out / "fig12_forces.png")
     if result.scenario.all_steps() or result.scenario.all_sections():
-        plots.plot_adhesion_step(result, out / "fig13_adhesion_step.png")
+        if events is None:
+            events = torsional_events(result)
+        plots.plot_adhesion_step(result, events, out / "fig13_adhesion_step.png")

@@ -4,21 +4,27 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import typer
-from rich.console import Console
-from rich.table import Table
 
-from torsim.cli.common import clean_errors, image_file, parse_floats, parse_sets, print_json
-from torsim.cli.model_cmd import SET_HELP, VEHICLE_HELP
+from torsim.cli.common import (
+    SET_HELP,
+    VEHICLE_HELP,
+    clean_errors,
+    image_file,
+    parse_floats,
+    parse_sets,
+    print_json,
+)
 from torsim.errors import TorsimInputError
-from torsim.model.parameters import load_vehicle
 
 MAX_POINTS = 5000  # slip velocities per speed: each is a linearisation and an eigenproblem
 
 
-def parse_range(text: str) -> np.ndarray:
-    """'A:B:N' → N slip velocities from A to B [m/s], 0 <= A < B <= 100, 2 <= N <= 5000."""
+def parse_range(text: str):
+    """'A:B:N' → N slip velocities from A to B [m/s] (an array), 0 <= A < B <= 100,
+    2 <= N <= 5000."""
+    import numpy as np
+
     try:
         a, b, n = text.split(":")
         a, b, n = float(a), float(b), int(n)
@@ -47,6 +53,10 @@ def stability(
     plot: Path = typer.Option(None, "--plot", help="PNG of ζ over slip (+ _critical.png)"),
 ) -> None:
     """Linearise about each steady operating point; damping of every mode, tracked by shape."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from torsim.model.parameters import load_vehicle
     from torsim.stability import adhesion_maximum, critical_slip, stability_map, wheelset_mode
 
     plot = image_file(plot, "--plot")

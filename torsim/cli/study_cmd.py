@@ -10,17 +10,16 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from rich.console import Console
-from rich.table import Table
 
-from torsim.cli.common import clean_errors, print_json
+from torsim.cli.common import DB_HELP, clean_errors, print_json
 from torsim.errors import TorsimInputError
 
 app = typer.Typer(no_args_is_help=True)
-DB_HELP = "database: SQLAlchemy URL or SQLite file (default TORSIM_DB or ./torsim.db)"
 
 
 def _run(name: str, db: str | None, workers: int | None, run: bool):
+    from rich.console import Console
+
     from torsim.db.store import Store
 
     if workers is not None and workers < 1:
@@ -46,6 +45,9 @@ def _run(name: str, db: str | None, workers: int | None, run: bool):
 
 
 def _table(title: str, frame, columns: dict[str, str]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
     table = Table(title=title)
     for label in columns.values():
         table.add_column(label, justify="right")

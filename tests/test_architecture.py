@@ -1,0 +1,289 @@
+"""The package's structure: its import graph has no cycle, each kind of work lives in its layer,
+one override path, the CLI starts without the numerical stack, and failures are matched by
+class. The import graph is read from the source (ast), so these checks run in milliseconds."""
+
+from __future__ import annotations
+
+import ast
+import graphlib
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import torsim
+
+PACKAGE_DIR = Path(torsim.__file__).parent
+
+
+def _module_name(path: Path, root: Path) -> str:
+    parts = list(path.relative_to(root.parent).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _imported(node: ast.Import | ast.ImportFrom, module: str, is_package: bool) -> list[str]:
+    """The dotted names an import statement asks for (a ``from m import x`` gives m.x, which
+    is resolved to a module or to m by :func:`_resolve`)."""
+    if isinstance(node, ast.Import):
+        return [alias.name for alias in node.names]
+    if node.level:  # relative: from the importer's package, one level up per extra dot
+        base = module.split(".") if is_package else module.split(".")[:-1]
+        base = base[: len(base) - node.level + 1]
+        prefix = ".".join(base + ([node.module] if node.module else []))
+    else:
+        prefix = node.module or ""
+    return [f"{prefix}.{alias.name}" for alias in node.names] + [prefix]
+
+
+def _resolve(name: str, modules: set[str]) -> str | None:
+    """The longest prefix of ``name`` that is a module of the package (None: not ours)."""
+    parts = name.split(".")
+    for n in range(len(parts), 0, -1):
+        candidate = ".".join(parts[:n])
+        if candidate in modules:
+            return candidate
+    return None
+
+
+def _ancestors(module: str) -> list[str]:
+    parts = module.split(".")
+    return [".".join(parts[:n]) for n in range(1, len(parts))]
+
+
+def import_graph(root: Path = PACKAGE_DIR) -> tuple[dict[str, set[str]], dict[str, set[str]]]:
+    """(module-level imports, function-level imports) of the package at ``root``: module →
+    the package's modules it imports. Module level is what runs when the module is imported:
+    its top-level statements and class bodies, also under ``if``/``try``, except under
+    ``if TYPE_CHECKING``. Importing ``a.b.c`` also runs the packages ``a.b`` and ``a`` — those
+    that are not already ancestors of the importer (which are being imported anyway)."""
+    files = {_module_name(p, root): p for p in sorted(root.rglob("*.py"))}
+    modules = set(files)
+    top: dict[str, set[str]] = {m: set() for m in modules}
+    local: dict[str, set[str]] = {m: set() for m in modules}
+
+    for module, path in files.items():
+        is_package = path.name == "__init__.py"
+        tree = ast.parse(path.read_text(), str(path))
+
+        def visit(node, in_function: bool, module=module, is_package=is_package):
+            if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+                return  # never runs
+            if isinstance(node, ast.Import | ast.ImportFrom):
+                for name in _imported(node, module, is_package):
+                    target = _resolve(name, modules)
+                    own = set(_ancestors(module))
+                    if target is None or target == module or target in own:
+                        continue
+                    edges = {target, *(a for a in _ancestors(target) if a not in own)}
+                    (local if in_function else top)[module].update(edges - {module})
+            inner = in_function or isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef)
+            for child in ast.iter_child_nodes(node):
+                visit(child, inner)
+
+        visit(tree, False)
+    return top, local
+
+
+def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One cycle of ``graph`` (a list of modules, the first repeated at the end), or None."""
+    try:
+        graphlib.TopologicalSorter(graph).prepare()
+    except graphlib.CycleError as exc:
+        return exc.args[1]
+    return None
+
+
+def closure(graph: dict[str, set[str]], start: str) -> set[str]:
+    """Every module reachable from ``start``."""
+    seen, todo = set(), [start]
+    while todo:
+        m = todo.pop()
+        if m not in seen:
+            seen.add(m)
+            todo.extend(graph.get(m, ()))
+    return seen
+
+
+# ------------------------------------------------------------------ the checker itself
+
+
+def _package(tmp_path: Path, sources: dict[str, str]) -> Path:
+    root = tmp_path / "pkg"
+    for rel, text in sources.items():
+        path = root / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    return root
+
+
+def test_graph_finds_a_module_level_cycle_and_not_a_function_level_one(tmp_path):
+    root = _package(
+        tmp_path,
+        {
+            "__init__.py": "",
+            "a.py": "from pkg.b import x\n",
+            "b.py": "import pkg.c\nx = 1\n",
+            "c.py": "from . import a\n",  # a → b → c → a
+            "d.py": "def f():\n    from pkg import e\n",
+            "e.py": "import pkg.d\n",  # d ⇢ e → d: only inside a function
+            "sub/__init__.py": "from pkg.sub.m import y\n",
+            "sub/m.py": "from pkg.sub import helpers\ny = 2\n",  # a package's own module
+            "sub/helpers.py": "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n"
+            "    import pkg.a\n",
+        },
+    )
+    top, local = import_graph(root)
+    assert top["pkg.a"] == {"pkg.b"} and top["pkg.c"] == {"pkg.a"}
+    assert local["pkg.d"] == {"pkg.e"} and top["pkg.e"] == {"pkg.d"}
+    assert top["pkg.sub.m"] == {"pkg.sub.helpers"}  # pkg.sub is its own package: no edge
+    assert top["pkg.sub.helpers"] == set()  # TYPE_CHECKING imports never run
+    cycle = find_cycle(top)
+    assert cycle is not None and set(cycle) == {"pkg.a", "pkg.b", "pkg.c"}
+    del top["pkg.c"]
+    assert find_cycle(top) is None  # d ⇢ e → d is no cycle at import time
+
+
+def test_graph_of_torsim_holds_its_known_edges():
+    top, local = import_graph()
+    assert "torsim.errors" in top["torsim.simulation"]
+    assert "torsim.control.base" in top["torsim.control.slip"]
+    assert {"torsim.control", "torsim.control.base"} <= top["torsim.simulation"]
+    assert "torsim.campaigns.runner" in local["torsim.cli.campaign_cmd"]
+
+
+# ------------------------------------------------------------------ the package
+
+
+def test_no_circle_of_imports():
+    """A module-level cycle makes the import order decide which names exist (the issue's
+    control/base.py ↔ slip.py was one). Function-level imports are looked up at call time."""
+    top, _ = import_graph()
+    assert find_cycle(top) is None, " → ".join(find_cycle(top))
+
+
+def test_analysis_and_plots_only_analyse_and_draw():
+    """Layers: analysis works on results and never runs a simulation; plots draw what they
+    are given (no event detection in a figure); studies run and collect."""
+    top, local = import_graph()
+    for module in ("torsim.analysis", "torsim.plots"):
+        reach = closure({m: top[m] | local[m] for m in top}, module)
+        assert "torsim.simulation" not in reach, module
+    source = (PACKAGE_DIR / "plots.py").read_text()
+    assert "torsional_events" not in source
+
+
+def _calls(name: str) -> list[str]:
+    """``module.function`` of every call of a function named ``name`` in the package."""
+    found = []
+    for path in sorted(PACKAGE_DIR.rglob("*.py")):
+        tree = ast.parse(path.read_text())
+        for func in ast.walk(tree):
+            if isinstance(func, ast.FunctionDef):
+                for node in ast.walk(func):
+                    if isinstance(node, ast.Call) and getattr(node.func, "id", None) == name:
+                        found.append(f"{_module_name(path, PACKAGE_DIR)}.{func.name}")
+    return found
+
+
+def test_one_override_path():
+    """dump → set dotted keys → validate is written once (parameters.with_overrides); every
+    other override goes through it."""
+    assert _calls("set_dotted") == ["torsim.model.parameters.with_overrides"]
+    users = set(_calls("with_overrides"))
+    assert {
+        "torsim.model.parameters.load_vehicle",
+        "torsim.scenario.load_scenario",
+        "torsim.campaigns.spec.expand_cases",
+    } <= users
+
+
+def test_override_helper_validates_the_whole_tree_and_leaves_the_original(br120):
+    from torsim.errors import TorsimInputError
+    from torsim.model.parameters import with_overrides
+
+    stiff = with_overrides(br120, [("drivetrain.springs.wheelset_axle.stiffness", 8e6)])
+    assert stiff.drivetrain.springs["wheelset_axle"].stiffness == 8e6
+    assert br120.drivetrain.springs["wheelset_axle"].stiffness != 8e6
+    with pytest.raises(TorsimInputError, match="^br120 with overrides: .*stiffness"):
+        with_overrides(br120, {"drivetrain.springs.wheelset_axle.stiffness": -1.0})
+    with pytest.raises(TorsimInputError, match="^campaign: drivetrain.nope: no key 'nope'"):
+        with_overrides(br120, {"drivetrain.nope": 1}, key_source="campaign")
+
+
+# ------------------------------------------------------------------ failures matched by class
+
+
+def test_simulation_failed_is_one_class_matched_by_class(monkeypatch):
+    """A run that fails for physical reasons is stored with its message alone; any other
+    exception — even one that happens to be called SimulationFailed — with its traceback."""
+    import torsim.simulation
+    from torsim.campaigns.runner import run_case
+    from torsim.campaigns.spec import CampaignSpec, expand_cases
+    from torsim.errors import SimulationFailed
+
+    assert torsim.simulation.SimulationFailed is SimulationFailed  # the old import still works
+    spec = CampaignSpec.model_validate(
+        {"name": "x", "scenario": "adhesion_step", "cases": [{"scenario.duration": 0.01}]}
+    )
+    (case,) = expand_cases(spec, check_runnable=False)
+    payload = {
+        "case_index": 0,
+        "param_hash": case.param_hash,
+        "params": case.params,
+        "vehicle": case.vehicle,
+        "scenario": case.scenario,
+        "metrics": ["summary"],
+    }
+
+    class RanAway(SimulationFailed):  # a subclass: a name match would miss it
+        pass
+
+    class Impostor(RuntimeError):
+        pass
+
+    Impostor.__name__ = "SimulationFailed"
+
+    def failing(error):
+        class Failing:
+            def __init__(self, *args, **kwargs):
+                pass
+
+            def run(self):
+                raise error
+
+        return Failing
+
+    monkeypatch.setattr(torsim.simulation, "Simulation", failing(RanAway("left wheel ran away")))
+    out = run_case(payload)
+    assert out["status"] == "failed" and out["error"] == "RanAway: left wheel ran away"
+    monkeypatch.setattr(torsim.simulation, "Simulation", failing(Impostor("a bug")))
+    out = run_case(payload)
+    assert out["status"] == "failed" and "Traceback" in out["error"]
+
+
+# ------------------------------------------------------------------ a light command line
+
+HEAVY = ("exudyn", "pandas", "matplotlib", "sqlalchemy", "scipy", "dask", "numpy", "pyarrow")
+
+
+def test_cli_starts_without_the_numerical_stack():
+    """``torsim --help`` and ``torsim campaign list`` import none of the heavy libraries
+    (issue 18: ~1.4 s of imports before any work); each command imports what it needs. A
+    fresh interpreter: what this test process has imported says nothing."""
+    code = (
+        "import json, sys\n"
+        "from typer.testing import CliRunner\n"
+        "from torsim.cli.main import app\n"
+        "runner = CliRunner()\n"
+        "codes = [runner.invoke(app, a).exit_code for a in (['--help'], ['campaign', 'list'],"
+        " ['simulate', '--help'], ['campaign', 'run', '--help'])]\n"
+        "print(json.dumps({'codes': codes, 'modules': sorted(sys.modules)}))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["codes"] == [0, 0, 0, 0]
+    loaded = {m.split(".")[0] for m in out["modules"]}
+    assert loaded.isdisjoint(HEAVY), sorted(loaded & set(HEAVY))
