@@ -11,7 +11,6 @@ import pandas as pd
 import pytest
 
 from torsim.analysis import (
-    adhesion_step_study,
     dominant_frequency,
     energy_balance_amplitude,
     first_relative_max,
@@ -22,6 +21,7 @@ from torsim.analysis import (
 )
 from torsim.scenario import Scenario
 from torsim.simulation import Result
+from torsim.studies import adhesion_step_study
 
 from .conftest import assert_clean_error, run_cli
 
@@ -178,3 +178,91 @@ def test_cli_adhesion_step_json():
 def test_cli_bad_drop():
     proc = run_cli("simulate", "adhesion_step", "--set", "scenario.adhesion_drop=1.7")
     assert_clean_error(proc, "adhesion_drop", "less than or equal to 1")
+
+
+# ------------------------------------------------------------------ figures draw what they get
+
+
+@pytest.fixture
+def figures(monkeypatch):
+    """The figures the plots draw, kept open instead of saved."""
+    from torsim import plots
+
+    drawn = []
+    monkeypatch.setattr(plots, "_save", lambda fig, path: drawn.append(fig) or path)
+    yield drawn
+    for fig in drawn:
+        plots.plt.close(fig)
+
+
+def _fit_lines(fig):
+    """(x, y) of every fit line of a figure's first axes (solid lines, 20 points)."""
+    lines = [ln for ln in fig.axes[0].get_lines() if ln.get_linestyle() == "-"]
+    return [(ln.get_xdata(), ln.get_ydata()) for ln in lines if len(ln.get_xdata()) == 20]
+
+
+def law_events() -> pd.DataFrame:
+    """Four drops on a known law, |dμ| = 0.8 s/m · dv_s + 0.005 and M_t = 2e6 Nm/s · dt_max +
+    1e4 Nm, and one that arrives on a swinging axle (not fitted)."""
+    dv = np.array([0.05, 0.10, 0.15, 0.20])
+    dt = np.array([0.018, 0.019, 0.020, 0.021])
+    rows = [
+        {
+            "campaign": "law",
+            "speed_kmh": 20.0,
+            "change": "dry->wet",
+            "rails": "one",
+            "wheel": "left",
+            "d_vs": x,
+            "d_mu": -(0.8 * x + 0.005),
+            "dt_max": t,
+            "mt_first_max": 2e6 * t + 1e4,
+            "frequency_hz": 50.8,
+            "mode": 3,
+            "mt_abs_max": 5e4,
+            "amplitude_before_nm": 0.0,
+            "utilisation": 0.99,
+            "working_point": 0.8,
+        }
+        for x, t in zip(dv, dt, strict=True)
+    ]
+    rows.append({**rows[0], "d_vs": 0.4, "d_mu": -0.1, "amplitude_before_nm": 5e4})
+    return pd.DataFrame(rows)
+
+
+def test_campaign_figures_draw_the_report_fits(figures, tmp_path):
+    """Figs. 14 and 15 draw the fits of analysis.group_report — the numbers `campaign report`
+    prints — computed once by the caller, or here through analysis if not given."""
+    from torsim import plots
+    from torsim.analysis import GROUP_KEYS, group_report
+
+    events = law_events()
+    plots.plot_dmu_over_dvs(events, tmp_path / "a.png")
+    plots.plot_mt_over_dtmax(events, tmp_path / "b.png")
+    ((x14, y14),) = _fit_lines(figures[0])
+    ((x15, y15),) = _fit_lines(figures[1])
+    np.testing.assert_allclose(y14, 0.8 * x14 + 0.005, rtol=1e-9)
+    np.testing.assert_allclose(x14[[0, -1]], [0.05, 0.20])  # over the fitted events only
+    # Fig. 15 in ms and kNm: 2e6 Nm/s = 2 kNm/ms, 1e4 Nm = 10 kNm
+    np.testing.assert_allclose(y15, 2.0 * x15 + 10.0, rtol=1e-9)
+    # given the caller's report, the figure draws its fits, not a regression of its own
+    groups = group_report(events, None, ("campaign", *GROUP_KEYS))
+    groups[0]["d_mu_over_d_vs"] = {"slope": 2.0, "intercept": 0.0, "r2": 1.0, "n": 4}
+    plots.plot_dmu_over_dvs(events, tmp_path / "c.png", groups=groups)
+    ((x, y),) = _fit_lines(figures[2])
+    np.testing.assert_allclose(y, 2.0 * x)
+    assert "2 s/m" in figures[2].axes[0].get_legend().get_texts()[0].get_text()
+
+
+def test_adhesion_step_figure_draws_the_given_events(figures, br120, tmp_path):
+    """Fig. 13 draws the events the caller found; it finds none itself."""
+    from torsim import plots
+
+    result = synthetic_result(br120)
+    events = torsional_events(result)
+    d = result.data
+    result.data = d.assign(mu_left=0.9 * d["mu_available_left"], mu_right=0.3)  # F/Q drawn too
+    plots.plot_adhesion_step(result, events, tmp_path / "a.png")
+    assert figures[0].axes[0].get_title() == "left wheel: adhesion change at t = 0.500 s"
+    plots.plot_adhesion_step(result, [], tmp_path / "b.png")
+    assert figures[1].axes[0].get_title() == "no adhesion change in this run"

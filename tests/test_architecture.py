@@ -170,8 +170,10 @@ def test_analysis_and_plots_only_analyse_and_draw():
     for module in ("torsim.analysis", "torsim.plots"):
         reach = closure({m: top[m] | local[m] for m in top}, module)
         assert "torsim.simulation" not in reach, module
-    source = (PACKAGE_DIR / "plots.py").read_text()
-    assert "torsional_events" not in source
+    tree = ast.parse((PACKAGE_DIR / "plots.py").read_text())
+    used = {getattr(n, "attr", None) or getattr(n, "id", None) for n in ast.walk(tree)}
+    used |= {a.name for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) for a in n.names}
+    assert "torsional_events" not in used  # events come from the caller
 
 
 def _calls(name: str) -> list[str]:

@@ -494,6 +494,21 @@ class EventSelection:
 GROUP_KEYS = ("speed_kmh", "change", "rails", "wheel")
 
 
+def drop_summary(events: pd.DataFrame, mu: str = "d_mu") -> dict:
+    """Every adhesion drop (``change`` 'dry->wet') of ``events`` in one fit, whatever its group
+    (the article's Section 4 study is one group): |dμ| over dv_s [s/m] and M_t at the first
+    maximum over dt_max [Nm/s] (:func:`linear_fit`), dt_max's mean and standard deviation [s]
+    and the number of drops. ``mu``: the dμ column (see :func:`mu_column`)."""
+    drops = events[events["change"] == "dry->wet"]
+    return {
+        "d_mu_over_d_vs": linear_fit(drops["d_vs"], drops[mu].abs()),
+        "mt_over_dt_max": linear_fit(drops["dt_max"], drops["mt_first_max"]),
+        "dt_max_mean_s": float(drops["dt_max"].mean()) if len(drops) else None,
+        "dt_max_std_s": float(drops["dt_max"].std()) if len(drops) > 1 else None,
+        "events": int(len(drops)),
+    }
+
+
 def mu_column(events: pd.DataFrame, mu: str = "auto") -> str:
     """The dμ column of ``events`` to fit and plot: ``available`` → ``d_mu``, ``transmitted``
     → ``d_mu_transmitted``, ``auto`` → ``d_mu`` where every event has it (simulations), else
@@ -558,29 +573,6 @@ def group_report(
             }
         )
     return rows
-
-
-def adhesion_step_study(
-    vehicle, drops=None, scenario: str = "adhesion_step", progress=None
-) -> pd.DataFrame:
-    """The article's Section 4 study: one run per drop of the left wheel's μ (Figs. 14, 15).
-
-    Returns one row per drop with the left-wheel event's metrics (``drop`` in 0 … 1).
-    """
-    from torsim.scenario import load_scenario
-    from torsim.simulation import Simulation
-
-    if drops is None:
-        drops = [round(0.05 * k, 2) for k in range(1, 21)]
-    rows = []
-    for drop in drops:
-        sc = load_scenario(scenario, [("adhesion_drop", float(drop))])
-        result = Simulation(vehicle, sc).run()
-        events = [e for e in torsional_events(result) if e.wheel == sc.adhesion_drop_wheel]
-        rows.append({"drop": drop, **events[0].to_dict()})
-        if progress is not None:
-            progress(drop)
-    return pd.DataFrame(rows)
 
 
 def oscillation_growth_rate(

@@ -156,12 +156,10 @@ def plot_forces(result, path: Path) -> Path:
     )
 
 
-def plot_adhesion_step(result, path: Path, wheel: str | None = None) -> Path:
+def plot_adhesion_step(result, events, path: Path, wheel: str | None = None) -> Path:
     """μ, slip velocity and dynamic torque around the first adhesion change (article Fig. 13),
-    with dμ, dv_s and dt_max marked."""
-    from torsim.analysis import torsional_events
-
-    events = torsional_events(result)
+    with dμ, dv_s and dt_max marked. ``events``: the run's events as the caller found them
+    (``analysis.torsional_events(result)``), drawn as given; ``wheel``: only that wheel's."""
     if wheel is not None:
         events = [e for e in events if e.wheel == wheel]
     d = result.data
@@ -223,10 +221,10 @@ def plot_adhesion_step(result, path: Path, wheel: str | None = None) -> Path:
 MARKERS = ("o", "^", "v", "s", "D", "P", "X", "*")
 
 
-def _groups(frame, selection):
-    """(label, colour, marker, rows, qualifying mask) per speed level, campaign (where the
-    frame holds several), rails changed and wheel: colours by speed (viridis), markers by the
-    rest."""
+def _groups(frame, selection, fits: dict):
+    """(label, colour, marker, rows, qualifying mask, group report) per speed level, campaign
+    (where the frame holds several), rails changed and wheel: colours by speed (viridis),
+    markers by the rest. ``fits``: :func:`_drop_fits`."""
     from torsim.analysis import EventSelection, speed_levels
 
     chosen = (selection or EventSelection()).mask(frame)
@@ -248,7 +246,25 @@ def _groups(frame, selection):
                 if len(campaigns) > 1:
                     label = f"{campaign}: {label}"
                 marker = MARKERS[k % len(MARKERS)]
-                yield label, colour, marker, rows, chosen.loc[rows.index].to_numpy()
+                fit = fits.get((campaign, speed, rails, wheel), {})
+                yield label, colour, marker, rows, chosen.loc[rows.index].to_numpy(), fit
+
+
+def _drop_fits(frame, selection, mu: str, groups: list[dict] | None) -> dict:
+    """The adhesion drops' rows of ``analysis.group_report`` by (campaign or None, speed level,
+    rails, wheel): the fits a figure draws are the report's, computed once in analysis.
+    ``groups``: the caller's group report of ``frame`` (keys ``("campaign", *GROUP_KEYS)`` where
+    the frame has a ``campaign`` column, else ``GROUP_KEYS``), computed here if None."""
+    from torsim.analysis import GROUP_KEYS, group_report
+
+    if groups is None:
+        keys = ("campaign", *GROUP_KEYS) if "campaign" in frame else GROUP_KEYS
+        groups = group_report(frame, selection, keys, mu)
+    return {
+        (g.get("campaign"), g["speed_kmh"], g["rails"], g["wheel"]): g
+        for g in groups
+        if g["change"] == "dry->wet"
+    }
 
 
 def _zoom(ax, xs, ys):
@@ -265,32 +281,39 @@ def _drops(frame):
     return frame[frame["change"] == "dry->wet"]
 
 
-def _scatter_with_fit(ax, x, y, ok, colour, marker, label, unit, fit_scale=1.0):
-    """Qualifying events filled, the others hollow; the fit over the qualifying ones."""
-    from torsim.analysis import linear_fit
-
+def _scatter_with_fit(ax, x, y, ok, colour, marker, label, unit, fit, x_scale=1.0, y_scale=1.0):
+    """Qualifying events filled, the others hollow; ``fit`` (``analysis.linear_fit`` of the
+    qualifying ones, in SI) drawn as a line. x and y are in the figure's units: SI times
+    ``x_scale`` and ``y_scale``."""
     ax.plot(x[ok], y[ok], marker, color=colour, ls="none", ms=6)
     ax.plot(x[~ok], y[~ok], marker, color=colour, mfc="none", ls="none", ms=5, alpha=0.6)
-    fit = linear_fit(x[ok], y[ok])
-    if np.isfinite(fit["slope"]):
+    slope = fit.get("slope", float("nan")) * y_scale / x_scale
+    n = fit.get("n", 0)
+    if np.isfinite(slope):
         xx = np.linspace(np.nanmin(x[ok]), np.nanmax(x[ok]), 20)
-        label += f": {fit['slope'] * fit_scale:.3g} {unit}, R² {fit['r2']:.3f}, n {fit['n']}"
-        ax.plot(xx, fit["slope"] * xx + fit["intercept"], "-", color=colour, lw=1.2, label=label)
+        label += f": {slope:.3g} {unit}, R² {fit['r2']:.3f}, n {n}"
+        line = slope * xx + fit["intercept"] * y_scale
+        ax.plot(xx, line, "-", color=colour, lw=1.2, label=label)
     else:
-        ax.plot([], [], marker, color=colour, ls="none", label=f"{label} (n {fit['n']})")
+        ax.plot([], [], marker, color=colour, ls="none", label=f"{label} (n {n})")
 
 
-def plot_dmu_over_dvs(frame, path: Path, selection=None, title: str = "", mu: str = "d_mu") -> Path:
+def plot_dmu_over_dvs(
+    frame, path: Path, selection=None, title: str = "", mu: str = "d_mu", groups=None
+) -> Path:
     """|dμ| over dv_s of the adhesion drops (article Fig. 14), coloured by speed level, marked
     by wheel and rails changed; filled: the events the law is about
-    (``analysis.EventSelection``: at the adhesion limit, axle at rest), each group with its fit
-    line; hollow: the others (superposed, or not at the limit). The axes show the filled ones.
-    ``frame``: events; ``mu``: the dμ column (``d_mu``: available, ``d_mu_transmitted``)."""
+    (``analysis.EventSelection``: at the adhesion limit, axle at rest), each group with the fit
+    line of ``analysis.group_report``; hollow: the others (superposed, or not at the limit).
+    The axes show the filled ones. ``frame``: events; ``mu``: the dμ column (``d_mu``:
+    available, ``d_mu_transmitted``); ``groups``: the group report, see :func:`_drop_fits`."""
+    fits = _drop_fits(frame, selection, mu, groups)
     fig, ax = plt.subplots(figsize=(8.5, 5.5))
     xs, ys = [], []
-    for label, colour, marker, rows, ok in _groups(_drops(frame), selection):
+    for label, colour, marker, rows, ok, g in _groups(_drops(frame), selection, fits):
         x, y = rows["d_vs"].to_numpy(float), rows[mu].abs().to_numpy(float)
-        _scatter_with_fit(ax, x, y, ok, colour, marker, label, "s/m")
+        fit = g.get("d_mu_over_d_vs", {})
+        _scatter_with_fit(ax, x, y, ok, colour, marker, label, "s/m", fit)
         xs.append(x[ok])
         ys.append(y[ok])
     _zoom(ax, xs, ys)
@@ -306,18 +329,23 @@ def plot_dmu_over_dvs(frame, path: Path, selection=None, title: str = "", mu: st
     )
 
 
-def plot_mt_over_dtmax(frame, path: Path, selection=None, title: str = "") -> Path:
+def plot_mt_over_dtmax(frame, path: Path, selection=None, title: str = "", groups=None) -> Path:
     """Dynamic torque at the first relative maximum over the swing-up time (article Fig. 15)
     for the adhesion drops, grouped and marked as in :func:`plot_dmu_over_dvs`; each group's
-    fit line and, in its label, its dt_max (mean ± std)."""
+    fit line and, in its label, its dt_max (mean ± std), all from ``analysis.group_report``."""
+    fits = _drop_fits(frame, selection, "d_mu", groups)  # no dμ in this figure
     fig, ax = plt.subplots(figsize=(8.5, 5.5))
     xs, ys = [], []
-    for label, colour, marker, rows, ok in _groups(_drops(frame), selection):
+    for label, colour, marker, rows, ok, g in _groups(_drops(frame), selection, fits):
         dt = rows["dt_max"].to_numpy(float) * 1e3
         mt = rows["mt_first_max"].to_numpy(float) / 1e3
         ok = ok & np.isfinite(dt)
-        spread = f"{np.mean(dt[ok]):.1f} ± {np.std(dt[ok]):.1f} ms" if ok.any() else "—"
-        _scatter_with_fit(ax, dt, mt, ok, colour, marker, f"{label}, {spread}", "kNm/ms")
+        mean, std = g.get("dt_max_mean_s"), g.get("dt_max_std_s")
+        spread = "—" if mean is None else f"{mean * 1e3:.1f} ± {(std or 0.0) * 1e3:.1f} ms"
+        fit = g.get("mt_over_dt_max", {})
+        _scatter_with_fit(
+            ax, dt, mt, ok, colour, marker, f"{label}, {spread}", "kNm/ms", fit, 1e3, 1e-3
+        )
         xs.append(dt[ok])
         ys.append(mt[ok])
     _zoom(ax, xs, ys)

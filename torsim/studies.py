@@ -1,4 +1,9 @@
-"""The article's two open questions (Section 5), answered from the database.
+"""Studies: series of runs and what they answer.
+
+* :func:`adhesion_step_study` — the article's Section 4 study (Figs. 14, 15): one run per
+  adhesion drop, in this process (no database), one row of event metrics per drop.
+
+The article's two open questions (Section 5), answered from the database:
 
 * :func:`working_point_table` — campaign ``working_point``: does the working point on the
   adhesion characteristic decide the swing-up? Each run's measured growth rate of the wheelset
@@ -20,6 +25,32 @@ import numpy as np
 import pandas as pd
 
 from torsim.errors import TorsimInputError
+
+DROPS = tuple(round(0.05 * k, 2) for k in range(1, 21))  # the article's 5 % … 100 %
+
+
+def adhesion_step_study(
+    vehicle, drops=None, scenario: str = "adhesion_step", progress=None
+) -> pd.DataFrame:
+    """The article's Section 4 study: one run of ``scenario`` per drop of the left wheel's μ
+    (``adhesion_drop``, 0 … 1; Figs. 14, 15), analysed by :func:`torsim.analysis.torsional_events`.
+
+    Returns one row per drop: ``drop`` and the metrics of the dropped wheel's event.
+    ``drops`` default to :data:`DROPS`; ``progress(drop)`` is called after each run."""
+    from torsim.analysis import torsional_events
+    from torsim.scenario import load_scenario
+    from torsim.simulation import Simulation  # here: Exudyn only for the studies that run
+
+    rows = []
+    for drop in DROPS if drops is None else drops:
+        sc = load_scenario(scenario, [("adhesion_drop", float(drop))])
+        result = Simulation(vehicle, sc).run()
+        events = [e for e in torsional_events(result) if e.wheel == sc.adhesion_drop_wheel]
+        rows.append({"drop": drop, **events[0].to_dict()})
+        if progress is not None:
+            progress(drop)
+    return pd.DataFrame(rows)
+
 
 PROTECTION_KEY = "vehicle.control.params.vibration_protection"
 WORKING_POINT_KEY = "scenario.initial_working_point"

@@ -192,7 +192,7 @@ def report(
     from rich.markup import escape
     from rich.table import Table
 
-    from torsim.analysis import GROUP_KEYS, EventSelection, group_report, linear_fit
+    from torsim.analysis import GROUP_KEYS, EventSelection, drop_summary, group_report
 
     events = _events(db, names)
     column = _mu_column(events, mu)
@@ -201,18 +201,12 @@ def report(
     keys = ("campaign", *GROUP_KEYS) if several else GROUP_KEYS
     selection = EventSelection()
     groups = group_report(events, selection, keys, column)
-    drops = events[events["change"] == "dry->wet"]
     data = {
         "campaign": name,
         "selection": selection.to_dict(),
         "mu": column,
         "groups": groups,
-        # every drop of the campaign in one fit (the article's study has one group only)
-        "d_mu_over_d_vs": linear_fit(drops["d_vs"], drops[column].abs()),
-        "mt_over_dt_max": linear_fit(drops["dt_max"], drops["mt_first_max"]),
-        "dt_max_mean_s": float(drops["dt_max"].mean()) if len(drops) else None,
-        "dt_max_std_s": float(drops["dt_max"].std()) if len(drops) > 1 else None,
-        "events": int(len(drops)),
+        **drop_summary(events, column),  # every drop in one fit, whatever its group
     }
     if as_json:
         print_json(data)
@@ -263,6 +257,7 @@ def plot(
     """Figures 14 and 15 by group (and peak torque over speed) from the database alone;
     several campaigns are overlaid in one figure each."""
     from torsim import plots
+    from torsim.analysis import GROUP_KEYS, EventSelection, group_report
 
     out = output_dir(out, "--out")  # before any figure is drawn
     events = _events(db, names)
@@ -270,11 +265,14 @@ def plot(
     if events.empty:
         raise TorsimInputError(f"campaign '{name}' has no stored events to plot", source="campaign")
     out = Path(out)
+    column = _mu_column(events, mu)
+    # the fits of both figures, once, as `campaign report` computes them
+    groups = group_report(events, EventSelection(), ("campaign", *GROUP_KEYS), column)
     written = [
         plots.plot_dmu_over_dvs(
-            events, out / f"{name}_fig14_dmu_over_dvs.png", mu=_mu_column(events, mu)
+            events, out / f"{name}_fig14_dmu_over_dvs.png", mu=column, groups=groups
         ),
-        plots.plot_mt_over_dtmax(events, out / f"{name}_fig15_mt_over_dtmax.png"),
+        plots.plot_mt_over_dtmax(events, out / f"{name}_fig15_mt_over_dtmax.png", groups=groups),
     ]
     if events["speed_kmh"].nunique() > 1:
         written.append(
