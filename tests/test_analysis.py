@@ -23,7 +23,8 @@ from torsim.scenario import Scenario
 from torsim.simulation import Result
 from torsim.studies import adhesion_step_study
 
-from .conftest import assert_clean_error, run_cli
+from .conftest import run_cli
+from .inprocess import assert_clean_error, invoke
 
 F, DELTA, A = 47.3, 8.0, 5e3  # synthetic torque: A e^(−δτ) sin(2π f τ) on top of M0
 M0, T_EVENT, DVS, RAMP = 20e3, 0.5, 0.25, 0.05
@@ -176,8 +177,8 @@ def test_cli_adhesion_step_json():
 
 
 def test_cli_bad_drop():
-    proc = run_cli("simulate", "adhesion_step", "--set", "scenario.adhesion_drop=1.7")
-    assert_clean_error(proc, "adhesion_drop", "less than or equal to 1")
+    result = invoke("simulate", "adhesion_step", "--set", "scenario.adhesion_drop=1.7")
+    assert_clean_error(result, "adhesion_drop", "less than or equal to 1")
 
 
 # ------------------------------------------------------------------ figures draw what they get

@@ -1,8 +1,13 @@
 """Every class of bad input the reliability issue (#13) lists ends the same way: exit code 2, one
 line naming the file (or option) and the key, no traceback, nothing stored changed and no file
-written. Run in process (tests/inprocess.py); the hypothesis fuzz test is tests/test_fuzz.py."""
+written. Run in process (tests/inprocess.py), except the first test, which runs the installed
+``torsim`` script; the hypothesis fuzz test is tests/test_fuzz.py."""
 
 from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -35,6 +40,32 @@ def work(tmp_path_factory):
     result = invoke("campaign", "run", spec, "--db", folder / "t.db", "--workers", "1")
     assert result.exit_code == 0, result.stderr
     return folder
+
+
+# ------------------------------------------------------------------ the real entry point
+
+
+def test_installed_script_exit_codes_and_stderr():
+    """What the in-process tests cannot see: the console script's own exit status and streams.
+    Bad input: 2; a run that fails for physical reasons (a wheel running away): 1; each one
+    line on stderr, nothing on stdout, no traceback."""
+    script = Path(sys.executable).with_name("torsim")
+    assert script.exists(), f"{script}: install torsim (pip install -e .)"
+    cases = [
+        (["modal", "--set", "drivetrain.nope=1"], 2, "torsim: error: --set: drivetrain.nope: "),
+        (
+            ["simulate", "acceleration", "--set", "control.kind=constant_torque"]
+            + ["--set", "control.torque=60000", "--set", "scenario.duration=2"],
+            1,
+            "torsim: simulation failed: ",
+        ),
+    ]
+    for args, code, start in cases:
+        proc = subprocess.run([script, *args], capture_output=True, text=True, timeout=300)
+        assert proc.returncode == code, (args, proc.returncode, proc.stderr)
+        assert "Traceback" not in proc.stderr and proc.stdout == ""
+        (line,) = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+        assert line.startswith(start), line
 
 
 # ------------------------------------------------------------------ numbers in vehicle and scenario

@@ -22,7 +22,8 @@ from torsim.campaigns.spec import CampaignSpec, expand_cases, load_campaign
 from torsim.db.store import Store
 from torsim.errors import TorsimInputError
 
-from .conftest import assert_clean_error, run_cli
+from .conftest import run_cli
+from .inprocess import assert_clean_error, invoke
 
 SMALL = """
 name = "{name}"
@@ -376,39 +377,39 @@ def test_campaign_bad_input(tmp_path, case, one_case_db):
     before = db_digest(db)
     bad_toml = tmp_path / "bad.toml"
     if case == "unknown":
-        proc, needles = run_cli("campaign", "run", "no_such", "--db", str(db)), ["no_such"]
+        result, needles = invoke("campaign", "run", "no_such", "--db", str(db)), ["no_such"]
     elif case == "toml_key":
         bad_toml.write_text("speeed = 3\n" + SMALL.format(name="b", drops="[0.5]", duration=0.4))
-        proc = run_cli("campaign", "run", str(bad_toml), "--db", str(db))
+        result = invoke("campaign", "run", str(bad_toml), "--db", str(db))
         needles = [str(bad_toml), "speeed", "unknown key"]
     elif case == "empty_grid":
         bad_toml.write_text(SMALL.format(name="b", drops="[]", duration=0.4))
-        proc = run_cli("campaign", "run", str(bad_toml), "--db", str(db))
+        result = invoke("campaign", "run", str(bad_toml), "--db", str(db))
         needles = [str(bad_toml), "empty"]
     elif case == "workers":
-        proc = run_cli("campaign", "run", "adhesion_drop", "--db", str(db), "--workers", "0")
+        result = invoke("campaign", "run", "adhesion_drop", "--db", str(db), "--workers", "0")
         needles = ["--workers", "at least 1"]
     elif case == "db_url":
-        proc = run_cli("campaign", "run", "adhesion_drop", "--db", "nosuchdb://x/y")
+        result = invoke("campaign", "run", "adhesion_drop", "--db", "nosuchdb://x/y")
         needles = ["--db", "nosuchdb"]
     elif case == "sql":
-        proc = run_cli("db", "query", "select nope from runs", "--db", str(db))
+        result = invoke("db", "query", "select nope from runs", "--db", str(db))
         needles = ["SQL failed", "nope"]
     elif case == "write_sql":
-        proc = run_cli("db", "query", "delete from runs", "--db", str(db))
+        result = invoke("db", "query", "delete from runs", "--db", str(db))
         needles = ["db query", "read-only", "DELETE"]
     elif case == "definition":  # same name, other grid: refused without --fresh
         spec = small_campaign(tmp_path, "ok", "[0.5, 0.7]")
-        proc = run_cli("campaign", "run", str(spec), "--db", str(db))
+        result = invoke("campaign", "run", str(spec), "--db", str(db))
         needles = ["campaign 'ok'", "another definition", "grid", "--fresh"]
     elif case == "scheduler":
         spec = small_campaign(tmp_path, "ok", "[0.5]")
-        proc = run_cli("campaign", "run", str(spec), "--db", str(db), "--scheduler", "garbage")
+        result = invoke("campaign", "run", str(spec), "--db", str(db), "--scheduler", "garbage")
         needles = ["--scheduler", "garbage"]
     else:
-        proc = run_cli("db", "query", "select 1", "--db", str(tmp_path / "none.db"))
+        result = invoke("db", "query", "select 1", "--db", str(tmp_path / "none.db"))
         needles = ["no database"]
-    assert_clean_error(proc, *needles)
+    assert_clean_error(result, *needles)
     assert db_digest(db) == before
 
 

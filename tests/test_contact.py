@@ -22,7 +22,8 @@ from torsim.model.contact import (
     load_condition,
 )
 
-from .conftest import assert_clean_error, run_cli
+from .conftest import run_cli
+from .inprocess import assert_clean_error, invoke
 
 LINEAR = AdhesionCondition("linear-check", mu0=0.36, k_a=1.0, k_s=1.0, polach_a=1.0, polach_b=0.0)
 
@@ -253,7 +254,7 @@ def test_cli_curves_json_and_plot(tmp_path):
     ],
 )
 def test_cli_bad_contact_input(args, needles):
-    assert_clean_error(run_cli("contact", "curves", *args), *needles)
+    assert_clean_error(invoke("contact", "curves", *args), *needles)
 
 
 # ----------------------------------------------------------------------------- transient creep

@@ -7,7 +7,8 @@ import pytest
 from torsim.errors import TorsimInputError
 from torsim.model.parameters import load_vehicle, parse_value
 
-from .conftest import BR120_TEXT, assert_clean_error, run_cli
+from .conftest import BR120_TEXT
+from .inprocess import assert_clean_error, invoke
 
 
 def write(tmp_path, text, name="veh.toml"):
@@ -74,17 +75,16 @@ def test_bad_file_api(tmp_path, case):
 def test_bad_file_cli(tmp_path, case):
     text, needles = BAD_FILES[case]
     path = write(tmp_path, text)
-    proc = run_cli("modal", "--vehicle", str(path))
-    assert_clean_error(proc, str(path), *needles)
+    assert_clean_error(invoke("modal", "--vehicle", str(path)), str(path), *needles)
 
 
 def test_unknown_vehicle_name_cli():
-    assert_clean_error(run_cli("modal", "--vehicle", "br999"), "br999", "br120")
+    assert_clean_error(invoke("modal", "--vehicle", "br999"), "br999", "br120")
 
 
 def test_bad_set_cli():
-    assert_clean_error(run_cli("modal", "--set", "drivetrain.nope=1"), "nope", "--set")
+    assert_clean_error(invoke("modal", "--set", "drivetrain.nope=1"), "nope", "--set")
 
 
 def test_missing_file_cli(tmp_path):
-    assert_clean_error(run_cli("modal", "--vehicle", str(tmp_path / "none.toml")), "not found")
+    assert_clean_error(invoke("modal", "--vehicle", str(tmp_path / "none.toml")), "not found")

@@ -20,7 +20,8 @@ from torsim.model.resistance import G, resistance_coefficients
 from torsim.scenario import Scenario, load_scenario
 from torsim.simulation import Simulation
 
-from .conftest import assert_clean_error, run_cli
+from .conftest import run_cli
+from .inprocess import assert_clean_error, error_lines, invoke
 
 
 @pytest.fixture(scope="session")
@@ -243,14 +244,14 @@ def test_user_controller(br120):
     ],
 )
 def test_bad_simulate_input(args, needles):
-    assert_clean_error(run_cli("simulate", "acceleration", *args), *needles)
+    assert_clean_error(invoke("simulate", "acceleration", *args), *needles)
 
 
 def test_bad_scenario_file(tmp_path):
     path = tmp_path / "ride.toml"
     path.write_text("name = 'x'\nduration = 1.0\nspeeed_kmh = 20\n")
-    assert_clean_error(run_cli("simulate", str(path)), str(path), "speeed_kmh", "unknown key")
-    assert_clean_error(run_cli("simulate", "no_such_ride"), "no_such_ride", "acceleration")
+    assert_clean_error(invoke("simulate", str(path)), str(path), "speeed_kmh", "unknown key")
+    assert_clean_error(invoke("simulate", "no_such_ride"), "no_such_ride", "acceleration")
 
 
 def test_vectorised_adhesion_lookup_equals_the_scalar_one(br120):
@@ -347,7 +348,7 @@ def test_torque_above_the_rail_limit_runs_away_as_physics():
     """60 kNm exceeds what both wheels can carry (2 μ Q ≈ 74 kN ≈ 46 kNm at standstill): the
     run ends as a run-away naming the wheel, the time and the slip; exit code of a failed run,
     one line, no traceback."""
-    proc = run_cli(
+    result = invoke(
         "simulate",
         "acceleration",
         "--set",
@@ -357,9 +358,11 @@ def test_torque_above_the_rail_limit_runs_away_as_physics():
         "--set",
         "scenario.duration=10",
     )
-    assert proc.returncode == 1, proc.stderr
-    assert "Traceback" not in proc.stderr
-    (line,) = [x for x in proc.stderr.splitlines() if x.strip()]
+    assert result.exit_code == 1, result.stderr
+    assert isinstance(result.exception, SystemExit)  # no exception escaped the command
+    assert "Traceback" not in result.stderr
+    (line,) = error_lines(result.stderr)
+    assert line.startswith("torsim: simulation failed: ")
     assert "wheel ran away at t = " in line and "slip velocity" in line
     assert "right" in line or "left" in line
     assert "solver" not in line

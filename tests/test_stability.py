@@ -24,7 +24,8 @@ from torsim.stability import (
     wheelset_mode,
 )
 
-from .conftest import assert_clean_error, run_cli
+from .conftest import run_cli
+from .inprocess import assert_clean_error, invoke
 
 SLIPS = np.linspace(0.005, 2.0, 160)
 
@@ -109,5 +110,5 @@ def test_cli_stability_json_and_plots(tmp_path):
 
 
 def test_cli_stability_bad_input():
-    assert_clean_error(run_cli("stability", "--slip-range", "1:0:5"), "--slip-range")
-    assert_clean_error(run_cli("stability", "--speeds", "0"), "--speeds")
+    assert_clean_error(invoke("stability", "--slip-range", "1:0:5"), "--slip-range")
+    assert_clean_error(invoke("stability", "--speeds", "0"), "--speeds")
