@@ -30,6 +30,14 @@ def run_cli(*args: str, cwd: Path | None = None, env: dict | None = None):
     )
 
 
+def installed_script() -> Path:
+    """The ``torsim`` console script of this environment (what a user runs), for the tests
+    about the process itself: its exit status, its streams."""
+    script = Path(sys.executable).with_name("torsim")
+    assert script.exists(), f"{script}: install torsim (pip install -e .)"
+    return script
+
+
 def assert_clean_error(proc, *needles: str) -> None:
     """Exit code 2, one message on stderr naming ``needles``, no traceback."""
     assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)

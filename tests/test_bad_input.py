@@ -6,8 +6,6 @@ written. Run in process (tests/inprocess.py), except the first test, which runs 
 from __future__ import annotations
 
 import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
@@ -16,6 +14,7 @@ from torsim.errors import TorsimInputError
 from torsim.model.parameters import DATA_DIR, load_vehicle
 from torsim.scenario import MAX_STEPS, SCENARIO_DIR
 
+from .conftest import installed_script
 from .inprocess import assert_clean_error, db_digest, invoke, tree
 
 BR120 = DATA_DIR / "br120.toml"
@@ -45,27 +44,16 @@ def work(tmp_path_factory):
 # ------------------------------------------------------------------ the real entry point
 
 
-def test_installed_script_exit_codes_and_stderr():
-    """What the in-process tests cannot see: the console script's own exit status and streams.
-    Bad input: 2; a run that fails for physical reasons (a wheel running away): 1; each one
-    line on stderr, nothing on stdout, no traceback."""
-    script = Path(sys.executable).with_name("torsim")
-    assert script.exists(), f"{script}: install torsim (pip install -e .)"
-    cases = [
-        (["modal", "--set", "drivetrain.nope=1"], 2, "torsim: error: --set: drivetrain.nope: "),
-        (
-            ["simulate", "acceleration", "--set", "control.kind=constant_torque"]
-            + ["--set", "control.torque=60000", "--set", "scenario.duration=2"],
-            1,
-            "torsim: simulation failed: ",
-        ),
-    ]
-    for args, code, start in cases:
-        proc = subprocess.run([script, *args], capture_output=True, text=True, timeout=300)
-        assert proc.returncode == code, (args, proc.returncode, proc.stderr)
-        assert "Traceback" not in proc.stderr and proc.stdout == ""
-        (line,) = [ln for ln in proc.stderr.splitlines() if ln.strip()]
-        assert line.startswith(start), line
+def test_installed_script_exit_code_and_stderr():
+    """What the in-process tests cannot see: the console script's own exit status and streams
+    for bad input — 2, one line on stderr, nothing on stdout, no traceback. (A run that fails
+    for physical reasons: test_simulation.py, exit status 1.)"""
+    args = ["modal", "--set", "drivetrain.nope=1"]
+    proc = subprocess.run([installed_script(), *args], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2, (proc.returncode, proc.stderr)
+    assert "Traceback" not in proc.stderr and proc.stdout == ""
+    (line,) = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert line.startswith("torsim: error: --set: drivetrain.nope: no key 'nope'"), line
 
 
 # ------------------------------------------------------------------ numbers in vehicle and scenario

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
 
 import numpy as np
 import pandas as pd
@@ -20,8 +21,8 @@ from torsim.model.resistance import G, resistance_coefficients
 from torsim.scenario import Scenario, load_scenario
 from torsim.simulation import Simulation
 
-from .conftest import run_cli
-from .inprocess import assert_clean_error, error_lines, invoke
+from .conftest import installed_script, run_cli
+from .inprocess import assert_clean_error, invoke
 
 
 @pytest.fixture(scope="session")
@@ -347,8 +348,8 @@ def test_wind_up_spreads_over_both_wheels_by_rolling():
 def test_torque_above_the_rail_limit_runs_away_as_physics():
     """60 kNm exceeds what both wheels can carry (2 μ Q ≈ 74 kN ≈ 46 kNm at standstill): the
     run ends as a run-away naming the wheel, the time and the slip; exit code of a failed run,
-    one line, no traceback."""
-    result = invoke(
+    one line, no traceback: the installed script, whose exit status this is about."""
+    args = [
         "simulate",
         "acceleration",
         "--set",
@@ -357,11 +358,11 @@ def test_torque_above_the_rail_limit_runs_away_as_physics():
         "control.torque=60000",
         "--set",
         "scenario.duration=10",
-    )
-    assert result.exit_code == 1, result.stderr
-    assert isinstance(result.exception, SystemExit)  # no exception escaped the command
-    assert "Traceback" not in result.stderr
-    (line,) = error_lines(result.stderr)
+    ]
+    proc = subprocess.run([installed_script(), *args], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 1, proc.stderr
+    assert "Traceback" not in proc.stderr and proc.stdout == ""
+    (line,) = [x for x in proc.stderr.splitlines() if x.strip()]
     assert line.startswith("torsim: simulation failed: ")
     assert "wheel ran away at t = " in line and "slip velocity" in line
     assert "right" in line or "left" in line
