@@ -268,24 +268,38 @@ def test_simulation_failed_is_one_class_matched_by_class(monkeypatch):
 # ------------------------------------------------------------------ a light command line
 
 HEAVY = ("exudyn", "pandas", "matplotlib", "sqlalchemy", "scipy", "dask", "numpy", "pyarrow")
+LIGHT = [["--help"], ["campaign", "list"], ["simulate", "--help"], ["campaign", "run", "--help"]]
+BAD = [  # refused before the numerical stack is needed (the vehicle's models need numpy)
+    ["modal", "--set", "drivetrain.nope=1"],
+    ["simulate", "acceleration", "--set", "scenario.durration=5"],
+    ["stability", "--speeds", "0"],
+    ["campaign", "run", "no_such_campaign"],
+]
 
 
 def test_cli_starts_without_the_numerical_stack():
-    """``torsim --help`` and ``torsim campaign list`` import none of the heavy libraries
-    (issue 18: ~1.4 s of imports before any work); each command imports what it needs. A
-    fresh interpreter: what this test process has imported says nothing."""
+    """``torsim --help``, a command's ``--help`` and ``torsim campaign list`` import none of the
+    heavy libraries (issue 18: ~1.4 s of imports before any work), and bad input is refused
+    before Exudyn, SciPy, pandas or SQLAlchemy are imported; each command imports what it needs
+    once its input is good. A fresh interpreter: what this test process has imported says
+    nothing."""
     code = (
         "import json, sys\n"
         "from typer.testing import CliRunner\n"
         "from torsim.cli.main import app\n"
-        "runner = CliRunner()\n"
-        "codes = [runner.invoke(app, a).exit_code for a in (['--help'], ['campaign', 'list'],"
-        " ['simulate', '--help'], ['campaign', 'run', '--help'])]\n"
-        "print(json.dumps({'codes': codes, 'modules': sorted(sys.modules)}))\n"
+        "runner, out = CliRunner(), {}\n"
+        f"for key, commands in (('light', {LIGHT!r}), ('bad', {BAD!r})):\n"
+        "    codes = [runner.invoke(app, a).exit_code for a in commands]\n"
+        "    top = sorted({m.split('.')[0] for m in sys.modules})\n"
+        "    out[key] = {'codes': codes, 'modules': top}\n"
+        "print(json.dumps(out))\n"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
-    assert out["codes"] == [0, 0, 0, 0]
-    loaded = {m.split(".")[0] for m in out["modules"]}
-    assert loaded.isdisjoint(HEAVY), sorted(loaded & set(HEAVY))
+    assert out["light"]["codes"] == [0] * len(LIGHT)
+    loaded = set(out["light"]["modules"]) & set(HEAVY)
+    assert not loaded, sorted(loaded)
+    assert out["bad"]["codes"] == [2] * len(BAD)
+    loaded = set(out["bad"]["modules"]) & set(HEAVY)
+    assert loaded <= {"numpy"}, sorted(loaded)

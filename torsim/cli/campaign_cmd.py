@@ -34,13 +34,16 @@ def run(
         TimeRemainingColumn,
     )
 
-    from torsim.campaigns.runner import run_campaign
     from torsim.campaigns.spec import load_campaign
-    from torsim.db.store import Store
 
     if workers is not None and workers < 1:
         raise TorsimInputError(f"must be at least 1, got {workers}", source="--workers")
     spec = load_campaign(campaign)
+    # SQLAlchemy, pandas, Exudyn and SciPy once the definition is known to be good; the workers
+    # (forked) find them imported
+    from torsim.campaigns.runner import run_campaign
+    from torsim.db.store import Store
+
     store = Store(db)
     console = Console(stderr=True)
     state = {"failed": 0}

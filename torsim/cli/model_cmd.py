@@ -35,11 +35,12 @@ def modal(
     from rich.console import Console
     from rich.table import Table
 
-    from torsim.model.modal import modal_analysis
     from torsim.model.parameters import load_vehicle
 
     plot = image_file(plot, "--plot")
     veh = load_vehicle(vehicle, parse_sets(sets))
+    from torsim.model.modal import modal_analysis  # Exudyn and SciPy once the input is good
+
     result = modal_analysis(veh.drivetrain)
     if plot is not None:
         from torsim.plots import plot_mode_shapes
@@ -80,12 +81,13 @@ def identify(
     from rich.console import Console
     from rich.table import Table
 
-    from torsim.model.modal import choose_physical, identify_inertias
     from torsim.model.parameters import load_vehicle
 
     target_hz = parse_floats(targets, "--targets", 0.0, 1e5, "Hz", low_open=True)
     check_number(starts, "--starts", 1, 10_000)
     veh = load_vehicle(vehicle, parse_sets(sets))
+    from torsim.model.modal import choose_physical, identify_inertias  # once the input is good
+
     try:
         solutions = identify_inertias(veh.drivetrain, target_hz, starts=starts)
     except ValueError as exc:

@@ -57,16 +57,18 @@ def simulate(
     """Simulate one scenario in the time domain (drive train + contact + motor + control)."""
     from rich.console import Console
 
-    from torsim.analysis import torsional_events
     from torsim.errors import SimulationFailed
     from torsim.model.parameters import load_vehicle
     from torsim.scenario import load_scenario
-    from torsim.simulation import Simulation
 
     out = output_dir(out, "--out")
     vehicle_sets, scenario_sets = split_sets(sets)
     veh = load_vehicle(vehicle, vehicle_sets)
     scen = load_scenario(scenario, scenario_sets)
+    # Exudyn, SciPy and pandas once the input is known to be good: bad input is reported fast
+    from torsim.analysis import torsional_events
+    from torsim.simulation import Simulation
+
     sim = Simulation(veh, scen)
     try:
         result = run_with_progress(sim, f"simulate {scen.name}", quiet=as_json)

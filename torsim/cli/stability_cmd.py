@@ -57,13 +57,15 @@ def stability(
     from rich.table import Table
 
     from torsim.model.parameters import load_vehicle
-    from torsim.stability import adhesion_maximum, critical_slip, stability_map, wheelset_mode
 
     plot = image_file(plot, "--plot")
     # > 0: the contact is linearised at V
     kmh = parse_floats(speeds, "--speeds", 0.0, 600.0, "km/h", low_open=True)
     slips = parse_range(slip_range)
     veh = load_vehicle(vehicle, parse_sets(sets))
+    # SciPy and pandas once the input is known to be good
+    from torsim.stability import adhesion_maximum, critical_slip, stability_map, wheelset_mode
+
     frame = stability_map(veh, kmh, slips, condition, control=not no_control, hold_speed=hold_speed)
     mode = wheelset_mode(frame)
     crit = critical_slip(frame, mode)
