@@ -1,8 +1,11 @@
 """Every class of bad input the reliability issue (#13) lists ends the same way: exit code 2, one
 line naming the file (or option) and the key, no traceback, nothing stored changed and no file
-written. Run in process (tests/inprocess.py); the hypothesis fuzz test is tests/test_fuzz.py."""
+written. Run in process (tests/inprocess.py), except the first test, which runs the installed
+``torsim`` script; the hypothesis fuzz test is tests/test_fuzz.py."""
 
 from __future__ import annotations
+
+import subprocess
 
 import pytest
 
@@ -11,6 +14,7 @@ from torsim.errors import TorsimInputError
 from torsim.model.parameters import DATA_DIR, load_vehicle
 from torsim.scenario import MAX_STEPS, SCENARIO_DIR
 
+from .conftest import installed_script
 from .inprocess import assert_clean_error, db_digest, invoke, tree
 
 BR120 = DATA_DIR / "br120.toml"
@@ -35,6 +39,21 @@ def work(tmp_path_factory):
     result = invoke("campaign", "run", spec, "--db", folder / "t.db", "--workers", "1")
     assert result.exit_code == 0, result.stderr
     return folder
+
+
+# ------------------------------------------------------------------ the real entry point
+
+
+def test_installed_script_exit_code_and_stderr():
+    """What the in-process tests cannot see: the console script's own exit status and streams
+    for bad input — 2, one line on stderr, nothing on stdout, no traceback. (A run that fails
+    for physical reasons: test_simulation.py, exit status 1.)"""
+    args = ["modal", "--set", "drivetrain.nope=1"]
+    proc = subprocess.run([installed_script(), *args], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2, (proc.returncode, proc.stderr)
+    assert "Traceback" not in proc.stderr and proc.stdout == ""
+    (line,) = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert line.startswith("torsim: error: --set: drivetrain.nope: no key 'nope'"), line
 
 
 # ------------------------------------------------------------------ numbers in vehicle and scenario

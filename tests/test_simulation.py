@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
 
 import numpy as np
 import pandas as pd
@@ -20,7 +21,8 @@ from torsim.model.resistance import G, resistance_coefficients
 from torsim.scenario import Scenario, load_scenario
 from torsim.simulation import Simulation
 
-from .conftest import assert_clean_error, run_cli
+from .conftest import installed_script, run_cli
+from .inprocess import assert_clean_error, invoke
 
 
 @pytest.fixture(scope="session")
@@ -243,14 +245,14 @@ def test_user_controller(br120):
     ],
 )
 def test_bad_simulate_input(args, needles):
-    assert_clean_error(run_cli("simulate", "acceleration", *args), *needles)
+    assert_clean_error(invoke("simulate", "acceleration", *args), *needles)
 
 
 def test_bad_scenario_file(tmp_path):
     path = tmp_path / "ride.toml"
     path.write_text("name = 'x'\nduration = 1.0\nspeeed_kmh = 20\n")
-    assert_clean_error(run_cli("simulate", str(path)), str(path), "speeed_kmh", "unknown key")
-    assert_clean_error(run_cli("simulate", "no_such_ride"), "no_such_ride", "acceleration")
+    assert_clean_error(invoke("simulate", str(path)), str(path), "speeed_kmh", "unknown key")
+    assert_clean_error(invoke("simulate", "no_such_ride"), "no_such_ride", "acceleration")
 
 
 def test_vectorised_adhesion_lookup_equals_the_scalar_one(br120):
@@ -346,8 +348,8 @@ def test_wind_up_spreads_over_both_wheels_by_rolling():
 def test_torque_above_the_rail_limit_runs_away_as_physics():
     """60 kNm exceeds what both wheels can carry (2 μ Q ≈ 74 kN ≈ 46 kNm at standstill): the
     run ends as a run-away naming the wheel, the time and the slip; exit code of a failed run,
-    one line, no traceback."""
-    proc = run_cli(
+    one line, no traceback: the installed script, whose exit status this is about."""
+    args = [
         "simulate",
         "acceleration",
         "--set",
@@ -356,10 +358,12 @@ def test_torque_above_the_rail_limit_runs_away_as_physics():
         "control.torque=60000",
         "--set",
         "scenario.duration=10",
-    )
+    ]
+    proc = subprocess.run([installed_script(), *args], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 1, proc.stderr
-    assert "Traceback" not in proc.stderr
+    assert "Traceback" not in proc.stderr and proc.stdout == ""
     (line,) = [x for x in proc.stderr.splitlines() if x.strip()]
+    assert line.startswith("torsim: simulation failed: ")
     assert "wheel ran away at t = " in line and "slip velocity" in line
     assert "right" in line or "left" in line
     assert "solver" not in line

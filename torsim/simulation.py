@@ -60,7 +60,7 @@ import torsim
 from torsim.control.base import Controller, Measurement, make_controller
 from torsim.control.motor import PT2Motor
 from torsim.coupling import CouplingFunctions, CreepRelaxation, coupling_functions
-from torsim.errors import TorsimInputError
+from torsim.errors import SimulationFailed, TorsimInputError
 from torsim.model.contact import (
     ADHESION_SEARCH_END,
     adhesion_maximum,
@@ -80,10 +80,6 @@ RUNAWAY_SLIP = 20.0  # [m/s] a wheel slipping faster than this has run away: the
 START_OF_STEP = exu.ConfigurationType.StartOfStep
 SIDES = ("right", "left")  # the two wheels of the axle, in coupling order
 MIN_STEP_FRACTION = 2.0**-10  # smallest step the step reduction may reach, × the nominal step
-
-
-class SimulationFailed(RuntimeError):
-    """The run diverged or the solver gave up; the message says why."""
 
 
 @dataclass

@@ -5,17 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from rich.console import Console
-from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-from rich.table import Table
 
-from torsim.cli.common import clean_errors, output_dir, print_json
+from torsim.cli.common import DB_HELP, clean_errors, output_dir, print_json
 from torsim.errors import TorsimInputError
 
 app = typer.Typer(no_args_is_help=True)
 db_app = typer.Typer(no_args_is_help=True)
-DB_HELP = "database: SQLAlchemy URL or SQLite file (default TORSIM_DB or ./torsim.db)"
 
 
 @app.command("run")
@@ -30,13 +25,25 @@ def run(
     ),
 ) -> None:
     """Run every case of a campaign that is not stored yet; store peak torques and events."""
-    from torsim.campaigns.runner import run_campaign
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeRemainingColumn,
+    )
+
     from torsim.campaigns.spec import load_campaign
-    from torsim.db.store import Store
 
     if workers is not None and workers < 1:
         raise TorsimInputError(f"must be at least 1, got {workers}", source="--workers")
     spec = load_campaign(campaign)
+    # SQLAlchemy, pandas, Exudyn and SciPy once the definition is known to be good; the workers
+    # (forked) find them imported
+    from torsim.campaigns.runner import run_campaign
+    from torsim.db.store import Store
+
     store = Store(db)
     console = Console(stderr=True)
     if store.upgraded_from is not None:
@@ -188,7 +195,11 @@ def report(
     """Per speed level, kind of change, rails and wheel (and campaign, where several are
     given): the fits of |dμ| over dv_s and M_t over dt_max (events at the adhesion limit on a
     resting axle), dt_max, mode and peak torque."""
-    from torsim.analysis import GROUP_KEYS, EventSelection, group_report, linear_fit
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    from torsim.analysis import GROUP_KEYS, EventSelection, drop_summary, group_report
 
     events = _events(db, names)
     column = _mu_column(events, mu)
@@ -197,18 +208,12 @@ def report(
     keys = ("campaign", *GROUP_KEYS) if several else GROUP_KEYS
     selection = EventSelection()
     groups = group_report(events, selection, keys, column)
-    drops = events[events["change"] == "dry->wet"]
     data = {
         "campaign": name,
         "selection": selection.to_dict(),
         "mu": column,
         "groups": groups,
-        # every drop of the campaign in one fit (the article's study has one group only)
-        "d_mu_over_d_vs": linear_fit(drops["d_vs"], drops[column].abs()),
-        "mt_over_dt_max": linear_fit(drops["dt_max"], drops["mt_first_max"]),
-        "dt_max_mean_s": float(drops["dt_max"].mean()) if len(drops) else None,
-        "dt_max_std_s": float(drops["dt_max"].std()) if len(drops) > 1 else None,
-        "events": int(len(drops)),
+        **drop_summary(events, column),  # every drop in one fit, whatever its group
     }
     if as_json:
         print_json(data)
@@ -259,6 +264,7 @@ def plot(
     """Figures 14 and 15 by group (and peak torque over speed) from the database alone;
     several campaigns are overlaid in one figure each."""
     from torsim import plots
+    from torsim.analysis import GROUP_KEYS, EventSelection, group_report
 
     out = output_dir(out, "--out")  # before any figure is drawn
     events = _events(db, names)
@@ -266,11 +272,14 @@ def plot(
     if events.empty:
         raise TorsimInputError(f"campaign '{name}' has no stored events to plot", source="campaign")
     out = Path(out)
+    column = _mu_column(events, mu)
+    # the fits of both figures, once, as `campaign report` computes them
+    groups = group_report(events, EventSelection(), ("campaign", *GROUP_KEYS), column)
     written = [
         plots.plot_dmu_over_dvs(
-            events, out / f"{name}_fig14_dmu_over_dvs.png", mu=_mu_column(events, mu)
+            events, out / f"{name}_fig14_dmu_over_dvs.png", mu=column, groups=groups
         ),
-        plots.plot_mt_over_dtmax(events, out / f"{name}_fig15_mt_over_dtmax.png"),
+        plots.plot_mt_over_dtmax(events, out / f"{name}_fig15_mt_over_dtmax.png", groups=groups),
     ]
     if events["speed_kmh"].nunique() > 1:
         written.append(
@@ -291,6 +300,9 @@ def query(
     timeout: float = typer.Option(30.0, "--timeout", help="time limit of the query [s]"),
 ) -> None:
     """Run one read-only SQL statement (SELECT, WITH, VALUES, EXPLAIN) on the database."""
+    from rich.console import Console
+    from rich.table import Table
+
     from torsim.db.store import Store
 
     if fmt not in ("table", "csv", "json"):
