@@ -163,6 +163,32 @@ def test_no_circle_of_imports():
     assert find_cycle(top) is None, " → ".join(find_cycle(top))
 
 
+def _long_functions(source: str, limit: int) -> list[tuple[str, int]]:
+    """(name, lines) of every function in ``source`` longer than ``limit`` lines."""
+    return [
+        (node.name, node.end_lineno - node.lineno + 1)
+        for node in ast.walk(ast.parse(source))
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef)
+        and node.end_lineno - node.lineno + 1 > limit
+    ]
+
+
+def test_simulation_is_build_solve_collect_in_short_functions():
+    """Issue 15: no function over ~80 lines in simulation.py; run() is the three stages."""
+    assert _long_functions("def f():\n" + "    x = 1\n" * 90, 80) == [("f", 91)]  # the check bites
+    source = (PACKAGE_DIR / "simulation.py").read_text()
+    assert _long_functions(source, 80) == []
+    run = next(
+        n for n in ast.walk(ast.parse(source)) if isinstance(n, ast.FunctionDef) and n.name == "run"
+    )
+    calls = {
+        c.func.attr
+        for c in ast.walk(run)
+        if isinstance(c, ast.Call) and isinstance(c.func, ast.Attribute)
+    }
+    assert {"_build", "_solve", "_collect"} <= calls
+
+
 def test_analysis_and_plots_only_analyse_and_draw():
     """Layers: analysis works on results and never runs a simulation; plots draw what they
     are given (no event detection in a figure); studies run and collect."""
