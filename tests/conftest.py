@@ -46,3 +46,21 @@ def assert_clean_error(proc, *needles: str) -> None:
     assert len(lines) == 1, proc.stderr
     for needle in needles:
         assert needle in proc.stderr, (needle, proc.stderr)
+
+
+def rigid_constant_torque_vehicle(torque: float, factor: float = 1e3):
+    """The class 120 with a constant motor torque [Nm], no train resistance and every spring
+    ``factor`` times stiffer: a rigid drive train, whose start follows the momentum balance."""
+    veh = load_vehicle(
+        "br120",
+        [
+            ("control.kind", "constant_torque"),
+            ("control.torque", torque),
+            ("train.k_roll", 0.0),
+            ("train.k_air", 0.0),
+        ],
+    )
+    data = veh.model_dump(mode="python")
+    for spring in data["drivetrain"]["springs"].values():
+        spring["stiffness"] *= factor
+    return type(veh).model_validate(data)

@@ -19,6 +19,7 @@ from torsim.model.parameters import load_vehicle
 from torsim.scenario import Scenario
 from torsim.simulation import Simulation
 
+from .conftest import rigid_constant_torque_vehicle
 from .inprocess import assert_clean_error, invoke
 
 ARTICLE = load_condition("article")
@@ -183,28 +184,12 @@ class TanhLaw(CreepageLaw):
         return self.mu_q * c1 / self.patch.load
 
 
-def rigid(vehicle, factor=1e3):
-    data = vehicle.model_dump(mode="python")
-    for spring in data["drivetrain"]["springs"].values():
-        spring["stiffness"] *= factor
-    return type(vehicle).model_validate(data)
-
-
 def test_callable_law_through_the_api():
     """A user's factory passed to Simulation: a constant-torque start below the law's
     saturation follows the momentum balance, and the run's forces are the user's law of the
     run's creepages (so it is that law that ran, not Polach)."""
     torque = 20e3
-    veh = load_vehicle(
-        "br120",
-        [
-            ("control.kind", "constant_torque"),
-            ("control.torque", torque),
-            ("train.k_roll", 0.0),
-            ("train.k_air", 0.0),
-        ],
-    )
-    veh = rigid(veh)
+    veh = rigid_constant_torque_vehicle(torque)
     v0, duration = 10 / 3.6, 1.0
     sc = Scenario(duration=duration, initial_speed_kmh=v0 * 3.6, output_step=1e-3)
     sim = Simulation(veh, sc, contact_law=TanhLaw)

@@ -21,7 +21,7 @@ from torsim.model.resistance import G, resistance_coefficients
 from torsim.scenario import Scenario, load_scenario
 from torsim.simulation import Simulation
 
-from .conftest import installed_script, run_cli
+from .conftest import installed_script, rigid_constant_torque_vehicle, run_cli
 from .inprocess import assert_clean_error, invoke
 
 
@@ -67,26 +67,10 @@ def test_acceleration_figures(acceleration_run):
         assert path.read_bytes()[:4] == b"\x89PNG"
 
 
-def rigid(vehicle, factor=1e3):
-    data = vehicle.model_dump(mode="python")
-    for spring in data["drivetrain"]["springs"].values():
-        spring["stiffness"] *= factor
-    return type(vehicle).model_validate(data)
-
-
 @pytest.mark.parametrize("grade", [0.0, 0.01])
 def test_constant_torque_rigid_limit(br120, grade):
     torque = 30e3
-    veh = load_vehicle(
-        "br120",
-        [
-            ("control.kind", "constant_torque"),
-            ("control.torque", torque),
-            ("train.k_roll", 0.0),
-            ("train.k_air", 0.0),
-        ],
-    )
-    veh = rigid(veh)
+    veh = rigid_constant_torque_vehicle(torque)
     v0, duration = 10 / 3.6, 1.0
     sc = Scenario(duration=duration, initial_speed_kmh=v0 * 3.6, grade=grade, output_step=1e-3)
     d = Simulation(veh, sc).run().data
