@@ -469,3 +469,17 @@ def test_killed_dask_scheduler_is_one_clean_line_and_resumes(tmp_path):
     hashes = [h for (h,) in con.execute("select param_hash from runs where status = 'done'")]
     con.close()
     assert sorted(hashes) == sorted(c.param_hash for c in expand_cases(load_campaign(str(spec))))
+
+
+def test_bad_grid_creates_no_database_and_says_one_line(tmp_path):
+    """Every case is checked before the database is opened: a bad grid value on a new --db
+    path leaves no file behind, and the message is the only line on stderr."""
+    spec = tmp_path / "laws.toml"
+    spec.write_text(
+        SMALL.format(name="laws", drops="[0.5]", duration=0.4)
+        + '"vehicle.contact.law" = ["polach", "foo"]\n'
+    )
+    db = tmp_path / "new.db"
+    result = invoke("campaign", "run", str(spec), "--db", str(db))
+    assert_clean_error(result, str(spec), "contact.law", "foo")
+    assert not db.exists()

@@ -173,3 +173,11 @@ def test_unknown_gear_stage_is_a_clean_error():
         "modal", "--vehicle", "nose_suspended", "--set", "drivetrain.inertias.rotor.side=gearbox"
     )
     assert_clean_error(result, "--set", "inertias.rotor.side", "gearbox", "drivetrain.stages")
+
+
+@pytest.mark.parametrize("stage", ["motor", "wheel"])
+def test_a_stage_may_not_take_a_built_in_name(tmp_path, stage):
+    vehicle = tmp_path / "v.toml"
+    vehicle.write_text(NOSE.read_text() + f"\n[drivetrain.stages]\n{stage} = 2.0\n")
+    result = invoke("modal", "--vehicle", str(vehicle))
+    assert_clean_error(result, str(vehicle), f"stages.'{stage}'", "built-in")

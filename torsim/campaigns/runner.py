@@ -103,12 +103,15 @@ def run_campaign(
     fresh: bool = False,
     on_start: Callable[[int, int], None] | None = None,
     on_result: Callable[[dict], None] | None = None,
+    cases: list[Case] | None = None,
 ) -> CampaignReport:
     """Run every missing case of ``spec`` and store it. ``on_start(todo, skipped)`` and
-    ``on_result(result)`` report progress."""
+    ``on_result(result)`` report progress; ``cases``: ``expand_cases(spec)`` if the caller
+    has it already (it checked the campaign before opening the store)."""
     if workers is not None and workers < 1:
         raise TorsimInputError(f"must be at least 1, got {workers}", source="--workers")
-    cases = expand_cases(spec)  # validates every case before anything is stored
+    if cases is None:
+        cases = expand_cases(spec)  # validates every case before anything is stored
     t0 = time.perf_counter()
     client = _dask_client(scheduler) if scheduler else None  # a bad address: nothing stored
     quiet = _quiet_dask_logs() if client is not None else contextlib.nullcontext()
@@ -187,10 +190,21 @@ def _run_local(payloads: list[dict], workers: int, keep: Callable[[dict], None])
                 "— run the campaign again to finish it",
                 source="campaign",
             ) from None
-        except BaseException:
+        except BaseException:  # Ctrl-C: the cases in flight are not stored, the rest is
             for fut in pending:
                 fut.cancel()
+            _stop_workers(pool)
             raise
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """End the pool's workers now (an interrupted campaign): they hold nothing worth saving —
+    the parent is the only writer — and a clean shutdown would wait for the cases in flight.
+    ``_processes`` is the executor's own table of its worker processes (no public accessor)."""
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        with contextlib.suppress(Exception):
+            process.kill()
+    pool.shutdown(wait=False, cancel_futures=True)
 
 
 def die_with_parent(parent_pid: int) -> None:
@@ -206,10 +220,15 @@ def die_with_parent(parent_pid: int) -> None:
     (macOS, Windows) this is a no-op: the pool's own management ends the workers on a clean
     exit, not on a kill.
     """
+    import signal
+
+    # Ctrl-C reaches the whole process group; the campaign process handles it (stops the pool,
+    # keeps what is stored). A worker interrupted inside the pool's queue would print a
+    # traceback and could leave the pool waiting for it at exit.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     if not sys.platform.startswith("linux"):
         return
     import ctypes
-    import signal
 
     pr_set_pdeathsig = 1  # <linux/prctl.h>
     libc = ctypes.CDLL(None, use_errno=True)

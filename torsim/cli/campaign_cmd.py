@@ -42,6 +42,9 @@ def run(
     # SQLAlchemy, pandas, Exudyn and SciPy once the definition is known to be good; the workers
     # (forked) find them imported
     from torsim.campaigns.runner import run_campaign
+    from torsim.campaigns.spec import expand_cases
+
+    cases = expand_cases(spec)  # every case checked before the database is opened or created
     from torsim.db.store import Store
 
     store = Store(db)
@@ -50,7 +53,7 @@ def run(
         console.print(
             f"database upgraded in place: schema {store.upgraded_from} -> {store.version}"
         )
-    state = {"failed": 0}
+    state = {"failed": 0, "bar": False}
     # no auto-refresh thread: worker processes are forked while the bar is shown. The bar
     # starts once the campaign is checked (definition, scheduler), so a refusal is one line.
     bar = Progress(
@@ -66,10 +69,16 @@ def run(
 
     def started(todo: int, skipped: int) -> None:
         bar.start()
+        state["bar"] = True
         bar.update(task, total=todo)
         bar.refresh()
         if skipped:
             console.print(f"{skipped} case(s) already stored: skipped")
+
+    def stop_bar() -> None:  # a bar never started would print an empty line
+        if state["bar"]:
+            bar.stop()
+            state["bar"] = False
 
     def finished(result: dict) -> None:
         if result["status"] != "done":
@@ -89,13 +98,14 @@ def run(
             fresh=fresh,
             on_start=started,
             on_result=finished,
+            cases=cases,
         )
     except KeyboardInterrupt:
-        bar.stop()
+        stop_bar()
         console.print("interrupted: finished cases are stored; run again to resume")
         raise typer.Exit(130) from None
     finally:
-        bar.stop()
+        stop_bar()
     if report.stored_elsewhere:
         console.print(
             f"{report.stored_elsewhere} case(s) were stored meanwhile by another run of "

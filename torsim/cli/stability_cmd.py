@@ -46,7 +46,9 @@ def stability(
     sets: list[str] = typer.Option(None, "--set", help=SET_HELP),
     condition: str = typer.Option(None, "--condition", help="adhesion condition name or TOML"),
     speeds: str = typer.Option("10,20,40,60", "--speeds", help="vehicle speeds, km/h"),
-    slip_range: str = typer.Option("0.005:2.0:200", "--slip-range", help="A:B:N slip, m/s"),
+    slip_range: str = typer.Option(
+        "0.005:2.0:200", "--slip-range", help="FROM:TO:COUNT slip velocities, m/s"
+    ),
     no_control: bool = typer.Option(False, "--no-control", help="open loop: no speed P loop"),
     hold_speed: bool = typer.Option(False, "--hold-speed", help="vehicle speed held constant"),
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
@@ -70,6 +72,9 @@ def stability(
     mode = wheelset_mode(frame)
     crit = critical_slip(frame, mode)
     maxima = {v: adhesion_maximum(veh, v, condition) for v in kmh}
+    # a law without a falling branch (Kalker's linear law, FASTSIM) has its "maximum" at the
+    # end of the searched range (5 m/s): there is no adhesion maximum to report
+    peaked = {v: maxima[v][0] < 0.999 * 5.0 for v in kmh}
     if plot is not None:
         from torsim import plots
 
@@ -84,8 +89,8 @@ def stability(
                 "speeds": [
                     {
                         "speed_kmh": v,
-                        "adhesion_max_slip_ms": maxima[v][0],
-                        "mu_max": maxima[v][1],
+                        "adhesion_max_slip_ms": maxima[v][0] if peaked[v] else None,
+                        "mu_max": maxima[v][1] if peaked[v] else None,
                         "critical_slip_ms": crit.get(v),
                     }
                     for v in kmh
@@ -101,8 +106,8 @@ def stability(
         c = crit.get(v)
         table.add_row(
             f"{v:g}",
-            f"{maxima[v][0]:.3f}",
-            f"{maxima[v][1]:.3f}",
+            f"{maxima[v][0]:.3f}" if peaked[v] else "none (μ rises up to 5 m/s)",
+            f"{maxima[v][1]:.3f}" if peaked[v] else "—",
             "stable over the range" if c is None else f"{c:.3f}",
         )
     Console().print(table)

@@ -155,6 +155,13 @@ class DriveTrain(_Strict):
                     f"{role} = '{getattr(self, role)}' is not an inertia; expected one of "
                     f"{sorted(names)}"
                 )
+        for stage in self.stages:
+            if stage in ("wheel", "motor") or not stage.strip():
+                raise ValueError(
+                    f"stages.{stage!r}: 'wheel' and 'motor' are the built-in stages "
+                    "(ratio 1 and gear_ratio) and a stage needs a name; name the further stage "
+                    "otherwise, e.g. 'intermediate'"
+                )
         sides = {"wheel", "motor", *self.stages}
         for kind, items in (("inertias", self.inertias), ("springs", self.springs)):
             for name, item in items.items():
