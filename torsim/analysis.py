@@ -248,7 +248,12 @@ def torsional_events(result, axle_diameter: float | None = None) -> list[Event]:
     inertias = veh.drivetrain.reflected_inertias()
     wheel_name = {"right": veh.drivetrain.right_wheel, "left": veh.drivetrain.left_wheel}
     events = _event_list(result)
-    modal = None
+    if not events:
+        return []
+    modal = modal_analysis(veh.drivetrain)
+    # the swing is in the elastic modes: slower content (the drive's and the slip control's
+    # response) is kept out of the frequency search
+    f_low = 0.5 * min(f for f in modal.frequencies_hz if f > 0.0)
     out = []
     for k, (te, wheel, kind) in enumerate(events):
         later = [e[0] for e in events[k + 1 :] if e[0] > te + 1e-9]
@@ -274,11 +279,6 @@ def torsional_events(result, axle_diameter: float | None = None) -> list[Event]:
         i = first_relative_max(mw, tol)
         nan = float("nan")
         t_peak, m_peak = refine_peak(tw, mw, i) if i >= 0 else (nan, nan)
-        if modal is None:
-            modal = modal_analysis(veh.drivetrain)
-            # the swing is in the elastic modes: slower content (the drive's and the slip
-            # control's response) is kept out of the frequency search
-            f_low = 0.5 * min(f for f in modal.frequencies_hz if f > 0.0)
         freq = dominant_frequency(tw, mw, fmin=f_low)
         j_w = inertias[wheel_name[wheel]]
         vogel = vogel_torque(j_w, freq, d_vs, veh.wheel.radius) if math.isfinite(freq) else 0.0
