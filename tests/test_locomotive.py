@@ -271,9 +271,11 @@ def test_rolled_over_rail_recovers_per_wheelset_when_asked(br120):
 def test_loco_wet_intervals_is_the_wet_intervals_programme_on_the_locomotive():
     spec = load_campaign("loco_wet_intervals")
     cases = expand_cases(spec)
-    assert spec.vehicle == "br120_loco" and len(cases) == 16
+    assert spec.vehicle == "br120_loco" and len(cases) == 64  # 4 wheelsets under test x 16
     speeds = {c.scenario["initial_speed_kmh"] for c in cases}
     assert speeds == {10.0, 20.0, 40.0, 60.0}
+    levels = {c.scenario["spraying"]["wetness"]["left"] for c in cases}
+    assert levels == {0.25, 0.5, 0.75, 1.0}
     assert all(c.scenario["spraying"]["nozzle_ahead"] == 0.5 for c in cases)
     assert all(len(c.vehicle["layout"]["wheelsets"]) == 4 for c in cases)
 
