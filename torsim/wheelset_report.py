@@ -37,7 +37,8 @@ def wheelset_names(events: pd.DataFrame) -> list[str]:
 def peak_by_speed(events: pd.DataFrame, selection: EventSelection | None = None) -> list[dict]:
     """Per speed level [km/h]: the event with the largest |M_t| in its window (``mt_abs_max``,
     the report's peak torque), its wheelset, wheel, change and time, the peak of every
-    wheelset, and the columns that say why (module docstring)."""
+    wheelset, and the columns that say why (module docstring); under ``selected`` the same
+    among the events the laws are about (``selection``: at the limit, at rest), or None."""
     if events.empty or not has_wheelsets(events):
         return []
     selection = selection or EventSelection()
@@ -53,29 +54,53 @@ def peak_by_speed(events: pd.DataFrame, selection: EventSelection | None = None)
         ev["load_ratio"] = load / load.groupby(ev["run_id"]).transform("mean")
     amplitude = pd.to_numeric(ev["amplitude_before_nm"], errors="coerce")
     ev["superposed"] = amplitude >= selection.amplitude_before_max_nm
+    ev["selected"] = selection.mask(ev)
     out = []
     for speed, group in ev.groupby("speed_level", sort=True):
         top = group.loc[group["mt_abs_max"].idxmax()]
         ratio = top.get("load_ratio")
         out.append(
             {
-                "speed_kmh": float(speed),
-                "peak_torque_nm": float(top["mt_abs_max"]),
-                "wheelset": str(top["wheelset"]),
-                "wheel": str(top["wheel"]),
-                "change": str(top["change"]),
-                "time_s": float(top["time_s"]),
-                "run_id": int(top["run_id"]),
-                "load_ratio": None if ratio is None or pd.isna(ratio) else float(ratio),
-                "first_water": bool(top["first_water"]),
-                "superposed": bool(top["superposed"]),
+                **_peak_row(speed, top, ratio),
                 "peak_by_wheelset_nm": {
                     str(k): float(v)
                     for k, v in group.groupby("wheelset")["mt_abs_max"].max().items()
                 },
+                # the same among the events the laws are about (at the limit, at rest): which
+                # wheelset swings up highest from the article's initial state
+                "selected": _selected_peak(group[group["selected"]]),
             }
         )
     return out
+
+
+def _peak_row(speed: float, top: pd.Series, ratio) -> dict:
+    """The columns of :func:`peak_by_speed` of the event ``top``."""
+    return {
+        "speed_kmh": float(speed),
+        "peak_torque_nm": float(top["mt_abs_max"]),
+        "wheelset": str(top["wheelset"]),
+        "wheel": str(top["wheel"]),
+        "change": str(top["change"]),
+        "time_s": float(top["time_s"]),
+        "run_id": int(top["run_id"]),
+        "load_ratio": None if ratio is None or pd.isna(ratio) else float(ratio),
+        "first_water": bool(top["first_water"]),
+        "superposed": bool(top["superposed"]),
+    }
+
+
+def _selected_peak(group: pd.DataFrame) -> dict | None:
+    """The highest |M_t| among the qualifying events of one speed level, its wheelset and the
+    columns that say why; None if none qualifies."""
+    if group.empty:
+        return None
+    top = group.loc[group["mt_abs_max"].idxmax()]
+    row = _peak_row(top["speed_level"], top, top.get("load_ratio"))
+    row["peak_by_wheelset_nm"] = {
+        str(k): float(v) for k, v in group.groupby("wheelset")["mt_abs_max"].max().items()
+    }
+    return row
 
 
 def arrival_delays(events: pd.DataFrame, wheelsets: pd.DataFrame) -> dict:

@@ -301,6 +301,13 @@ def report(
             f"{'; ' + ', '.join(why) if why else ''}); per wheelset "
             + ", ".join(f"{k} {v / 1e3:.1f}" for k, v in p["peak_by_wheelset_nm"].items())
         )
+        if (q := p.get("selected")) is not None:  # among the events the laws are about
+            console.print(
+                f"  at the limit, at rest: {q['peak_torque_nm'] / 1e3:.1f} kNm on {q['wheelset']}"
+                f" ({q['change']}, wheel load {q['load_ratio'] or float('nan'):.0%} of the mean);"
+                " per wheelset "
+                + ", ".join(f"{k} {v / 1e3:.1f}" for k, v in q["peak_by_wheelset_nm"].items())
+            )
     if mu == "auto" and column == "d_mu_transmitted":
         typer.echo(
             "dμ: the transmitted μ = F/Q for every group — --mu auto switched to it because a "
