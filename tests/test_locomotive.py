@@ -221,6 +221,8 @@ def test_the_report_names_the_wheelset_with_the_highest_torque_per_speed():
             "mt_abs_max": [50e3, 70e3, 60e3, 40e3, 30e3],
             "amplitude_before_nm": [10.0, 5e3, 2e4, 10.0, 10.0],
             "wheel_load_n": [90e3, 110e3, 92e3, 90e3, 110e3],
+            "utilisation": [0.98, 0.99, 0.9, 0.98, 0.99],
+            "working_point": [0.7, 0.8, 5.0, 0.7, 0.8],
         }
     )
     peaks = peak_by_speed(events)
@@ -228,6 +230,10 @@ def test_the_report_names_the_wheelset_with_the_highest_torque_per_speed():
     assert peaks[0]["superposed"] and peaks[0]["first_water"]  # ws2's first drop, swinging
     assert peaks[1]["load_ratio"] == pytest.approx(0.9) and not peaks[1]["superposed"]
     assert peaks[0]["peak_by_wheelset_nm"] == {"ws1": 60e3, "ws2": 70e3}
+    # among the events the laws are about (at the limit, at rest): ws1's first drop at 10 km/h
+    assert peaks[0]["selected"]["wheelset"] == "ws1"
+    assert peaks[0]["selected"]["peak_by_wheelset_nm"] == {"ws1": 50e3}
+    assert peaks[1]["selected"]["wheelset"] == "ws1"  # 40 kNm against ws2's 30 kNm
 
 
 def test_rolled_over_rail_recovers_per_wheelset_when_asked(br120):

@@ -24,6 +24,10 @@ and, in the rear bogie, the bogie's pitch moment, so a rear wheelset's load — 
 falls by up to ~3 % before its own water arrives (measured: at 98 % of its maximum at the
 start, wheelset 4 passed its maximum before its water); held to its maximum at that load, it
 rests until then.
+
+The water is the spraying's ``wetness`` on the first interval (scatter applied); a spraying
+with a named ``condition`` or a ``rolled_over_recovery`` is not modelled here (the wheelsets
+ahead are then taken at the first interval's wetness as sprayed).
 """
 
 from __future__ import annotations

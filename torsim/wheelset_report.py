@@ -54,7 +54,9 @@ def peak_by_speed(events: pd.DataFrame, selection: EventSelection | None = None)
         ev["load_ratio"] = load / load.groupby(ev["run_id"]).transform("mean")
     amplitude = pd.to_numeric(ev["amplitude_before_nm"], errors="coerce")
     ev["superposed"] = amplitude >= selection.amplitude_before_max_nm
-    ev["selected"] = selection.mask(ev)
+    # a column not stored (an older file, a measured ride) excludes nothing (EventSelection)
+    known = ev.reindex(columns=[*ev.columns, *{"utilisation", "working_point"} - set(ev)])
+    ev["selected"] = selection.mask(known)
     out = []
     for speed, group in ev.groupby("speed_level", sort=True):
         top = group.loc[group["mt_abs_max"].idxmax()]
