@@ -31,30 +31,202 @@ the reference at the largest slip of the grid; from there towards smaller slips 
 matched to the eigenvector whose angle part has the largest modal assurance criterion (MAC) with
 the previous point's, by an optimal assignment. Overdamped modes (real λ) report frequency 0
 and ζ ≥ 1.
+
+**A vehicle of N driven wheelsets** (a ``[layout]``, e.g. ``br120_loco``; docs/stability.md):
+the whole vehicle is linearised — every drive train (stacked as torsim.model.vehicle_modes
+stacks them), the 2N contacts each at its own normal load, one vehicle speed V carrying
+N × the per-axle train share, one PT2 per motor and one speed P loop per controller group —
+about one **operating point: every wheelset at the same slip velocity w0** (all wheels turning
+at one speed, the map's abscissa), each on its own adhesion curve at its own load; the loads
+are those of the axle-load transfer (torsim/model/load_transfer.py) under the traction the
+wheelsets then carry (a fixed point: the loads depend on the forces, the forces on the
+loads), with the vehicle accelerating by the force surplus (0 with a held speed), as the
+simulation's steady start (Simulation._initial_loads). Why not an equal traction share per
+motor: the most unloaded wheelset's force has a lower maximum, so an equal share has no
+steady point for it beyond that force — the falling branches of the others, where the map is
+about, would never be reached. At one slip velocity every wheelset meets its own maximum and
+its own critical slip, in the units a test engineer reads off a wheelset's slip. The loads
+are held at the operating point in the linearisation (δQ = 0: the pitch balance is
+quasi-static, the simulation updates it once per 1 ms sample). A controller group of two
+motors acts on its fastest motor (torsim/sampler.py); at one slip velocity its motors turn
+equally and that maximum has two one-sided derivatives — the linearisation takes their mean,
+the mean of the group's rotor speeds. Modes: the levitating vehicle's, each cluster of equal
+frequencies localised per wheelset (``vehicle_modes.levitating_modes``, the numbering of
+``torsim modal --vehicle``); at each point eigenvalues equal to rounding (identical
+wheelsets at identical points: an N-fold eigenvalue with any basis) are localised the same
+way before the MAC tracking. Each wheelset's torsion mode is the one of its levitating drive
+train (``vehicle_modes.wheelset_torsion_modes``), tracked by shape; ``wheelset_share`` says how
+much of the tracked mode's kinetic energy stays in that wheelset.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 import scipy.linalg
 from scipy.optimize import linear_sum_assignment
 
+from torsim.model import vehicle_modes as vm
 from torsim.model.contact import adhesion_maximum as search_adhesion_maximum
 from torsim.model.contact import contact_patch, regularised_speed, resolve_condition
-from torsim.model.drivetrain import chain_matrices
 from torsim.model.laws import (
     ContactLaw,
     ContactLawFactory,
+    contact_creep_forces,
+    contact_forces,
     law_label,
     make_contact_law,
     require_transient,
 )
 from torsim.model.modal import axle_energy_share
 from torsim.model.parameters import Vehicle
-from torsim.model.resistance import resistance_coefficients
+from torsim.model.resistance import resistance_coefficients, resistance_force
+from torsim.wheelsets import Wheelsets, vehicle_wheelsets
+
+OPERATING_POINT = (
+    "every wheelset at the same slip velocity w0, each at its own wheel load from the "
+    "axle-load transfer under the traction it then carries"
+)
+DEGENERATE_TOL = 1e-8  # relative: eigenvalues this close are one multiple eigenvalue
+
+
+@dataclass(frozen=True)
+class StateIndex:
+    """The one index map of the state matrix: where each state and each contact's rows sit.
+
+    States, in order: the angles φ of all inertias (drive trains stacked wheelset by wheelset,
+    ``vehicle_modes.vehicle_coordinates``), their speeds ω, the vehicle speed V (unless held),
+    one creepage ξ per contact (transient creep), then M and dM/dt of each motor. Contacts: two
+    per wheelset, directly then indirectly driven (the drive train's right/left wheel), as the
+    coupling's contact table.
+    """
+
+    coordinates: int  # number of inertias n (φ at 0 … n−1, ω at n … 2n−1)
+    wheel: tuple[int, ...]  # per contact: its wheel's coordinate
+    contact_wheelset: tuple[int, ...]  # per contact: its wheelset
+    rotor: tuple[int, ...]  # per wheelset: its rotor's coordinate
+    vehicle: int  # index of V, −1 with a held speed
+    creep: tuple[int, ...]  # per contact: index of ξ, −1 for the steady law
+    motor: tuple[int, ...]  # per wheelset: index of M (dM/dt at +1)
+    size: int
+    labels: tuple[str, ...]
+
+
+def state_index(vehicle: Vehicle, hold_speed: bool, transient: bool) -> StateIndex:
+    """The :class:`StateIndex` of ``vehicle`` (one wheelset without a layout: today's states)."""
+    coords = vm.vehicle_coordinates(vehicle)
+    trains = vm.wheelset_drivetrains(vehicle)
+    single = len(trains) == 1
+    at = {(c.wheelset_index, c.inertia): c.index for c in coords}
+    n = len(coords)
+    wheel, contact_ws, rotor = [], [], []
+    for j, (_, _, train) in enumerate(trains):
+        rotor.append(at[(j, train.motor)])
+        for side in (train.right_wheel, train.left_wheel):
+            wheel.append(at[(j, side)])
+            contact_ws.append(j)
+    nv = 0 if hold_speed else 1
+    first_creep = 2 * n + nv
+    creep = [first_creep + k if transient else -1 for k in range(len(wheel))]
+    first_motor = first_creep + (len(wheel) if transient else 0)
+    motor = [first_motor + 2 * j for j in range(len(trains))]
+    name = [c.inertia if single else c.label for c in coords]
+    labels = [f"phi:{x}" for x in name] + [f"omega:{x}" for x in name]
+    labels += [] if hold_speed else ["V"]
+    if transient:
+        sides = ("right", "left")
+        labels += [
+            f"xi:{sides[k % 2]}" if single else f"xi:{trains[contact_ws[k]][0]}.{sides[k % 2]}"
+            for k in range(len(wheel))
+        ]
+    labels += ["M", "dM"] if single else [f"{x}:{w}" for w, _, _ in trains for x in ("M", "dM")]
+    return StateIndex(
+        n,
+        tuple(wheel),
+        tuple(contact_ws),
+        tuple(rotor),
+        -1 if hold_speed else 2 * n,
+        tuple(creep),
+        tuple(motor),
+        first_motor + 2 * len(trains),
+        tuple(labels),
+    )
+
+
+@dataclass(frozen=True)
+class OperatingPoint:
+    """The steady point a vehicle is linearised about (module docstring: one slip velocity)."""
+
+    speed: float  # V [m/s]
+    slip: float  # w0 of every wheel [m/s]
+    loads: np.ndarray  # Q of each wheel, per wheelset [N]
+    factors: np.ndarray  # λ = Q / Q0 per contact [-] (Q0: the law's patch load)
+    forces: np.ndarray  # F per contact [N]
+    acceleration: float  # of the vehicle [m/s²] (0 with a held speed)
+
+
+def _transfer(vehicle: Vehicle, wheelsets: Wheelsets):
+    """(A, b, c) of Q = Q_static + A F + b Z + c a, or None without load transfer."""
+    from torsim.model.load_transfer import transfer_matrix
+
+    layout = vehicle.layout
+    if layout is None or layout.load_transfer.model == "off" or wheelsets.count < 2:
+        return None
+    return transfer_matrix(layout)
+
+
+def _loads_under(vehicle, wheelsets, transfer, traction, speed, hold_speed):
+    """Q per wheelset [N] (rows; columns: points) under ``traction`` per wheelset [N]: the
+    pitch balance (load_transfer.transfer_matrix) with the drawbar pull Z = ΣF − m a −
+    R m / m_train and a = (ΣF − N R_axle) / (N m_axle), 0 with a held speed — the same
+    quantities as the simulation's steady start (Simulation._initial_loads, axle_loads.py)."""
+    from torsim.model.load_transfer import drawbar_pull
+
+    a_mat, b_vec, c_vec = transfer
+    train, n = vehicle.train, wheelsets.count
+    per_axle = resistance_force(speed, *resistance_coefficients(train))
+    total = traction.sum(axis=0)
+    accel = 0.0 if hold_speed else (total - per_axle * n) / (train.mass_per_axle * n)
+    z = drawbar_pull(total, accel, vehicle.layout, train.mass, per_axle * train.driven_axles)
+    static = np.asarray(wheelsets.loads, dtype=float).reshape((n,) + (1,) * (traction.ndim - 1))
+    b_vec = b_vec.reshape(static.shape)
+    c_vec = c_vec.reshape(static.shape)
+    return static + a_mat @ traction + b_vec * z + c_vec * accel, accel
+
+
+def operating_point(
+    vehicle: Vehicle, law: ContactLaw, speed: float, slip: float, hold_speed: bool = False
+) -> OperatingPoint:
+    """Every wheel at slip velocity ``slip`` [m/s] at vehicle speed ``speed`` [m/s], each at
+    its own load: static, or with load transfer the fixed point Q = Q(F(Q)) (iterated: the
+    load moves by ≲ 20 % of a force's share, so each step shrinks the error ~5-fold)."""
+    ws = vehicle_wheelsets(vehicle)
+    q0 = law.patch.load
+    loads = np.asarray(ws.loads, dtype=float)
+    transfer = _transfer(vehicle, ws)
+    w = np.full(2 * ws.count, float(slip))
+    accel = 0.0
+    for _ in range(60):
+        forces = contact_forces(law, w, speed, 1.0, np.repeat(loads / q0, 2))[0]
+        if transfer is None:
+            break
+        new, accel = _loads_under(
+            vehicle, ws, transfer, forces[0::2] + forces[1::2], speed, hold_speed
+        )
+        if not (new > 0).all():
+            raise ValueError(
+                f"at w0 = {slip:g} m/s the traction lifts a wheelset off the rail (load transfer)"
+            )
+        converged = np.max(np.abs(new - loads)) <= 1e-13 * np.max(loads)
+        loads = new
+        if converged:
+            break
+    factors = np.repeat(loads / q0, 2)
+    forces = contact_forces(law, w, speed, 1.0, factors)[0]
+    return OperatingPoint(speed, float(slip), loads, factors, forces, float(accel))
 
 
 def state_matrix(
@@ -65,67 +237,80 @@ def state_matrix(
     control: bool = True,
     hold_speed: bool = False,
     relaxation_length: float | None = None,
+    point: OperatingPoint | None = None,
 ) -> tuple[np.ndarray, list[str]]:
     """Linear state matrix A at (V = ``speed`` [m/s], w0 = ``slip`` [m/s]) and state names.
 
-    States: angles φ and speeds ω of the inertias (wheel side), V (unless held), the creepages
-    ξ_R, ξ_L (with transient creep: ``relaxation_length`` σ [m]), M and dM/dt.
+    States (:class:`StateIndex`): angles φ and speeds ω of the inertias (wheel side; all
+    wheelsets' drive trains, stacked), V (unless held), the creepages ξ of the contacts (with
+    transient creep: ``relaxation_length`` σ [m]), M and dM/dt per motor. ``point``: the
+    operating point (default :func:`operating_point`: every wheel at ``slip``). Per contact k
+    on wheel i, with its slopes at its own load (``laws.contact_forces``) and the vehicle
+    mass m = N m_axle::
+
+        ω_i' ∋ −r (F_w r δω_i + (F_V − F_w) δV) / J_i,   V' ∋ (F_w r δω_i + (F_V − F_w) δV) / m
     """
-    names, mass, stiff, damp = chain_matrices(vehicle.drivetrain)
-    n = len(names)
-    drive = vehicle.drivetrain
-    im, ir, il = [names.index(k) for k in (drive.motor, drive.right_wheel, drive.left_wheel)]
+    coords_n = vm.vehicle_coordinates(vehicle)
+    _, mass, stiff, damp = vm.vehicle_chain_matrices(vehicle)
+    idx = state_index(vehicle, hold_speed, relaxation_length is not None)
+    ws = vehicle_wheelsets(vehicle)
+    n = len(coords_n)
     r = vehicle.wheel.radius
     jinv = 1.0 / np.diag(mass)
-    nv = 0 if hold_speed else 1
-    nc = 0 if relaxation_length is None else 2
-    size = 2 * n + nv + nc + 2
-    a = np.zeros((size, size))
-    iv, iM = 2 * n, 2 * n + nv + nc
+    point = point or operating_point(vehicle, law, speed, slip, hold_speed)
+    contacts = len(idx.wheel)
+    a = np.zeros((idx.size, idx.size))
+    iv = idx.vehicle
     a[:n, n : 2 * n] = np.eye(n)
     a[n : 2 * n, :n] = -jinv[:, None] * stiff
     a[n : 2 * n, n : 2 * n] = -jinv[:, None] * damp
-    # δF_j = dF_dw (r δω_j) + dF_dv δV + dF_dxi δξ_j, per wheel
+    # δF_k = dF_dw (r δω_k) + dF_dv δV + dF_dxi δξ_k, per contact at its own load
     if relaxation_length is None:
-        f_w, f_v = law.fast_slopes(slip, speed, 1.0)  # C1 = 1: the law on its own rail
-        dF_dw, dF_dv, dF_dxi = f_w, f_v - f_w, 0.0
+        w = np.full(contacts, float(slip))
+        _, f_w, f_v = contact_forces(law, w, speed, 1.0, point.factors)  # C1 = 1: its own rail
+        dF_dw, dF_dv, dF_dxi = f_w, f_v - f_w, np.zeros(contacts)
     else:
         sigma, v_reg = relaxation_length, regularised_speed(speed, law.v_min)
         xi0 = slip / v_reg
-        creep_law = require_transient(law, type(law).__name__)
-        f_xi, f_w = creep_law.fast_creep_slopes(xi0, slip, 1.0)  # F = F(ξ, V_reg ξ), coupling.py
-        dF_dw, dF_dv, dF_dxi = 0.0, f_w * xi0 * speed / v_reg, f_xi + f_w * v_reg
-        for k, j in enumerate((ir, il)):  # σ δξ' = r δω − δV − V_reg δξ − (V/V_reg) ξ0 δV
-            ic = 2 * n + nv + k
+        xi, w = np.full(contacts, xi0), np.full(contacts, float(slip))
+        _, f_xi, f_w = contact_creep_forces(law, xi, w, 1.0, point.factors)  # F(ξ, V_reg ξ)
+        dF_dw, dF_dv, dF_dxi = np.zeros(contacts), f_w * xi0 * speed / v_reg, f_xi + f_w * v_reg
+    m = vehicle.train.mass_per_axle * ws.count  # the vehicle node: N axles' share
+    if relaxation_length is not None:
+        for k, j in enumerate(idx.wheel):  # σ δξ' = r δω − δV − V_reg δξ − (V/V_reg) ξ0 δV
+            ic = idx.creep[k]
             a[ic, n + j] = r / sigma
             a[ic, ic] = -v_reg / sigma
             if not hold_speed:
                 a[ic, iv] = -(1.0 + speed / v_reg * xi0) / sigma
-            a[n + j, ic] -= jinv[j] * r * dF_dxi
+            a[n + j, ic] -= jinv[j] * r * dF_dxi[k]
             if not hold_speed:
-                a[iv, ic] += dF_dxi / vehicle.train.mass_per_axle
-    for j in (ir, il):  # contact on each wheel: −r δF_j
-        a[n + j, n + j] -= jinv[j] * r * r * dF_dw
+                a[iv, ic] += dF_dxi[k] / m
+    for k, j in enumerate(idx.wheel):  # contact on each wheel: −r δF_k
+        a[n + j, n + j] -= jinv[j] * r * r * dF_dw[k]
         if not hold_speed:
-            a[n + j, iv] -= jinv[j] * r * dF_dv
-    a[n + im, iM] += jinv[im]  # motor torque on the rotor
+            a[n + j, iv] -= jinv[j] * r * dF_dv[k]
+    for j, rotor in enumerate(idx.rotor):  # motor torque on the rotor
+        a[n + rotor, idx.motor[j]] += jinv[rotor]
     if not hold_speed:
-        m = vehicle.train.mass_per_axle
         f_roll, c_air, _ = resistance_coefficients(vehicle.train)
         res_v = 2.0 * c_air * abs(speed)  # the rolling term is flat away from standstill
-        for j in (ir, il):
-            a[iv, n + j] += r * dF_dw / m
-        a[iv, iv] += (2.0 * dF_dv - res_v) / m
+        d_sum = 0.0
+        for k, j in enumerate(idx.wheel):
+            a[iv, n + j] += r * dF_dw[k] / m
+            d_sum += dF_dv[k]
+        a[iv, iv] += (d_sum - ws.count * res_v) / m
     t_i, t_e = vehicle.motor.t_i, vehicle.motor.t_ers
-    a[iM, iM + 1] = 1.0
-    a[iM + 1, iM] = -1.0 / (t_i * t_e)
-    a[iM + 1, iM + 1] = -t_i / (t_i * t_e)
-    if control:
-        a[iM + 1, n + im] = -vehicle.control.k_p / (t_i * t_e)
-    labels = [f"phi:{x}" for x in names] + [f"omega:{x}" for x in names]
-    labels += (["V"] if not hold_speed else []) + (["xi:right", "xi:left"] if nc else [])
-    labels += ["M", "dM"]
-    return a, labels
+    gain = -vehicle.control.k_p / (t_i * t_e)
+    for j, i_m in enumerate(idx.motor):
+        a[i_m, i_m + 1] = 1.0
+        a[i_m + 1, i_m] = -1.0 / (t_i * t_e)
+        a[i_m + 1, i_m + 1] = -t_i / (t_i * t_e)
+        if control:  # the group's set value from the mean of its rotor speeds (docstring)
+            group = ws.groups[ws.group_of(j)]
+            for g in group:
+                a[i_m + 1, n + idx.rotor[g]] += gain if len(group) == 1 else gain / len(group)
+    return a, list(idx.labels)
 
 
 def relaxation_length(vehicle: Vehicle, patch, transient: bool | None = None) -> float | None:
@@ -155,11 +340,12 @@ def stability_map(
     Parameters
     ----------
     vehicle : Vehicle
-        The vehicle (drive train, contact, control).
+        The vehicle (drive train, contact, control); with a ``layout`` the whole vehicle, about
+        the operating point of :func:`operating_point` (every wheel at one slip velocity).
     speeds_kmh : sequence of float
         Vehicle speeds [km/h].
     slips : sequence of float
-        Steady slip velocities of both wheels [m/s].
+        Steady slip velocities of every wheel [m/s].
     condition : str, optional
         Rail condition instead of the vehicle's ``contact.condition``.
     control : bool, default True
@@ -176,56 +362,105 @@ def stability_map(
     pandas.DataFrame
         One row per (speed, slip, mode): ``frequency_hz`` [Hz], ``damping_ratio`` [-],
         ``growth_rate`` [1/s] (> 0 unstable), ``mu`` [-], ``slope`` [N s/m] (docs/stability.md).
+        With N > 1 wheelsets also: ``wheelset`` (the levitating mode's), ``wheelset_torsion``
+        (that wheelset's torsion mode), ``wheelset_share`` (the tracked shape's kinetic share
+        in it [-]), ``wheel_load`` [N] (its wheels' load at the point); ``mu``, ``slope`` and
+        ``axle_energy_share`` are that wheelset's.
     """
     patch = contact_patch(vehicle.wheel)
     sigma = relaxation_length(vehicle, patch, transient)
     law = vehicle_law(vehicle, condition, contact_law, patch, transient=sigma is not None)
-    names, mass, stiff, _ = chain_matrices(vehicle.drivetrain)
-    n = len(names)
-    w2, vecs = scipy.linalg.eigh(stiff, mass)
-    order = np.argsort(w2)
-    ref_shapes = [vecs[:, k] for k in order[1:]]  # elastic modes, lowest first
-    mode_names = [f"mode {k + 2}" for k in range(len(ref_shapes))]
-    shares = [
-        axle_energy_share(dict(zip(names, shape, strict=True)), vehicle.drivetrain)
-        for shape in ref_shapes
-    ]
+    ws = vehicle_wheelsets(vehicle)
+    single = ws.single
+    coords = vm.vehicle_coordinates(vehicle)
+    n = len(coords)
+    w2, vecs = vm.levitating_modes(vehicle)
+    rigid = np.sqrt(np.clip(w2, 0.0, None)) < 1e-3 * max(math.sqrt(max(w2.max(), 0.0)), 1.0)
+    elastic = [k for k in range(len(w2)) if not rigid[k]]
+    ref_shapes = [vecs[:, k] for k in elastic]  # lowest first
+    mode_names = [f"mode {k + 1}" for k in elastic]  # the numbering of `torsim modal`
+    ref_freq = [math.sqrt(max(w2[k], 0)) / (2 * math.pi) for k in elastic]
+    if single:
+        shares = [
+            axle_energy_share(
+                dict(zip(vehicle.drivetrain.inertias, shape, strict=True)), vehicle.drivetrain
+            )
+            for shape in ref_shapes
+        ]
+        owner = [0] * len(ref_shapes)
+    else:
+        labels = [vm.label_mode(vehicle, shape) for shape in ref_shapes]
+        owner = [ws.names.index(lab.wheelset) for lab in labels]
+        shares = [lab.axle_shares[j] for lab, j in zip(labels, owner, strict=True)]
+        torsion = set(vm.wheelset_torsion_modes(vehicle, np.column_stack(ref_shapes)))
     slips = np.sort(np.asarray(slips, float))[::-1]  # from the largest slip down
     rows = []
     for kmh in speeds_kmh:
         speed = kmh / 3.6
         previous = [s.astype(complex) for s in ref_shapes]
         for w in slips:
-            a, _ = state_matrix(vehicle, law, speed, w, control, hold_speed, sigma)
+            point = operating_point(vehicle, law, speed, w, hold_speed)
+            a, _ = state_matrix(vehicle, law, speed, w, control, hold_speed, sigma, point)
             lam, vec = scipy.linalg.eig(a)
             keep = lam.imag >= -1e-9
             lam, vec = lam[keep], vec[:, keep]
+            if not single:  # an N-fold eigenvalue: any basis; localise it (module docstring)
+                groups = vm.clusters(lam, DEGENERATE_TOL)
+                vec = vec[:n].copy()
+                for g in groups:
+                    if len(g) > 1:
+                        vec[:, g] = vm.localise(vehicle, vec[:, g])
+                        lam[g] = lam[g].mean()
             shapes = [vec[:n, k] for k in range(len(lam))]
             cost = np.array([[1.0 - _mac(p, s) for s in shapes] for p in previous])
             mode_idx, eig_idx = linear_sum_assignment(cost)
-            mu = law.force(w, speed) / patch.load
-            slope = law.fast_slopes(w, speed, 1.0)[0]
+            if single:  # the law at the static load (one wheelset, no load transfer)
+                mu, slope = law.force(w, speed) / patch.load, law.fast_slopes(w, speed, 1.0)[0]
+            else:
+                mu = point.forces / np.repeat(point.loads, 2)
+                slope = contact_forces(law, np.full(2 * ws.count, w), speed, 1.0, point.factors)
+                slope = slope[1]
             for m, e in zip(mode_idx, eig_idx, strict=True):
                 lam_e = lam[e]
                 mag = abs(lam_e)
-                rows.append(
-                    {
-                        "speed_kmh": kmh,
-                        "slip_velocity": w,
-                        "mode": mode_names[m],
-                        "reference_frequency_hz": math.sqrt(max(w2[order[m + 1]], 0))
-                        / (2 * math.pi),
-                        "frequency_hz": abs(lam_e.imag) / (2 * math.pi),
-                        "damping_ratio": -lam_e.real / mag if mag > 0 else 0.0,
-                        "growth_rate": lam_e.real,
-                        "mac": 1.0 - cost[m, e],
-                        "axle_energy_share": shares[m],
-                        "mu": mu,
-                        "slope": slope,
-                    }
-                )
+                row = {
+                    "speed_kmh": kmh,
+                    "slip_velocity": w,
+                    "mode": mode_names[m],
+                    "reference_frequency_hz": ref_freq[m],
+                    "frequency_hz": abs(lam_e.imag) / (2 * math.pi),
+                    "damping_ratio": -lam_e.real / mag if mag > 0 else 0.0,
+                    "growth_rate": lam_e.real,
+                    "mac": 1.0 - cost[m, e],
+                    "axle_energy_share": shares[m],
+                    "mu": mu if single else float(mu[2 * owner[m]]),
+                    "slope": slope if single else float(slope[2 * owner[m]]),
+                }
+                if not single:
+                    j = owner[m]
+                    row["wheelset"] = ws.names[j]
+                    row["wheelset_torsion"] = m in torsion
+                    row["wheelset_share"] = float(vm.kinetic_shares(vehicle, shapes[e])[j])
+                    row["wheel_load"] = float(point.loads[j])
+                rows.append(row)
                 previous[m] = shapes[e]
     return pd.DataFrame(rows).sort_values(["speed_kmh", "mode", "slip_velocity"], ignore_index=True)
+
+
+def wheelset_modes(frame: pd.DataFrame, names=None) -> dict[str, str]:
+    """Each wheelset's torsion mode in a stability map, {wheelset: mode}, in the order of
+    ``names`` (the wheelsets front to rear; default: by mode number); one wheelset:
+    {"ws1": :func:`wheelset_mode`}."""
+    if "wheelset_torsion" not in frame:
+        return {"ws1": wheelset_mode(frame)}
+    torsion = frame[frame["wheelset_torsion"]].drop_duplicates("mode")
+    found = dict(zip(torsion["wheelset"], torsion["mode"], strict=True))
+    order = list(names) if names is not None else sorted(found, key=lambda w: _number(found[w]))
+    return {w: found[w] for w in order if w in found}
+
+
+def _number(mode: str) -> int:
+    return int(mode.split()[-1])
 
 
 def wheelset_mode(frame: pd.DataFrame) -> str:

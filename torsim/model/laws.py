@@ -41,6 +41,7 @@ so no module of a law imports this one: no import cycle.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
@@ -268,3 +269,94 @@ register_contact_law("polach", _polach)
 register_contact_law("fastsim", _fastsim)
 register_contact_law("kalker", _kalker)
 _BUILTIN = frozenset(_REGISTRY)  # the names above; any other is a script's or a plug-in's
+
+
+# ----------------------------------------------------------------------------- the kernel
+# The contact law per contact at its own normal load, in array form: what a linearisation of
+# the whole vehicle (torsim/stability.py) needs per contact, and the formulas the coupling's
+# per-step closures (coupling._loaded) evaluate one contact at a time.
+
+
+def _load_factors(load_factor: Any, size: int) -> list[float]:
+    import numpy as np
+
+    return np.broadcast_to(np.asarray(load_factor, dtype=float), (size,)).tolist()
+
+
+def contact_forces(law: ContactLaw, slip_velocity, speed: float, c1=1.0, load_factor=1.0):
+    """The steady law per contact at its load: F, ∂F/∂w, ∂F/∂V, each an array over contacts.
+
+    Parameters
+    ----------
+    law : ContactLaw
+        The law built for the static load Q0 (``law.patch.load``).
+    slip_velocity : array_like
+        w = ω r − V of each contact [m/s].
+    speed : float
+        Vehicle speed V [m/s].
+    c1 : array_like, default 1.0
+        The rail's factor on μ per contact [-].
+    load_factor : array_like, default 1.0
+        λ = Q / Q0 per contact [-] (axle-load transfer, a wheelset at another static load).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        F [N], ∂F/∂w [N s/m], ∂F/∂V at fixed w [N s/m].
+
+    Notes
+    -----
+    λ = 1: the law's own ``fast_force``/``fast_slopes`` (bit for bit what a single wheelset
+    gets). λ ≠ 1: Hertz's patch grows as Q^(1/3) at a fixed a/b, the creep stiffness as
+    Q^(2/3), the saturation μ Q as Q (Johnson, Contact Mechanics, 1985, § 4.2; coupling.py's
+    ``WheelLoads``), so F(s, w; Q) = λ F(κ s, w; Q0), κ = λ^(−1/3), s = w / V_reg,
+    V_reg = √(V² + v_min²), through the law's creep form (``fast_creep_force``/``_slopes``)::
+
+        ∂F/∂w = λ (κ F_ξ / V_reg + F_w),   ∂F/∂V = −λ κ F_ξ s V / V_reg².
+    """
+    import numpy as np
+
+    w = np.atleast_1d(np.asarray(slip_velocity, dtype=float))
+    size = w.size
+    c1s, lams = _load_factors(c1, size), _load_factors(load_factor, size)
+    out = np.empty((3, size))
+    for k, (wk, ck, lam) in enumerate(zip(w.tolist(), c1s, lams, strict=True)):
+        if lam == 1.0:
+            out[0, k] = law.fast_force(wk, speed, ck)
+            out[1, k], out[2, k] = law.fast_slopes(wk, speed, ck)
+            continue
+        creep = require_transient(law, type(law).__name__)
+        kap = lam ** (-1.0 / 3.0)
+        v_reg2 = speed * speed + law.v_min * law.v_min
+        v_reg = math.sqrt(v_reg2)
+        s = wk / v_reg
+        f_xi, f_w = creep.fast_creep_slopes(kap * s, wk, ck)
+        out[0, k] = lam * creep.fast_creep_force(kap * s, wk, ck)
+        out[1, k] = lam * (kap * f_xi / v_reg + f_w)
+        out[2, k] = -lam * kap * f_xi * s * speed / v_reg2
+    return out[0], out[1], out[2]
+
+
+def contact_creep_forces(law: ContactLaw, creepage, slip_velocity, c1=1.0, load_factor=1.0):
+    """The law per contact from its creepage state (transient creep) at its load: F, ∂F/∂ξ,
+    ∂F/∂w (w the patch's slip velocity V_reg ξ, at fixed ξ), arrays over contacts [N, N,
+    N s/m]. λ = 1: the law's ``fast_creep_*``; else F = λ F(κ ξ, w; Q0) as in
+    :func:`contact_forces`, so ∂F/∂ξ = λ κ F_ξ(κ ξ, w), ∂F/∂w = λ F_w(κ ξ, w)."""
+    import numpy as np
+
+    creep = require_transient(law, type(law).__name__)
+    xi = np.atleast_1d(np.asarray(creepage, dtype=float))
+    size = xi.size
+    w = np.broadcast_to(np.asarray(slip_velocity, dtype=float), (size,)).tolist()
+    c1s, lams = _load_factors(c1, size), _load_factors(load_factor, size)
+    out = np.empty((3, size))
+    for k, (xk, wk, ck, lam) in enumerate(zip(xi.tolist(), w, c1s, lams, strict=True)):
+        if lam == 1.0:
+            out[0, k] = creep.fast_creep_force(xk, wk, ck)
+            out[1, k], out[2, k] = creep.fast_creep_slopes(xk, wk, ck)
+            continue
+        kap = lam ** (-1.0 / 3.0)
+        f_xi, f_w = creep.fast_creep_slopes(kap * xk, wk, ck)
+        out[0, k] = lam * creep.fast_creep_force(kap * xk, wk, ck)
+        out[1, k], out[2, k] = lam * kap * f_xi, lam * f_w
+    return out[0], out[1], out[2]

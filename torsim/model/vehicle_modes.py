@@ -149,9 +149,11 @@ def localise(vehicle: Vehicle, shapes: np.ndarray) -> np.ndarray:
     For each wheelset in turn the vector of the (remaining) span with the largest kinetic
     share there: the top eigenvector of (Φᵀ M_k Φ, Φᵀ M Φ), M_k the mass matrix restricted to
     wheelset k; the span is then reduced by it (M-orthogonally) and the next wheelset taken.
-    Returns as many columns as ``shapes`` has, each scaled to max |entry| = 1."""
+    Returns as many columns as ``shapes`` has, each scaled to max |entry| = 1. Complex shapes
+    (eigenvectors of a damped system, torsim/stability.py) use the Hermitian forms Φᴴ M_k Φ."""
     coords, mass, _, _ = vehicle_chain_matrices(vehicle)
-    phi = np.asarray(shapes, dtype=float)
+    phi = np.asarray(shapes)
+    phi = phi if np.iscomplexobj(phi) else phi.astype(float)  # complex: a damped system's
     if phi.ndim != 2 or phi.shape[0] != len(coords):
         raise ValueError(f"shapes must be ({len(coords)}, m); got {phi.shape}")
     slices = _wheelset_slices(coords)
@@ -161,7 +163,8 @@ def localise(vehicle: Vehicle, shapes: np.ndarray) -> np.ndarray:
         for s in slices:
             mk = np.zeros_like(mass)
             mk[np.ix_(s, s)] = mass[np.ix_(s, s)]
-            vals, vecs = scipy.linalg.eigh(basis.T @ mk @ basis, basis.T @ mass @ basis)
+            adj = basis.conj().T  # the transpose for real shapes (the same numbers)
+            vals, vecs = scipy.linalg.eigh(adj @ mk @ basis, adj @ mass @ basis)
             if best is None or vals[-1] > best[0]:
                 best = (vals[-1], basis @ vecs[:, -1], vecs)
         if best is None:  # a vehicle always has a wheelset
@@ -180,3 +183,39 @@ def wheelset_torsion_modes(vehicle: Vehicle, shapes: np.ndarray) -> list[int]:
     shares = np.column_stack([axle_shares(vehicle, phi[:, m]) for m in range(phi.shape[1])])
     rows, cols = linear_sum_assignment(-shares)  # rows: wheelsets, cols: modes
     return [int(c) for _, c in sorted(zip(rows, cols, strict=True))]
+
+
+def clusters(values: np.ndarray, tol: float) -> list[np.ndarray]:
+    """Indices of ``values`` (real or complex) grouped where they lie within ``tol`` relative
+    (|a − b| ≤ tol · max(|a|, 1)) of a group's first member, in order of appearance."""
+    vals = np.asarray(values)
+    left, out = list(range(len(vals))), []
+    while left:
+        first = left[0]
+        scale = tol * max(abs(vals[first]), 1.0)
+        group = [k for k in left if abs(vals[k] - vals[first]) <= scale]
+        out.append(np.array(group))
+        left = [k for k in left if k not in group]
+    return out
+
+
+def localise_clusters(vehicle: Vehicle, values: np.ndarray, shapes: np.ndarray, tol: float):
+    """``shapes`` (columns, one per value) with each cluster of equal ``values`` (within
+    ``tol``, :func:`clusters`) replaced by its localised basis (:func:`localise`); a value
+    alone keeps its shape as it is (bit for bit: a single wheelset is untouched)."""
+    out = np.array(shapes, copy=True)
+    for group in clusters(values, tol):
+        if len(group) > 1:
+            out[:, group] = localise(vehicle, out[:, group])
+    return out
+
+
+def levitating_modes(vehicle: Vehicle, cluster_tol: float = 1e-6):
+    """(ω² [1/s²] ascending, shapes as columns) of the levitating, uncoupled drive trains, each
+    cluster of equal frequencies (relative ``cluster_tol``) localised per wheelset
+    (:func:`localise_clusters`); a single wheelset's are ``scipy.linalg.eigh``'s as they are."""
+    _, mass, stiff, _ = vehicle_chain_matrices(vehicle)
+    omega2, vectors = scipy.linalg.eigh(stiff, mass)
+    freq = np.sqrt(np.clip(omega2, 0.0, None))
+    freq[freq < 1e-3 * max(freq.max(), 1.0)] = 0.0  # rigid-body modes: one cluster
+    return omega2, localise_clusters(vehicle, freq, vectors, cluster_tol)
