@@ -52,11 +52,17 @@ motors acts on its fastest motor (torsim/sampler.py); at one slip velocity its m
 equally and that maximum has two one-sided derivatives — the linearisation takes their mean,
 the mean of the group's rotor speeds. Modes: the levitating vehicle's, each cluster of equal
 frequencies localised per wheelset (``vehicle_modes.levitating_modes``, the numbering of
-``torsim modal --vehicle``); at each point eigenvalues equal to rounding (identical
-wheelsets at identical points: an N-fold eigenvalue with any basis) are localised the same
-way before the MAC tracking. Each wheelset's torsion mode is the one of its levitating drive
-train (``vehicle_modes.wheelset_torsion_modes``), tracked by shape; ``wheelset_share`` says how
-much of the tracked mode's kinetic energy stays in that wheelset.
+``torsim modal --vehicle``). At each point each family (the N modes of one N-fold levitating
+frequency) takes the eigenvectors that lie in the span of its previous shapes; they are
+localised per wheelset the same way, each localised vector with its own eigenvalue
+(``vehicle_modes.localise_eigenpairs``), and matched to the family's modes by MAC
+(``_track_families``).
+Why: identical wheelsets at one point have an N-fold eigenvalue, or one split only by the weak
+coupling through the vehicle mass (≲ 4e-4 relative), whose eigenvectors are any mixtures of
+the wheelsets (in and out of phase); the localised vector is the wheelset's own mode. Each
+wheelset's torsion mode is the one of its levitating drive train
+(``vehicle_modes.wheelset_torsion_modes``), tracked by shape; ``wheelset_share`` says how much
+of the tracked (localised) shape's kinetic energy lies in that wheelset.
 """
 
 from __future__ import annotations
@@ -90,7 +96,7 @@ OPERATING_POINT = (
     "every wheelset at the same slip velocity w0, each at its own wheel load from the "
     "axle-load transfer under the traction it then carries"
 )
-DEGENERATE_TOL = 1e-8  # relative: eigenvalues this close are one multiple eigenvalue
+FAMILY_TOL = 1e-6  # relative: levitating frequencies this close are one family (N-fold mode)
 
 
 @dataclass(frozen=True)
@@ -393,6 +399,7 @@ def stability_map(
         owner = [ws.names.index(lab.wheelset) for lab in labels]
         shares = [lab.axle_shares[j] for lab, j in zip(labels, owner, strict=True)]
         torsion = set(vm.wheelset_torsion_modes(vehicle, np.column_stack(ref_shapes)))
+        families = [list(g) for g in vm.clusters(np.array(ref_freq), FAMILY_TOL)]
     slips = np.sort(np.asarray(slips, float))[::-1]  # from the largest slip down
     rows = []
     for kmh in speeds_kmh:
@@ -404,24 +411,23 @@ def stability_map(
             lam, vec = scipy.linalg.eig(a)
             keep = lam.imag >= -1e-9
             lam, vec = lam[keep], vec[:, keep]
-            if not single:  # an N-fold eigenvalue: any basis; localise it (module docstring)
-                groups = vm.clusters(lam, DEGENERATE_TOL)
-                vec = vec[:n].copy()
-                for g in groups:
-                    if len(g) > 1:
-                        vec[:, g] = vm.localise(vehicle, vec[:, g])
-                        lam[g] = lam[g].mean()
             shapes = [vec[:n, k] for k in range(len(lam))]
-            cost = np.array([[1.0 - _mac(p, s) for s in shapes] for p in previous])
-            mode_idx, eig_idx = linear_sum_assignment(cost)
+            if single:
+                cost = np.array([[1.0 - _mac(p, s) for s in shapes] for p in previous])
+                mode_idx, eig_idx = linear_sum_assignment(cost)
+                tracked = {
+                    m: (lam[e], shapes[e], 1.0 - cost[m, e])
+                    for m, e in zip(mode_idx, eig_idx, strict=True)
+                }
+            else:  # by family, localised per wheelset (module docstring)
+                tracked = _track_families(vehicle, families, previous, lam, shapes)
             if single:  # the law at the static load (one wheelset, no load transfer)
                 mu, slope = law.force(w, speed) / patch.load, law.fast_slopes(w, speed, 1.0)[0]
             else:
                 mu = point.forces / np.repeat(point.loads, 2)
                 slope = contact_forces(law, np.full(2 * ws.count, w), speed, 1.0, point.factors)
                 slope = slope[1]
-            for m, e in zip(mode_idx, eig_idx, strict=True):
-                lam_e = lam[e]
+            for m, (lam_e, shape, mac) in tracked.items():
                 mag = abs(lam_e)
                 row = {
                     "speed_kmh": kmh,
@@ -431,7 +437,7 @@ def stability_map(
                     "frequency_hz": abs(lam_e.imag) / (2 * math.pi),
                     "damping_ratio": -lam_e.real / mag if mag > 0 else 0.0,
                     "growth_rate": lam_e.real,
-                    "mac": 1.0 - cost[m, e],
+                    "mac": mac,
                     "axle_energy_share": shares[m],
                     "mu": mu if single else float(mu[2 * owner[m]]),
                     "slope": slope if single else float(slope[2 * owner[m]]),
@@ -440,11 +446,44 @@ def stability_map(
                     j = owner[m]
                     row["wheelset"] = ws.names[j]
                     row["wheelset_torsion"] = m in torsion
-                    row["wheelset_share"] = float(vm.kinetic_shares(vehicle, shapes[e])[j])
+                    row["wheelset_share"] = float(vm.kinetic_shares(vehicle, shape)[j])
                     row["wheel_load"] = float(point.loads[j])
                 rows.append(row)
-                previous[m] = shapes[e]
+                previous[m] = shape
     return pd.DataFrame(rows).sort_values(["speed_kmh", "mode", "slip_velocity"], ignore_index=True)
+
+
+def _track_families(vehicle, families, previous, lam, shapes):
+    """Per mode m: (eigenvalue, shape, MAC with the previous shape) for a vehicle of N
+    wheelsets, tracked by family (module docstring).
+
+    Each family (the modes of one N-fold levitating frequency) first takes the eigenvectors
+    that lie best in the span of its previous shapes — score ‖Q_Fᴴ φ‖² / ‖φ‖², Q_F an
+    orthonormal basis of that span, one slot per member, an optimal assignment: a mixture of
+    the family's wheelsets scores 1 whatever the mixture, where a MAC with one wheelset's shape
+    would be ~1/N. The family's eigenvectors are then localised per wheelset with their own
+    eigenvalues (``vehicle_modes.localise_eigenpairs``) and matched to the members by MAC."""
+    phi = np.column_stack(shapes)
+    unit = phi / np.linalg.norm(phi, axis=0)
+    slots, score_rows = [], []
+    for f, family in enumerate(families):
+        basis, _ = np.linalg.qr(np.column_stack([previous[m] for m in family]))
+        score = np.sum(np.abs(basis.conj().T @ unit) ** 2, axis=0)
+        for _ in family:
+            slots.append(f)
+            score_rows.append(score)
+    slot_idx, eig_idx = linear_sum_assignment(1.0 - np.array(score_rows))
+    out = {}
+    for f, family in enumerate(families):
+        eigs = [e for s_, e in zip(slot_idx, eig_idx, strict=True) if slots[s_] == f]
+        own, local = vm.localise_eigenpairs(vehicle, lam[eigs], phi[:, eigs])
+        sub = np.array(
+            [[1.0 - _mac(previous[m], local[:, c]) for c in range(len(eigs))] for m in family]
+        )
+        rows, cols = linear_sum_assignment(sub)
+        for r_, c_ in zip(rows, cols, strict=True):
+            out[family[r_]] = (own[c_], local[:, c_], 1.0 - sub[r_, c_])
+    return out
 
 
 def wheelset_modes(frame: pd.DataFrame, names=None) -> dict[str, str]:

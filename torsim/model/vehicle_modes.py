@@ -219,3 +219,22 @@ def levitating_modes(vehicle: Vehicle, cluster_tol: float = 1e-6):
     freq = np.sqrt(np.clip(omega2, 0.0, None))
     freq[freq < 1e-3 * max(freq.max(), 1.0)] = 0.0  # rigid-body modes: one cluster
     return omega2, localise_clusters(vehicle, freq, vectors, cluster_tol)
+
+
+def localise_eigenpairs(vehicle: Vehicle, values: np.ndarray, shapes: np.ndarray):
+    """A family of eigenvalues and shapes (columns, the angle part) of a linearised vehicle —
+    the N modes that come from one N-fold mode of the levitating drive trains — as its
+    localised basis U = Φ T (:func:`localise`) and each U column's own eigenvalue: the
+    diagonal of the family's matrix in that basis, T⁻¹ Λ T (A U = U T⁻¹ Λ T; the trace, the
+    family's sum of eigenvalues, is kept). For an exactly multiple eigenvalue (uncoupled
+    identical wheelsets) that is the eigenvalue itself; for wheelsets coupled weakly (through
+    the vehicle mass) each wheelset's mode without the coupling, to first order; for modes
+    already localised (different loads) their own eigenvalues up to the coupling squared over
+    their distance. One column is returned as it is (bit for bit)."""
+    lam = np.array(values, dtype=complex, copy=True)
+    phi = np.array(shapes, dtype=complex, copy=True)
+    if phi.shape[1] < 2:
+        return lam, phi
+    local = localise(vehicle, phi)
+    t = np.linalg.lstsq(phi, local, rcond=None)[0]
+    return np.diag(np.linalg.solve(t, np.diag(lam) @ t)), local
