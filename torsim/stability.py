@@ -34,33 +34,32 @@ and ζ ≥ 1.
 
 **A vehicle of N driven wheelsets** (a ``[layout]``, e.g. ``br120_loco``; docs/stability.md):
 the whole vehicle is linearised — every drive train (stacked as torsim.model.vehicle_modes
-stacks them), the 2N contacts each at its own normal load, one vehicle speed V carrying
-N × the per-axle train share, one PT2 per motor and one speed P loop per controller group —
-about one **operating point: every wheelset at the same slip velocity w0** (all wheels turning
-at one speed, the map's abscissa), each on its own adhesion curve at its own load; the loads
-are those of the axle-load transfer (torsim/model/load_transfer.py) under the traction the
-wheelsets then carry (a fixed point: the loads depend on the forces, the forces on the
-loads), with the vehicle accelerating by the force surplus (0 with a held speed), as the
-simulation's steady start (Simulation._initial_loads). Why not an equal traction share per
-motor: the most unloaded wheelset's force has a lower maximum, so an equal share has no
-steady point for it beyond that force — the falling branches of the others, where the map is
-about, would never be reached. At one slip velocity every wheelset meets its own maximum and
-its own critical slip, in the units a test engineer reads off a wheelset's slip. The loads
-are held at the operating point in the linearisation (δQ = 0: the pitch balance is
-quasi-static, the simulation updates it once per 1 ms sample). A controller group of two
-motors acts on its fastest motor (torsim/sampler.py); at one slip velocity its motors turn
-equally and that maximum has two one-sided derivatives — the linearisation takes their mean,
-the mean of the group's rotor speeds. Modes: the levitating vehicle's, each cluster of equal
-frequencies localised per wheelset (``vehicle_modes.levitating_modes``, the numbering of
-``torsim modal --vehicle``). At each point each family (the N modes of one N-fold levitating
-frequency) takes the eigenvectors that lie in the span of its previous shapes; they are
-localised per wheelset the same way, each localised vector with its own eigenvalue
+stacks them), the 2N contacts each at its own normal load, one vehicle speed V carrying N × the
+per-axle train share, one PT2 per motor and one speed P loop per controller group — about one
+**operating point: every wheelset at the same slip velocity w0** (all wheels turning at one
+speed, the map's abscissa), each on its own adhesion curve at its own load; the loads are those
+of the axle-load transfer (torsim/model/load_transfer.py) under the traction the wheelsets then
+carry (a fixed point: the loads depend on the forces, the forces on the loads), with the
+vehicle accelerating by the force surplus (0 with a held speed), as the simulation's steady
+start (Simulation._initial_loads). Why not an equal traction share per motor: the most unloaded
+wheelset's force has a lower maximum, so an equal share has no steady point for it beyond that
+force — the falling branches of the others, where the map is about, would never be reached. At
+one slip velocity every wheelset meets its own maximum and its own critical slip, in the units
+a test engineer reads off a wheelset's slip. The loads are held at the operating point in the
+linearisation (δQ = 0: the pitch balance is quasi-static, the simulation updates it once per 1
+ms sample). A controller group of two motors acts on its fastest motor (torsim/sampler.py); at
+one slip velocity its motors turn equally and that maximum has two one-sided derivatives — the
+linearisation takes their mean, the mean of the group's rotor speeds. Modes: the levitating
+vehicle's, each cluster of equal frequencies localised per wheelset
+(``vehicle_modes.levitating_modes``, the numbering of ``torsim modal --vehicle``). At each
+point each family (the N modes of one N-fold levitating frequency) takes the eigenvectors that
+lie in the span of its previous shapes; those with eigenvalues within ``LOCALISE_TOL`` of each
+other are localised per wheelset the same way, each localised vector with its own eigenvalue
 (``vehicle_modes.localise_eigenpairs``), and matched to the family's modes by MAC
-(``_track_families``).
-Why: identical wheelsets at one point have an N-fold eigenvalue, or one split only by the weak
-coupling through the vehicle mass (≲ 4e-4 relative), whose eigenvectors are any mixtures of
-the wheelsets (in and out of phase); the localised vector is the wheelset's own mode. Each
-wheelset's torsion mode is the one of its levitating drive train
+(``_track_families``). Why: identical wheelsets at one point have an N-fold eigenvalue, or one
+split only by the weak coupling through the vehicle mass (≲ 4e-4 relative), whose eigenvectors
+are any mixtures of the wheelsets (in and out of phase); the localised vector is the wheelset's
+own mode. Each wheelset's torsion mode is the one of its levitating drive train
 (``vehicle_modes.wheelset_torsion_modes``), tracked by shape; ``wheelset_share`` says how much
 of the tracked (localised) shape's kinetic energy lies in that wheelset.
 """
@@ -96,7 +95,12 @@ OPERATING_POINT = (
     "every wheelset at the same slip velocity w0, each at its own wheel load from the "
     "axle-load transfer under the traction it then carries"
 )
-FAMILY_TOL = 1e-6  # relative: levitating frequencies this close are one family (N-fold mode)
+# relative: a family's eigenvalues this close are localised together. Identical wheelsets
+# coupled through the vehicle mass split by ≲ 4e-4 (br120_loco, 20 km/h, the 21 Hz family at
+# small slip); eigenvalues further apart (different loads; an overdamped mode's two real ones)
+# have their own, already localised eigenvectors: mixing them would make a "own eigenvalue"
+# out of unrelated ones.
+LOCALISE_TOL = 1e-2
 
 
 @dataclass(frozen=True)
@@ -399,7 +403,9 @@ def stability_map(
         owner = [ws.names.index(lab.wheelset) for lab in labels]
         shares = [lab.axle_shares[j] for lab, j in zip(labels, owner, strict=True)]
         torsion = set(vm.wheelset_torsion_modes(vehicle, np.column_stack(ref_shapes)))
-        families = [list(g) for g in vm.clusters(np.array(ref_freq), FAMILY_TOL)]
+        matrices = vm.localisation_matrices(vehicle)
+        inertia = np.diag(matrices[0])
+        wheelset_of = np.array([c.wheelset_index for c in coords])
     slips = np.sort(np.asarray(slips, float))[::-1]  # from the largest slip down
     rows = []
     for kmh in speeds_kmh:
@@ -420,7 +426,7 @@ def stability_map(
                     for m, e in zip(mode_idx, eig_idx, strict=True)
                 }
             else:  # by family, localised per wheelset (module docstring)
-                tracked = _track_families(vehicle, families, previous, lam, shapes)
+                tracked = _track_localised(vehicle, previous, lam, shapes, matrices)
             if single:  # the law at the static load (one wheelset, no load transfer)
                 mu, slope = law.force(w, speed) / patch.load, law.fast_slopes(w, speed, 1.0)[0]
             else:
@@ -446,44 +452,30 @@ def stability_map(
                     j = owner[m]
                     row["wheelset"] = ws.names[j]
                     row["wheelset_torsion"] = m in torsion
-                    row["wheelset_share"] = float(vm.kinetic_shares(vehicle, shape)[j])
+                    energy = inertia * np.abs(shape) ** 2  # vm.kinetic_shares, inline
+                    row["wheelset_share"] = float(energy[wheelset_of == j].sum() / energy.sum())
                     row["wheel_load"] = float(point.loads[j])
                 rows.append(row)
                 previous[m] = shape
     return pd.DataFrame(rows).sort_values(["speed_kmh", "mode", "slip_velocity"], ignore_index=True)
 
 
-def _track_families(vehicle, families, previous, lam, shapes):
+def _track_localised(vehicle, previous, lam, shapes, matrices):
     """Per mode m: (eigenvalue, shape, MAC with the previous shape) for a vehicle of N
-    wheelsets, tracked by family (module docstring).
-
-    Each family (the modes of one N-fold levitating frequency) first takes the eigenvectors
-    that lie best in the span of its previous shapes — score ‖Q_Fᴴ φ‖² / ‖φ‖², Q_F an
-    orthonormal basis of that span, one slot per member, an optimal assignment: a mixture of
-    the family's wheelsets scores 1 whatever the mixture, where a MAC with one wheelset's shape
-    would be ~1/N. The family's eigenvectors are then localised per wheelset with their own
-    eigenvalues (``vehicle_modes.localise_eigenpairs``) and matched to the members by MAC."""
-    phi = np.column_stack(shapes)
-    unit = phi / np.linalg.norm(phi, axis=0)
-    slots, score_rows = [], []
-    for f, family in enumerate(families):
-        basis, _ = np.linalg.qr(np.column_stack([previous[m] for m in family]))
-        score = np.sum(np.abs(basis.conj().T @ unit) ** 2, axis=0)
-        for _ in family:
-            slots.append(f)
-            score_rows.append(score)
-    slot_idx, eig_idx = linear_sum_assignment(1.0 - np.array(score_rows))
-    out = {}
-    for f, family in enumerate(families):
-        eigs = [e for s_, e in zip(slot_idx, eig_idx, strict=True) if slots[s_] == f]
-        own, local = vm.localise_eigenpairs(vehicle, lam[eigs], phi[:, eigs])
-        sub = np.array(
-            [[1.0 - _mac(previous[m], local[:, c]) for c in range(len(eigs))] for m in family]
-        )
-        rows, cols = linear_sum_assignment(sub)
-        for r_, c_ in zip(rows, cols, strict=True):
-            out[family[r_]] = (own[c_], local[:, c_], 1.0 - sub[r_, c_])
-    return out
+    wheelsets (module docstring): each cluster of eigenvalues within ``LOCALISE_TOL`` of each
+    other localised per wheelset with its own eigenvalues (``vehicle_modes.localise_eigenpairs``),
+    then every mode matched by MAC as for one wheelset."""
+    lam = np.array(lam, dtype=complex)
+    phi = np.column_stack(shapes).astype(complex)
+    for group in vm.clusters(lam, LOCALISE_TOL):
+        if len(group) > 1:
+            lam[group], phi[:, group] = vm.localise_eigenpairs(
+                vehicle, lam[group], phi[:, group], matrices
+            )
+    local = [phi[:, k] for k in range(phi.shape[1])]
+    cost = np.array([[1.0 - _mac(p, s) for s in local] for p in previous])
+    mode_idx, eig_idx = linear_sum_assignment(cost)
+    return {m: (lam[e], local[e], 1.0 - cost[m, e]) for m, e in zip(mode_idx, eig_idx, strict=True)}
 
 
 def wheelset_modes(frame: pd.DataFrame, names=None) -> dict[str, str]:
@@ -527,6 +519,16 @@ def critical_slip(frame: pd.DataFrame, mode: str | None = None) -> dict[float, f
     return out
 
 
+def wheel_load_at(frame: pd.DataFrame, mode: str, speed_kmh: float, slip: float | None):
+    """The load [N] of ``mode``'s wheelset at slip velocity ``slip`` [m/s] (linear between
+    the map's points), None without a slip or a ``wheel_load`` column (one wheelset)."""
+    if slip is None or "wheel_load" not in frame:
+        return None
+    g = frame[(frame["mode"] == mode) & (frame["speed_kmh"] == speed_kmh)]
+    g = g.sort_values("slip_velocity")
+    return float(np.interp(slip, g["slip_velocity"], g["wheel_load"]))
+
+
 def vehicle_law(
     vehicle: Vehicle,
     condition: str | None = None,
@@ -560,6 +562,42 @@ def adhesion_maximum(
     w = np.linspace(0.0, w_max, 20001)
     slip, force = search_adhesion_maximum([(law, 1.0)], speed_kmh / 3.6, w)
     return slip, force / law.patch.load
+
+
+def wheelset_adhesion_maxima(
+    vehicle: Vehicle,
+    speed_kmh: float,
+    condition: str | None = None,
+    hold_speed: bool = False,
+    contact_law: str | ContactLawFactory | None = None,
+    w_max: float = 5.0,
+) -> list[tuple[float, float]]:
+    """Per wheelset (layout order): (slip velocity [m/s], μ = F/Q) of its adhesion maximum
+    along the map's operating points — every wheel at one slip w, the loads those of
+    :func:`operating_point` at each w (grid of 20001 points up to ``w_max`` [m/s], the loads'
+    fixed point iterated on the whole grid at once, F = λ F(κ w / V_reg, w; Q0) as
+    ``laws.contact_forces``). A law without a maximum gives the range's end."""
+    law = vehicle_law(vehicle, condition, contact_law)
+    ws = vehicle_wheelsets(vehicle)
+    speed = speed_kmh / 3.6
+    w = np.linspace(0.0, w_max, 20001)
+    q0, transfer = law.patch.load, _transfer(vehicle, ws)
+    loads = np.repeat(np.asarray(ws.loads, dtype=float)[:, None], w.size, axis=1)
+    v_reg = regularised_speed(speed, law.v_min)
+    for _ in range(60):
+        lam = loads / q0
+        wheel = lam * law.creep_force_array(lam ** (-1.0 / 3.0) * (w / v_reg), w, 1.0)
+        if transfer is None:
+            break
+        new, _ = _loads_under(vehicle, ws, transfer, 2.0 * wheel, speed, hold_speed)
+        done = np.max(np.abs(new - loads)) <= 1e-12 * np.max(loads)
+        loads = new
+        if done:
+            break
+    lam = loads / q0
+    wheel = lam * law.creep_force_array(lam ** (-1.0 / 3.0) * (w / v_reg), w, 1.0)
+    best = np.argmax(wheel, axis=1)
+    return [(float(w[k]), float(wheel[j, k] / loads[j, k])) for j, k in enumerate(best)]
 
 
 def exudyn_eigenvalues(
@@ -618,6 +656,72 @@ def exudyn_eigenvalues(
             nodeNumbers=wheels,
             massMatrix=mass,
             stiffnessMatrix=np.zeros((n, n)),
+            dampingMatrix=damping,
+        )
+    )
+    mbs.Assemble()
+    lam, _ = exu.solver.ComputeODE2Eigenvalues(
+        mbs, computeComplexEigenvalues=True, useAbsoluteValues=False
+    )
+    return np.asarray(lam)
+
+
+def exudyn_vehicle_eigenvalues(
+    vehicle: Vehicle,
+    speed: float,
+    slopes: np.ndarray,
+    hold_speed: bool = True,
+) -> np.ndarray:
+    """Complex eigenvalues [1/s] of a whole vehicle's drive trains on linearised steady
+    contacts, from Exudyn — the independent check of :func:`state_matrix` for N wheelsets
+    (open loop, the steady law).
+
+    Every wheelset's drive train as the simulation builds it (``add_drivetrain`` per
+    wheelset); one ``ObjectGenericODE2`` over the 2N wheels (contact order of
+    :class:`StateIndex`) and — unless ``hold_speed`` — a vehicle node with the mass
+    N × ``train.mass_per_axle``, whose damping matrix is the contacts' and the resistance's
+    linearisation, generalised force = −D q_t, per contact k on wheel i (v the vehicle)::
+
+        D[i,i] = r² F_w,  D[i,v] = r (F_V − F_w),  D[v,i] = −r F_w,
+        D[v,v] = −Σ_k (F_V − F_w) + N ∂F_res/∂V.
+
+    ``slopes``: (2N, 2) of (∂F/∂w, ∂F/∂V) [N s/m] per contact, given by the caller (a test
+    takes them by finite differences of the simulation's load-scaled law). Exudyn's complex
+    eigenvalue solver then linearises the whole system itself; the vehicle position adds one
+    zero eigenvalue.
+    """
+    import exudyn as exu
+    import exudyn.itemInterface as eii
+
+    from torsim.model.drivetrain import add_drivetrain
+
+    r = vehicle.wheel.radius
+    ws = vehicle_wheelsets(vehicle)
+    sc = exu.SystemContainer()
+    mbs = sc.AddSystem()
+    wheels = []
+    for j, train in enumerate(ws.drivetrains):
+        handles = add_drivetrain(mbs, train, ws.prefix(j))
+        wheels += [handles.nodes[train.right_wheel], handles.nodes[train.left_wheel]]
+    f_w, f_v = np.asarray(slopes, float).T
+    size = len(wheels) + (0 if hold_speed else 1)
+    mass, damping = np.zeros((size, size)), np.zeros((size, size))
+    for k in range(len(wheels)):
+        damping[k, k] = r**2 * f_w[k]
+    if not hold_speed:
+        v = len(wheels)
+        wheels.append(mbs.AddNode(eii.Node1D(referenceCoordinates=[0.0])))
+        mass[v, v] = vehicle.train.mass_per_axle * ws.count
+        _, c_air, _ = resistance_coefficients(vehicle.train)
+        damping[v, v] = -np.sum(f_v - f_w) + ws.count * 2.0 * c_air * abs(speed)
+        for k in range(v):
+            damping[k, v] = r * (f_v[k] - f_w[k])
+            damping[v, k] = -r * f_w[k]
+    mbs.AddObject(
+        eii.ObjectGenericODE2(
+            nodeNumbers=wheels,
+            massMatrix=mass,
+            stiffnessMatrix=np.zeros((size, size)),
             dampingMatrix=damping,
         )
     )

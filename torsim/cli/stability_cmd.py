@@ -69,6 +69,9 @@ def stability(
     from torsim.stability import adhesion_maximum, critical_slip, stability_map, wheelset_mode
 
     frame = stability_map(veh, kmh, slips, condition, control=not no_control, hold_speed=hold_speed)
+    if veh.layout is not None and len(veh.layout.wheelsets) > 1:
+        _report_wheelsets(veh, frame, kmh, condition, hold_speed, plot, as_json)
+        return
     mode = wheelset_mode(frame)
     crit = critical_slip(frame, mode)
     maxima = {v: adhesion_maximum(veh, v, condition) for v in kmh}
@@ -110,4 +113,92 @@ def stability(
             f"{maxima[v][1]:.3f}" if peaked[v] else "—",
             "stable over the range" if c is None else f"{c:.3f}",
         )
+    Console().print(table)
+
+
+def _report_wheelsets(veh, frame, kmh, condition, hold_speed, plot, as_json) -> None:
+    """The table, JSON and figures of a vehicle of N > 1 wheelsets: per wheelset its torsion
+    mode's critical slip and adhesion maximum at the map's operating point (stability.py)."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from torsim.stability import (
+        OPERATING_POINT,
+        critical_slip,
+        wheel_load_at,
+        wheelset_adhesion_maxima,
+        wheelset_modes,
+    )
+
+    names = list(veh.layout.wheelsets)
+    modes = wheelset_modes(frame, names)
+    crit = {w: critical_slip(frame, m) for w, m in modes.items()}
+    per_speed = {v: wheelset_adhesion_maxima(veh, v, condition, hold_speed) for v in kmh}
+    maxima = {w: {v: per_speed[v][j] for v in kmh} for j, w in enumerate(names)}
+    peaked = {w: {v: maxima[w][v][0] < 0.999 * 5.0 for v in kmh} for w in names}
+    loads = {
+        w: {v: wheel_load_at(frame, m, v, crit[w].get(v)) for v in kmh} for w, m in modes.items()
+    }
+    if plot is not None:
+        from torsim import stability_plots
+
+        stability_plots.plot_wheelset_stability(frame, modes, maxima, crit, plot)
+        stability_plots.plot_wheelset_critical_slip(
+            crit, maxima, Path(plot).with_name(Path(plot).stem + "_critical.png")
+        )
+    if as_json:
+        print_json(
+            {
+                "operating_point": OPERATING_POINT,
+                "load_transfer": veh.layout.load_transfer.model,
+                "wheelset_modes": modes,
+                "wheelsets": [
+                    {
+                        "wheelset": w,
+                        "mode": m,
+                        "speeds": [
+                            {
+                                "speed_kmh": v,
+                                "adhesion_max_slip_ms": maxima[w][v][0] if peaked[w][v] else None,
+                                "mu_max": maxima[w][v][1] if peaked[w][v] else None,
+                                "critical_slip_ms": crit[w].get(v),
+                                "wheel_load_at_critical_n": loads[w][v],
+                            }
+                            for v in kmh
+                        ],
+                    }
+                    for w, m in modes.items()
+                ],
+                "points": frame.to_dict(orient="records"),
+            }
+        )
+        return
+    table = Table(
+        title=f"Wheelset torsion modes of {veh.name} ({len(names)} wheelsets): where each "
+        f"one's damping crosses zero",
+        caption=f"operating point: {OPERATING_POINT} (load transfer: "
+        f"{veh.layout.load_transfer.model})",
+    )
+    for col in (
+        "V \\[km/h]",
+        "wheelset",
+        "mode",
+        "adhesion max at w \\[m/s]",
+        "μ_max",
+        "ζ = 0 at w \\[m/s]",
+        "Q there \\[kN]",
+    ):
+        table.add_column(col, justify="right")
+    for v in kmh:
+        for w, m in modes.items():
+            c, q = crit[w].get(v), loads[w][v]
+            table.add_row(
+                f"{v:g}",
+                w,
+                m,
+                f"{maxima[w][v][0]:.3f}" if peaked[w][v] else "none (μ rises up to 5 m/s)",
+                f"{maxima[w][v][1]:.3f}" if peaked[w][v] else "—",
+                "stable over the range" if c is None else f"{c:.3f}",
+                "—" if q is None else f"{q / 1e3:.1f}",
+            )
     Console().print(table)

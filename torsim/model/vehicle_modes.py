@@ -142,27 +142,38 @@ def label_mode(vehicle: Vehicle, shape: np.ndarray) -> ModeLabel:
     )
 
 
-def localise(vehicle: Vehicle, shapes: np.ndarray) -> np.ndarray:
+def localisation_matrices(vehicle: Vehicle) -> tuple[np.ndarray, list[np.ndarray]]:
+    """(M, [M_k per wheelset]) for :func:`localise`: the stacked mass matrix and its
+    restriction to each wheelset's coordinates (zero elsewhere); computed once by a caller
+    that localises many times (the stability map)."""
+    coords, mass, _, _ = vehicle_chain_matrices(vehicle)
+    blocks = []
+    for s in _wheelset_slices(coords):
+        mk = np.zeros_like(mass)
+        mk[np.ix_(s, s)] = mass[np.ix_(s, s)]
+        blocks.append(mk)
+    return mass, blocks
+
+
+def localise(vehicle: Vehicle, shapes: np.ndarray, matrices=None) -> np.ndarray:
     """A basis of the span of ``shapes`` (columns; a cluster of equal or close frequencies)
     whose vectors each lie in one wheelset as far as the span allows.
 
     For each wheelset in turn the vector of the (remaining) span with the largest kinetic
     share there: the top eigenvector of (Φᵀ M_k Φ, Φᵀ M Φ), M_k the mass matrix restricted to
     wheelset k; the span is then reduced by it (M-orthogonally) and the next wheelset taken.
+    ``matrices``: :func:`localisation_matrices` of the vehicle, if the caller has them.
     Returns as many columns as ``shapes`` has, each scaled to max |entry| = 1. Complex shapes
     (eigenvectors of a damped system, torsim/stability.py) use the Hermitian forms Φᴴ M_k Φ."""
-    coords, mass, _, _ = vehicle_chain_matrices(vehicle)
+    mass, blocks = matrices if matrices is not None else localisation_matrices(vehicle)
     phi = np.asarray(shapes)
     phi = phi if np.iscomplexobj(phi) else phi.astype(float)  # complex: a damped system's
-    if phi.ndim != 2 or phi.shape[0] != len(coords):
-        raise ValueError(f"shapes must be ({len(coords)}, m); got {phi.shape}")
-    slices = _wheelset_slices(coords)
+    if phi.ndim != 2 or phi.shape[0] != len(mass):
+        raise ValueError(f"shapes must be ({len(mass)}, m); got {phi.shape}")
     basis, out = phi.copy(), []
     for _ in range(phi.shape[1]):
         best: tuple[float, np.ndarray, np.ndarray] | None = None
-        for s in slices:
-            mk = np.zeros_like(mass)
-            mk[np.ix_(s, s)] = mass[np.ix_(s, s)]
+        for mk in blocks:
             adj = basis.conj().T  # the transpose for real shapes (the same numbers)
             vals, vecs = scipy.linalg.eigh(adj @ mk @ basis, adj @ mass @ basis)
             if best is None or vals[-1] > best[0]:
@@ -221,7 +232,7 @@ def levitating_modes(vehicle: Vehicle, cluster_tol: float = 1e-6):
     return omega2, localise_clusters(vehicle, freq, vectors, cluster_tol)
 
 
-def localise_eigenpairs(vehicle: Vehicle, values: np.ndarray, shapes: np.ndarray):
+def localise_eigenpairs(vehicle: Vehicle, values: np.ndarray, shapes: np.ndarray, matrices=None):
     """A family of eigenvalues and shapes (columns, the angle part) of a linearised vehicle —
     the N modes that come from one N-fold mode of the levitating drive trains — as its
     localised basis U = Φ T (:func:`localise`) and each U column's own eigenvalue: the
@@ -230,11 +241,12 @@ def localise_eigenpairs(vehicle: Vehicle, values: np.ndarray, shapes: np.ndarray
     identical wheelsets) that is the eigenvalue itself; for wheelsets coupled weakly (through
     the vehicle mass) each wheelset's mode without the coupling, to first order; for modes
     already localised (different loads) their own eigenvalues up to the coupling squared over
-    their distance. One column is returned as it is (bit for bit)."""
+    their distance. One column is returned as it is (bit for bit). ``matrices``: as
+    :func:`localise`."""
     lam = np.array(values, dtype=complex, copy=True)
     phi = np.array(shapes, dtype=complex, copy=True)
     if phi.shape[1] < 2:
         return lam, phi
-    local = localise(vehicle, phi)
+    local = localise(vehicle, phi, matrices)
     t = np.linalg.lstsq(phi, local, rcond=None)[0]
     return np.diag(np.linalg.solve(t, np.diag(lam) @ t)), local
