@@ -468,10 +468,16 @@ def _track_localised(vehicle, previous, lam, shapes, matrices):
     lam = np.array(lam, dtype=complex)
     phi = np.column_stack(shapes).astype(complex)
     for group in vm.clusters(lam, LOCALISE_TOL):
-        if len(group) > 1:
-            lam[group], phi[:, group] = vm.localise_eigenpairs(
-                vehicle, lam[group], phi[:, group], matrices
-            )
+        if len(group) < 2:
+            continue
+        sub = phi[:, group] / np.linalg.norm(phi[:, group], axis=0)
+        if np.linalg.svd(sub, compute_uv=False)[-1] < 1e-8:
+            # shapes that span less than their number (a defective eigenvalue: the rigid
+            # rotations at λ = 0 in open loop) have no basis to rotate; left as they are
+            continue
+        lam[group], phi[:, group] = vm.localise_eigenpairs(
+            vehicle, lam[group], phi[:, group], matrices
+        )
     local = [phi[:, k] for k in range(phi.shape[1])]
     cost = np.array([[1.0 - _mac(p, s) for s in local] for p in previous])
     mode_idx, eig_idx = linear_sum_assignment(cost)

@@ -62,27 +62,40 @@ def plot_wheelset_stability(frame, modes: dict, maxima: dict, critical: dict, pa
 
 
 def plot_wheelset_critical_slip(critical: dict, maxima: dict, path: Path) -> Path:
-    """Critical slip velocity (zero damping of its torsion mode, solid) and adhesion maximum
-    (dashed) per wheelset over vehicle speed."""
-    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    """Top: critical slip velocity (zero damping of its torsion mode, solid) and adhesion
+    maximum (dashed) per wheelset over vehicle speed. Bottom: each critical slip minus the
+    wheelsets' mean at that speed [mm/s] — they lie within a few mm/s of each other, which the
+    top panel cannot show."""
+    fig, (top, bottom) = plt.subplots(
+        2, 1, figsize=(7.5, 7.0), sharex=True, gridspec_kw={"height_ratios": [3, 2]}
+    )
     colour = _colours(critical)
-    for w, per_speed in critical.items():
-        speeds = sorted(per_speed)
-        crit = [per_speed[v] if per_speed[v] is not None else np.nan for v in speeds]
-        ax.plot(speeds, crit, "o-", color=colour[w], label=f"{w}: critical slip (ζ = 0)")
-        ax.plot(
+    speeds = sorted(next(iter(critical.values())))
+    table = np.array(
+        [[c[v] if c[v] is not None else np.nan for v in speeds] for c in critical.values()]
+    )
+    mean = np.nanmean(table, axis=0) if np.isfinite(table).any() else np.zeros(len(speeds))
+    for (w, _), crit in zip(critical.items(), table, strict=True):
+        c = colour[w]
+        top.plot(speeds, crit, "o-", color=c, label=f"{w}: critical slip (ζ = 0)")
+        top.plot(
             speeds,
             [maxima[w][v][0] for v in speeds],
             "s--",
-            color=colour[w],
+            color=c,
             ms=4,
             lw=1,
             label=f"{w}: adhesion maximum",
         )
-    ax.set_ylim(bottom=0)
-    ax.set_xlabel("vehicle speed V [km/h]")
-    ax.set_ylabel("slip velocity [m/s]")
-    ax.set_title("Where each wheelset's torsion mode becomes unstable")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, ncol=2)
+        bottom.plot(speeds, (crit - mean) * 1e3, "o-", color=c, label=w)
+    top.set_ylim(bottom=0)
+    top.set_ylabel("slip velocity [m/s]")
+    top.set_title("Where each wheelset's torsion mode becomes unstable")
+    top.legend(fontsize=8, ncol=2)
+    bottom.axhline(0, color="k", lw=0.8)
+    bottom.set_xlabel("vehicle speed V [km/h]")
+    bottom.set_ylabel("critical slip − mean of all [mm/s]")
+    bottom.legend(fontsize=8, ncol=4)
+    for ax in (top, bottom):
+        ax.grid(alpha=0.3)
     return _save(fig, path)
