@@ -224,15 +224,13 @@ def _step_cache(
     force,
     slopes,
     loads: WheelLoads | None = None,
-    laws_at: Callable | None = None,
 ):
     """The per-step cache (module docstring) and its ``refresh(t, x)``: ``stamp`` [t of the
     cached step], the motor torques per wheelset, and per contact the law's ``force`` and
     ``slopes`` closures and C1 at (t, x + offset) on its wheelset's profile — with ``loads``,
     the laws scaled to each contact's load (:class:`WheelLoads`; closures built once per law
-    and contact). ``laws_at(t, x)``: the [(law, C1) per contact] of another cache to follow
-    (the compiled coupling's, torsim/native/coupling.py) instead of the profiles' lookup."""
-    static = all(p.is_static() for p in profiles) and laws_at is None
+    and contact)."""
+    static = all(p.is_static() for p in profiles)
     sides, offsets, n_contacts = table.side, table.offset, len(table.side)
     # the profile of each contact's wheelset (one for all unless the rail differs per wheelset)
     lookups = [profiles[j if len(profiles) > 1 else 0].lookup for j in table.wheelset]
@@ -255,11 +253,6 @@ def _step_cache(
             (forces[k], slope_fns[k]), c1s[k] = closures(law, k), c1
 
     laws(0.0, 0.0)
-    if laws_at is not None:
-
-        def laws(t: float, x: float) -> None:
-            for k, (law, c1) in enumerate(laws_at(t, x)):
-                (forces[k], slope_fns[k]), c1s[k] = closures(law, k), c1
 
     def refresh(t: float, x: float) -> None:
         stamp[0] = t
@@ -293,7 +286,6 @@ def coupling_functions(
     hold_speed: float | None = None,
     creep: CreepRelaxation | None = None,
     loads: WheelLoads | None = None,
-    laws_at: Callable | None = None,
 ):
     """The coupling's user functions for Exudyn and the cache's ``invalidate``.
 
@@ -303,13 +295,12 @@ def coupling_functions(
     vehicle speed of a load vehicle (then no vehicle coordinate); creep: the relaxation of
     transient creep (then one creep coordinate per contact, last), None for the steady law;
     loads: each contact's load (axle-load transfer), None for the static loads; profile: the
-    track's adhesion profile, or one per wheelset (the rail as each finds it); laws_at: see
-    ``_step_cache`` (the compiled coupling's Jacobian).
+    track's adhesion profile, or one per wheelset (the rail as each finds it).
     """
     profiles = [profile] if isinstance(profile, AdhesionProfile) else list(profile)
     if creep is not None:
         return _transient_functions(
-            radius, profiles, motor_torques, resistance, layout, hold_speed, creep, loads, laws_at
+            radius, profiles, motor_torques, resistance, layout, hold_speed, creep, loads
         )
     r, r2 = radius, radius * radius
     hold = hold_speed is not None
@@ -318,7 +309,7 @@ def coupling_functions(
     wheels = table.wheel
     n_w, n_c = len(rotors), len(wheels)
     cache, refresh = _step_cache(
-        profiles, table, motor_torques, "fast_force", "fast_slopes", loads, laws_at
+        profiles, table, motor_torques, "fast_force", "fast_slopes", loads
     )
     stamp, torques, force_fns, slope_fns, c1s = cache
     last = [0.0] * n_c
@@ -372,7 +363,7 @@ def coupling_functions(
 
 
 def _transient_functions(
-    radius, profiles, motor_torques, resistance, layout, hold_speed, creep, loads, laws_at
+    radius, profiles, motor_torques, resistance, layout, hold_speed, creep, loads
 ):
     """:func:`coupling_functions` with transient creep; ξ_k = the velocity of creep[k]."""
     r = radius
@@ -384,7 +375,7 @@ def _transient_functions(
     wheels, creeps = table.wheel, table.creep
     n_w, n_c = len(rotors), len(wheels)
     cache, refresh = _step_cache(
-        profiles, table, motor_torques, "fast_creep_force", "fast_creep_slopes", loads, laws_at
+        profiles, table, motor_torques, "fast_creep_force", "fast_creep_slopes", loads
     )
     stamp, torques, force_fns, slope_fns, c1s = cache
     last = [0.0] * n_c

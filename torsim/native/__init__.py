@@ -33,29 +33,40 @@ _said = False
 
 
 def _probe(module) -> str | None:
-    """None if Exudyn calls ``module.probe_force`` directly, else why not."""
+    """None if Exudyn calls ``module.probe_force`` and ``module.probe_jacobian`` directly,
+    else why not."""
     import exudyn as exu
     import exudyn.itemInterface as eii
     import numpy as np
 
-    try:
-        module.probe_force(None, 0.0, 0, [0.0], [0.0])
-    except TypeError:
-        pass
-    else:  # pragma: no cover - a build that registered MainSystem would be called via Python
-        return "its slot function is callable from Python (it would not bypass Python)"
+    for call in (
+        lambda: module.probe_force(None, 0.0, 0, [0.0], [0.0]),
+        lambda: module.probe_jacobian(None, 0.0, 0, [0.0], [0.0], 1.0, 1.0),
+    ):
+        try:
+            call()
+        except TypeError:
+            pass
+        else:  # pragma: no cover - a build that registered MainSystem would be called via Python
+            return "its slot function is callable from Python (it would not bypass Python)"
 
-    def solve(force) -> float:
+    def solve(force, jacobian) -> float:
         ex = exu.SystemContainer()
         mbs = ex.AddSystem()
         node = mbs.AddNode(eii.Node1D(referenceCoordinates=[0.0], initialCoordinates=[1.0]))
         mbs.AddObject(
-            eii.ObjectGenericODE2(nodeNumbers=[node], massMatrix=np.eye(1), forceUserFunction=force)
+            eii.ObjectGenericODE2(
+                nodeNumbers=[node],
+                massMatrix=np.eye(1),
+                forceUserFunction=force,
+                jacobianUserFunction=jacobian,
+            )
         )
         mbs.Assemble()
         s = exu.SimulationSettings()
         s.timeIntegration.endTime, s.timeIntegration.numberOfSteps = 0.02, 20
         s.timeIntegration.verboseMode = 0
+        s.timeIntegration.newton.modifiedNewtonJacUpdatePerStep = True  # a Jacobian each step
         s.solution.file.write = False
         exu.SolveDynamic(mbs, s, solverType=exu.DynamicSolverType.GeneralizedAlpha)
         return float(mbs.systemData.GetODE2Coordinates()[0])
@@ -63,15 +74,19 @@ def _probe(module) -> str | None:
     printing = exu.config.printToConsole
     exu.config.printToConsole = False
     try:
-        calls = module.probe_count()
-        compiled = solve(module.probe_force)
+        calls, jacobians = module.probe_count(), module.probe_jacobian_count()
+        compiled = solve(module.probe_force, module.probe_jacobian)
     except Exception as exc:  # noqa: BLE001 - e.g. "incompatible function arguments"
         return f"Exudyn did not accept the compiled function ({str(exc).strip()[:120]})"
     finally:
         exu.config.printToConsole = printing
-    python = solve(lambda mbs, t, item, q, q_t: [-1000.0 * q[0] - 10.0 * q_t[0]])
-    if module.probe_count() == calls or compiled != python:
-        return "Exudyn's solve with the compiled function did not use it"
+    python = solve(
+        lambda mbs, t, item, q, q_t: [-1000.0 * q[0] - 10.0 * q_t[0]],
+        lambda mbs, t, item, q, q_t, f_q, f_qt: [[1000.0 * f_q + 10.0 * f_qt]],
+    )
+    used = module.probe_count() > calls and module.probe_jacobian_count() > jacobians
+    if not used or compiled != python:
+        return "Exudyn's solve with the compiled functions did not use them"
     return None
 
 

@@ -21,6 +21,7 @@
 // motors and 2N contacts, each with its wheel coordinate, creep coordinate, track and offset.
 
 #include <pybind11/functional.h>
+#include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
@@ -63,6 +64,14 @@ struct Law {
         return c0[i] + d * (c1[i] + d * (c2[i] + d * c3[i]));
     }
 
+    double phi_prime(double x) const {  // x >= 0: the interpolant's own derivative
+        if (x >= u_sat) return 0.0;
+        long i = static_cast<long>(x * inv_du);
+        i = i > last ? last : i;
+        double d = x - static_cast<double>(i) * du;
+        return c1[i] + d * (2.0 * c2[i] + d * 3.0 * c3[i]);
+    }
+
     // fast_force(w, V, C1) [N]: the steady law at slip velocity w and speed V
     double steady(double w, double v, double c1_) const {
         switch (kind) {
@@ -98,6 +107,84 @@ struct Law {
             }
             default:  // KALKER
                 return stiffness * xi;
+        }
+    }
+
+    // fast_slopes(w, V, C1): (∂F/∂w, ∂F/∂V) [N s/m] of the steady law (the Jacobian)
+    void steady_slopes(double w, double v, double c1_, double& f_w, double& f_v) const {
+        double v_reg2 = v * v + vmin2;
+        double v_reg = std::sqrt(v_reg2);
+        switch (kind) {
+            case POLACH: {
+                double s = w / v_reg;
+                double scale = mu0 * c1_;
+                double decay = scale * one_minus_a * std::exp(-b * (w >= 0.0 ? w : -w));
+                double mu = decay + scale * a_inf;
+                if (mu <= 0.0) {
+                    f_w = 0.0, f_v = 0.0;
+                    return;
+                }
+                double mu_w = w > 0.0 ? -b * decay : w < 0.0 ? b * decay : 0.0;
+                double eps = eps_coef * s / mu;
+                double ka_eps = ka * eps, ks_eps = ks * eps;
+                double den = 1.0 + ka_eps * ka_eps;
+                double g = ka_eps / den + std::atan(ks_eps);
+                double g_eps =
+                    ka * (1.0 - ka_eps * ka_eps) / (den * den) + ks / (1.0 + ks_eps * ks_eps);
+                double eps_w = eps_coef * (mu / v_reg - s * mu_w) / (mu * mu);
+                double eps_v = -eps_coef * s * v / (v_reg2 * mu);
+                f_w = k * (mu_w * g + mu * g_eps * eps_w);
+                f_v = k * mu * g_eps * eps_v;
+                return;
+            }
+            case FASTSIM: {
+                double s = w / v_reg, f_s, unused;
+                creep_slopes(s, w, c1_, f_s, unused);
+                f_w = f_s / v_reg;
+                f_v = -f_s * s * v / v_reg2;
+                return;
+            }
+            default:  // KALKER
+                f_w = stiffness / v_reg;
+                f_v = -stiffness * w * v / (v_reg2 * v_reg);
+        }
+    }
+
+    // fast_creep_slopes(ξ, w, C1): (∂F/∂ξ [N], ∂F/∂w at fixed ξ [N s/m])
+    void creep_slopes(double xi, double w, double c1_, double& f_xi, double& f_w) const {
+        switch (kind) {
+            case POLACH: {
+                double scale = mu0 * c1_;
+                double decay = scale * one_minus_a * std::exp(-b * (w >= 0.0 ? w : -w));
+                double mu = decay + scale * a_inf;
+                if (mu <= 0.0) {
+                    f_xi = 0.0, f_w = 0.0;
+                    return;
+                }
+                double mu_w = w > 0.0 ? -b * decay : w < 0.0 ? b * decay : 0.0;
+                double eps = eps_coef * xi / mu;
+                double ka_eps = ka * eps, ks_eps = ks * eps;
+                double den = 1.0 + ka_eps * ka_eps;
+                double g = ka_eps / den + std::atan(ks_eps);
+                double g_eps =
+                    ka * (1.0 - ka_eps * ka_eps) / (den * den) + ks / (1.0 + ks_eps * ks_eps);
+                f_xi = k * g_eps * eps_coef;
+                f_w = k * mu_w * (g - eps * g_eps);
+                return;
+            }
+            case FASTSIM: {
+                double mu_q = mu0q * c1_;
+                if (mu_q <= 0.0) {
+                    f_xi = 0.0, f_w = 0.0;
+                    return;
+                }
+                double u = stiffness * xi / mu_q;
+                f_xi = stiffness * phi_prime(u >= 0.0 ? u : -u);  // φ' even; no μ(w)
+                f_w = 0.0;
+                return;
+            }
+            default:  // KALKER
+                f_xi = stiffness, f_w = 0.0;
         }
     }
 };
@@ -217,6 +304,107 @@ std::vector<double> evaluate(double t, const std::vector<double>& q, const std::
     return out;
 }
 
+// ∂F_res/∂V [N s/m] (coupling.py, _resistance_slope). cosh(arg)**2 in Python is libm's pow:
+// called through a volatile exponent so that the compiler does not turn it into a product.
+volatile double two = 2.0;
+
+double resistance_slope(double speed) {
+    double arg = (speed >= 0.0 ? speed : -speed) / C.v_eps;
+    double sech2 = arg > 30.0 ? 0.0 : 1.0 / std::pow(std::cosh(arg), two);
+    return C.f_roll / C.v_eps * sech2 + 2.0 * C.c_air * std::abs(speed);
+}
+
+// The analytic Jacobian −∂f/∂q_t · f_qt (coupling.py, ``jacobian`` of coupling_functions and
+// of _transient_functions): the same entries, the same operations in the same order, written
+// into ``jac`` (size × size, row-major, zeroed by the caller). The forces depend on q only
+// through the piecewise constant track sections: no f_q term.
+void jacobian_into(double t, const std::vector<double>& q, const std::vector<double>& q_t,
+                   double f_qt, double* jac) {
+    const int n = C.size, iv = C.vehicle;
+    const bool hold = C.hold;
+    double speed = hold ? C.v0 : q_t[iv];
+    if (t != C.stamp) refresh(t, hold ? C.v0 * t : q[iv]);
+    double r = C.r, dsum = 0.0;
+    auto at = [jac, n](int row, int col) -> double& { return jac[row * n + col]; };
+    if (C.transient) {
+        double v_reg = std::sqrt(speed * speed + C.vmin2);
+        double dvreg = speed / v_reg;  // ∂V_reg/∂V
+        double k_ = f_qt, kr = f_qt * r, kv = f_qt * C.scale;
+        for (std::size_t k = 0; k < C.contacts.size(); ++k) {
+            const Contact& ct = C.contacts[k];
+            const Law& L = C.laws[C.law_of[k]];
+            int i = ct.wheel, c = ct.creep;
+            double xi = q_t[c], f_xi, f_w;
+            if (C.loaded) {  // coupling.py _loaded: λ F(κ ξ, w)
+                double lam = ct.lam, kap = ct.kap, g_xi, g_w;
+                L.creep_slopes(kap * xi, v_reg * xi, C.c1s[k], g_xi, g_w);
+                f_xi = lam * kap * g_xi, f_w = lam * g_w;
+            } else {
+                L.creep_slopes(xi, v_reg * xi, C.c1s[k], f_xi, f_w);
+            }
+            // F = F(ξ, V_reg ξ): total derivatives in ξ and in V (through V_reg)
+            double d_xi = f_xi + f_w * v_reg;
+            at(i, c) = kr * d_xi;
+            at(c, i) = -kv * r;
+            at(c, c) = kv * v_reg;
+            if (!hold) {
+                double d_v = f_w * xi * dvreg;
+                at(i, iv) = kr * d_v;
+                at(iv, c) = -k_ * d_xi;
+                at(c, iv) = kv * (1.0 + dvreg * xi);
+                dsum += d_v;
+            }
+        }
+        if (!hold) at(iv, iv) = -k_ * (dsum - resistance_slope(speed));
+        return;
+    }
+    double r2 = r * r, fr = f_qt * r;
+    for (std::size_t k = 0; k < C.contacts.size(); ++k) {
+        const Contact& ct = C.contacts[k];
+        const Law& L = C.laws[C.law_of[k]];
+        int i = ct.wheel;
+        double w = q_t[i] * r - speed, f_w, f_v;
+        if (C.loaded) {  // coupling.py _loaded: (∂F/∂w, ∂F/∂V) of λ F(κ w / V_reg, w)
+            double lam = ct.lam, kap = ct.kap, g_xi, g_w;
+            double v_reg2 = speed * speed + L.vmin2;
+            double v_reg = std::sqrt(v_reg2);
+            double s = w / v_reg;
+            L.creep_slopes(kap * s, w, C.c1s[k], g_xi, g_w);
+            f_w = lam * (kap * g_xi / v_reg + g_w);
+            f_v = -lam * kap * g_xi * s * speed / v_reg2;
+        } else {
+            L.steady_slopes(w, speed, C.c1s[k], f_w, f_v);
+        }
+        at(i, i) = f_qt * r2 * f_w;
+        if (!hold) {
+            double d = f_v - f_w;  // d/dV at fixed ω (w = ω r − V)
+            at(i, iv) = fr * d;
+            at(iv, i) = -fr * f_w;
+            dsum += d;
+        }
+    }
+    if (!hold) at(iv, iv) = -f_qt * (dsum - resistance_slope(speed));
+}
+
+py::array_t<double> jacobian_array(double t, const std::vector<double>& q,
+                                   const std::vector<double>& q_t, double f_qt) {
+    const py::ssize_t n = C.size;
+    py::array_t<double> out({n, n});
+    double* data = out.mutable_data();
+    std::fill(data, data + n * n, 0.0);
+    jacobian_into(t, q, q_t, f_qt, data);
+    return out;
+}
+
+// Exudyn's ObjectGenericODE2.jacobianUserFunction: (mbs, t, itemNumber, q, q_t, fODE2,
+// fODE2_t) -> the matrix, here a numpy array filled in C++ (no Python frame; the GIL is held
+// for the array, as Exudyn holds it for a Python user function)
+py::object coupling_jacobian(const MainSystem&, double t, int, std::vector<double> q,
+                             std::vector<double> q_t, double, double f_qt) {
+    py::gil_scoped_acquire gil;
+    return jacobian_array(t, q, q_t, f_qt);
+}
+
 // Exudyn's ObjectGenericODE2.forceUserFunction: (mbs, t, itemNumber, q, q_t) -> forces
 std::vector<double> coupling_forces(const MainSystem&, double t, int, std::vector<double> q,
                                     std::vector<double> q_t) {
@@ -261,6 +449,17 @@ std::vector<double> probe_force(const MainSystem&, double, int, std::vector<doub
                                 std::vector<double> q_t) {
     ++probe_count;
     return {-1000.0 * q[0] - 10.0 * q_t[0]};
+}
+
+// ... and its Jacobian −∂f/∂q f_q − ∂f/∂q_t f_qt as a numpy array filled in C++, counted
+long probe_jacobian_count = 0;
+py::object probe_jacobian(const MainSystem&, double, int, std::vector<double>,
+                          std::vector<double>, double f_q, double f_qt) {
+    ++probe_jacobian_count;
+    py::gil_scoped_acquire gil;
+    py::array_t<double> out({py::ssize_t(1), py::ssize_t(1)});
+    out.mutable_data()[0] = 1000.0 * f_q + 10.0 * f_qt;
+    return out;
 }
 
 Law make_law(const py::dict& d) {
@@ -379,9 +578,12 @@ PYBIND11_MODULE(_coupling, m) {
                                          std::to_string(PYBIND11_VERSION_PATCH));
     // the slot functions: Exudyn calls them without Python; from Python they raise TypeError
     m.def("coupling_forces", &coupling_forces);
+    m.def("coupling_jacobian", &coupling_jacobian);
     m.def("gate_pre_step", &gate_pre_step);
     m.def("probe_force", &probe_force);
     m.def("probe_count", [] { return probe_count; });
+    m.def("probe_jacobian", &probe_jacobian);
+    m.def("probe_jacobian_count", [] { return probe_jacobian_count; });
 
     m.def("configure", &configure);
     m.def("release", [] {
@@ -408,6 +610,14 @@ PYBIND11_MODULE(_coupling, m) {
         if (static_cast<int>(q.size()) != C.size || static_cast<int>(q_t.size()) != C.size)
             throw std::invalid_argument("q and q_t must have the coupling's size");
         return evaluate(t, q, q_t);
+    });
+    // the same Jacobian as coupling_jacobian, callable from Python (tests)
+    m.def("jacobian", [](double t, const std::vector<double>& q, const std::vector<double>& q_t,
+                         double f_qt) {
+        require_ready();
+        if (static_cast<int>(q.size()) != C.size || static_cast<int>(q_t.size()) != C.size)
+            throw std::invalid_argument("q and q_t must have the coupling's size");
+        return jacobian_array(t, q, q_t, f_qt);
     });
     // the cached step's (law index, C1) per contact, refreshed at (t, x) if t is a new step:
     // the Python Jacobian uses the laws the compiled forces use

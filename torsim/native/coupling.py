@@ -21,13 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from torsim.coupling import (
-    CouplingFunctions,
-    CouplingLayout,
-    CreepRelaxation,
-    WheelLoads,
-    coupling_functions,
-)
+from torsim.coupling import CouplingFunctions, CouplingLayout, CreepRelaxation, WheelLoads
 from torsim.model.contact import PolachLaw
 from torsim.model.creep_laws import FastsimLaw, KalkerLinearLaw
 from torsim.model.resistance import V_EPS
@@ -162,27 +156,10 @@ class NativeCoupling:
         self._motors = [(m.t0, m.m_set, m.c_cos, m.c_sin) for m in motors]
         self._loads = loads
         self.installed = False
-        ext = self.ext
-
-        def laws_at(t: float, x: float) -> list:
-            law_index, c1 = ext.step_laws(t, x)
-            return [(laws[i], f) for i, f in zip(law_index, c1, strict=True)]
-
-        # on a track without sections and steps every contact keeps its law and C1: the
-        # Jacobian's own cache holds them (no call into the extension per step)
-        python = coupling_functions(
-            radius,
-            profile,
-            [_no_torque] * len(motors),
-            resistance,
-            layout,
-            hold_speed,
-            creep,
-            loads,
-            laws_at=None if all(p.is_static() for p in profiles) else laws_at,
-        )
+        # the force and the Jacobian slots: compiled functions Exudyn calls without Python; the
+        # last contact forces are read from the extension (contact_forces), not from a list
         self.functions = CouplingFunctions(
-            ext.coupling_forces, python.jacobian, ext.invalidate, python.contact_forces
+            self.ext.coupling_forces, self.ext.coupling_jacobian, self.ext.invalidate, []
         )
 
     def set_motor(self, j: int, motor) -> None:
@@ -208,6 +185,3 @@ class NativeCoupling:
             self.ext.set_motor(j, *state)
         self.set_loads()
 
-
-def _no_torque(t: float) -> float:  # the Jacobian's cache needs no motor torque
-    return 0.0
