@@ -138,7 +138,7 @@ def test_each_compiled_law_is_the_python_closure_bit_for_bit(name):
     ext.configure(
         4, 3, math.inf, 0.625, (1.0, 2.0, 3.0), 0.01, None, [law_spec(law)],
         [([-math.inf], [0], [1.0], [-math.inf], [1.0])] * 2,
-        [(1, -1, 0, 0.0), (2, -1, 1, 0.0)], [(0, 1.0, 1.0)],
+        [(1, -1, 0, 0.0, 0), (2, -1, 1, 0.0, 0)], [(0, 1.0, 1.0)],
     )  # fmt: skip
     rng = np.random.default_rng(1)
     slips = np.concatenate([[0.0, -0.0, 1e-9, -1e-9, 40.0, -40.0], rng.normal(0, 0.5, 300)])

@@ -155,30 +155,39 @@ def _load_update(sim: Simulation, model: _Model, records: list):
         return None
     patch = sim._patch_loads()
     native, coupling = model.native, model.coupling
-    if native is None:
-        assert coupling is not None  # built by Simulation._add_coupling before the sampler
-        last = coupling.contact_forces
-
-        def contact_forces() -> list:
-            return last
-
-    else:  # the compiled forces' last evaluation, and the new factors back to them
-        contact_forces = native.contact_forces
     vehicle, system = model.vehicle_index, model.mbs.systemData
     records.append((0.0, *model.initial_loads))
-    # λ = Q / Q_0 and κ = λ^(−1/3) once per wheelset (its two contacts share Q and Q_0: the
-    # same values WheelLoads.set gives each), written into its lists in place
-    factor, creep_factor = loads.factor, loads.creep_factor
     q0 = patch[0]
     if any(p != q0 for p in patch):  # one patch load for every contact (Simulation's)
         raise ValueError("the load update assumes one static load Q_0 for every contact")
+
+    def acceleration() -> float:
+        if vehicle < 0:
+            return 0.0
+        return float(system.GetODE2Coordinates_tt(START_OF_STEP, copy=False)[vehicle])
+
+    if native is not None:
+        # the compiled forces' last evaluation; λ, κ of each contact computed in the extension
+        # (set_wheelset_loads: the same operations as below, libm's pow for κ)
+        contact_forces, set_wheelset_loads = native.contact_forces, native.ext.set_wheelset_loads
+
+        def update_compiled(t_k: float, speed: float) -> None:
+            q = transfer.sample_loads(contact_forces(), acceleration(), speed)
+            if not set_wheelset_loads(q, q0):  # a wheel off the rail: WheelLoads.set raises
+                loads.set(sim._per_contact(q), patch)
+            records.append((t_k, *q))
+
+        return update_compiled
+
+    assert coupling is not None  # built by Simulation._add_coupling before the sampler
+    last = coupling.contact_forces
+    # λ = Q / Q_0 and κ = λ^(−1/3) once per wheelset (its two contacts share Q and Q_0: the
+    # same values WheelLoads.set gives each), written into its lists in place
+    factor, creep_factor = loads.factor, loads.creep_factor
     third = -1.0 / 3.0
 
     def update(t_k: float, speed: float) -> None:
-        accel = 0.0
-        if vehicle >= 0:
-            accel = float(system.GetODE2Coordinates_tt(START_OF_STEP, copy=False)[vehicle])
-        q = transfer.sample_loads(contact_forces(), accel, speed)
+        q = transfer.sample_loads(last, acceleration(), speed)
         k = 0
         for q_j in q:
             lam = q_j / q0
@@ -188,11 +197,40 @@ def _load_update(sim: Simulation, model: _Model, records: list):
             factor[k] = factor[k + 1] = lam
             creep_factor[k] = creep_factor[k + 1] = kappa
             k += 2
-        if native is not None:
-            native.set_loads()
         records.append((t_k, *q))
 
     return update
+
+
+def _pt2_sample(model: _Model):
+    """(torques(t_k), set_values(t_k, M_set per motor)) of the run's PT2 motors at a controller
+    sample: the motor torques M_j(t_k) [Nm] the sensors report, then the new set values, which
+    return each motor's new coefficients (c_cos, c_sin) as one flat list and make the coupling
+    take them from the next step on (control/motor.py, PT2Motor.set_value).
+
+    The compiled coupling solves its PT2s in the extension: one call each for all motors, the
+    state (M, M') at t_k evaluated once for both (PT2Motor.state's M is PT2Motor.torque's bit
+    for bit); the Python PT2Motor objects take the final state after the solve
+    (``_ControlSampler.freeze``). The Python coupling calls each PT2Motor, as it always did."""
+    motors = model.motors
+    if model.native is not None:
+        ext = model.native.ext  # installed before the solve starts
+        return ext.sample_motors, ext.set_values
+    assert model.coupling is not None  # built by Simulation._add_coupling
+    invalidate = model.coupling.invalidate
+
+    def torques(t_k: float) -> list[float]:
+        return [motor.torque(t_k) for motor in motors]
+
+    def set_values(t_k: float, values: list[float]) -> list[float]:
+        out: list[float] = []
+        for motor, value in zip(motors, values, strict=True):
+            motor.set_value(t_k, value)
+            out += (motor.c_cos, motor.c_sin)
+        invalidate()  # the coupling's cache: the new torques from the next step on
+        return out
+
+    return torques, set_values
 
 
 class _GateState(TypedDict):
@@ -274,33 +312,26 @@ class _ControlSampler:
             "runaway": None,
         }
         self._state, self.t_s = state, sim.controller.sample_time
-        self.native = model.native
+        self.native, self._motors = model.native, model.motors
         self.error: BaseException | None = None
         self._frozen: dict | None = None
         assert model.coupling is not None  # built by Simulation._add_coupling
-        records, invalidate, motors = self.records, model.coupling.invalidate, model.motors
+        records, motors = self.records, model.motors
         t_s, tol, r = sim.controller.sample_time, self.tol, veh.wheel.radius
-        # built once, not per sample: per group its controller, its members' (motor, records)
+        # built once, not per sample: per group its controller, its members' motor indices
         # and their measurements (a group of one acts on its own: no group_measurement call)
         groups = [
-            (
-                controllers[g],
-                [(motors[j], records[j]) for j in members],
-                len(members) == 1,
-                [meas[j] for j in members],
-            )
+            (controllers[g], members, len(members) == 1, [meas[j] for j in members])
             for g, members in enumerate(ws.groups)
         ]
-        reading = list(zip(sensors, meas, motors, strict=True))
+        reading = list(zip(sensors, meas, strict=True))
         system: Any = model.mbs.systemData  # its stubs: lists; copy=False gives numpy views
         wheel_speeds = [m.wheel_speeds for m in meas]
         labels = [f"{ws.names[j]} " if not ws.single else "" for j in range(ws.count)]
-        if model.native is not None:  # the compiled PT2s take the new coefficients
-            set_motor = model.native.ext.set_motor  # installed before the solve starts
-
-            def invalidate() -> None:
-                for j, m in enumerate(motors):
-                    set_motor(j, m.t0, m.m_set, m.c_cos, m.c_sin)
+        motor_torques, set_values = _pt2_sample(model)
+        values: list[float] = [0.0] * ws.count  # M_set per motor at this sample [Nm]
+        states: list[tuple] = [()] * ws.count  # its group controller's state
+        per_motor = list(enumerate(records))
 
         def take_sample(t_k: float, t0: float) -> bool:
             """The controllers' sample at t_k [s], in the step starting at t0 [s]; False stops
@@ -311,21 +342,22 @@ class _ControlSampler:
             v = system.GetODE2Coordinates_t(START_OF_STEP, copy=False).tolist()
             accel = system.GetODE2Coordinates_tt(START_OF_STEP, copy=False) if lag > 0.0 else None
             speed = 0.0
-            for measure, m, motor in reading:
-                speed = measure.fill(m, t_k, motor.torque(t_k), lag, q, v, accel)
+            for (measure, m), torque in zip(reading, motor_torques(t_k)):
+                speed = measure.fill(m, t_k, torque, lag, q, v, accel)
             if update_loads is not None:
                 update_loads(t_k, speed)
-            for ctrl, driven, one, measured in groups:
+            for ctrl, members, one, measured in groups:
                 try:
                     m_set = ctrl.step(measured[0] if one else group_measurement(measured))
                 except SimulationFailed as exc:  # an FMU's failed step: raised by _solve
                     self.error = exc
                     return False
                 ctrl_state = ctrl.state()
-                for motor, rec in driven:
-                    motor.set_value(t_k, m_set)
-                    rec.append((t_k, m_set, motor.c_cos, motor.c_sin, *ctrl_state))
-            invalidate()
+                for j in members:
+                    values[j], states[j] = m_set, ctrl_state
+            coefficients = set_values(t_k, values)  # (c_cos, c_sin) of each motor, flat
+            for j, rec in per_motor:
+                rec.append((t_k, values[j], coefficients[2 * j], coefficients[2 * j + 1], *states[j]))
             for j, (right, left) in enumerate(wheel_speeds):
                 if abs(right * r - speed) > RUNAWAY_SLIP or abs(left * r - speed) > RUNAWAY_SLIP:
                     for side, omega in zip(SIDES, (right, left), strict=True):
@@ -364,8 +396,14 @@ class _ControlSampler:
         return self.native.ext.gate_state()
 
     def freeze(self) -> None:
-        """Keep the compiled gate's counts (before the extension is released)."""
+        """Keep the compiled gate's counts and give the Python PT2 motors the compiled PT2s'
+        final state (before the extension is released)."""
         self._frozen = dict(self._gate())
+        if self.native is not None:
+            for motor, (t0, m_set, c_cos, c_sin) in zip(
+                self._motors, self.native.ext.motor_states(), strict=True
+            ):
+                motor.t0, motor.m_set, motor.c_cos, motor.c_sin = t0, m_set, c_cos, c_sin
 
     @property
     def reductions(self) -> int:

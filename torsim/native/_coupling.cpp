@@ -199,18 +199,47 @@ struct Track {
 struct Contact {
     int wheel, creep, track;  // coordinate indices in the coupling object; the track's index
     double offset;            // [m] along the vehicle
+    int wheelset;             // its wheelset's index (the load update per wheelset)
     // its load Q as λ = Q / Q_0 on the laws' static load Q_0, and κ = λ^(-1/3) (axle-load
     // transfer, torsim/coupling.py WheelLoads: F(s, w; Q) = λ F(κ s, w; Q_0))
     double lam = 1.0, kap = 1.0;
 };
 
-struct Motor {  // PT2 solved exactly per sample (control/motor.py)
+struct Motor {  // PT2 solved exactly per sample (control/motor.py, PT2Motor)
     int rotor;
     double sigma, wd, t0, m_set, c_cos, c_sin;
-    double torque(double t) const {
+    // the state (M, M') at the last controller sample (sample_motors), for set_values
+    double sample_t = NaN, sample_torque = 0.0, sample_rate = 0.0;
+
+    double torque(double t) const {  // PT2Motor.torque
         double tau = t - t0;
         double wt = wd * tau;
         return m_set + std::exp(-sigma * tau) * (c_cos * std::cos(wt) + c_sin * std::sin(wt));
+    }
+
+    // PT2Motor.state: (M [Nm], dM/dt [Nm/s]) at t; its M is torque(t) bit for bit (the same
+    // operations), so one evaluation serves the measurement and the next set value
+    void state(double t, double& m, double& rate) const {
+        double tau = t - t0;
+        double e = std::exp(-sigma * tau);
+        double c = std::cos(wd * tau), s = std::sin(wd * tau);
+        m = m_set + e * (c_cos * c + c_sin * s);
+        rate = e * ((c_sin * wd - sigma * c_cos) * c - (c_cos * wd + sigma * c_sin) * s);
+    }
+
+    // PT2Motor.set_value: a new set value [Nm] from t on, the state at t carried over
+    void set_value(double t, double value) {
+        double m, rate;
+        if (t == sample_t) {
+            m = sample_torque, rate = sample_rate;
+        } else {
+            state(t, m, rate);
+        }
+        double delta = m - value;
+        t0 = t, m_set = value;
+        c_cos = delta;
+        c_sin = (rate + sigma * delta) / wd;
+        sample_t = NaN;
     }
 };
 
@@ -307,6 +336,7 @@ std::vector<double> evaluate(double t, const std::vector<double>& q, const std::
 // ∂F_res/∂V [N s/m] (coupling.py, _resistance_slope). cosh(arg)**2 in Python is libm's pow:
 // called through a volatile exponent so that the compiler does not turn it into a product.
 volatile double two = 2.0;
+volatile double third = -1.0 / 3.0;  // κ = λ^(-1/3): libm's pow, as Python's ** calls it
 
 double resistance_slope(double speed) {
     double arg = (speed >= 0.0 ? speed : -speed) / C.v_eps;
@@ -545,8 +575,10 @@ void configure(int size, int vehicle, double hold_speed, double radius, py::tupl
         c.tracks.push_back(tr);
     }
     for (const auto& ct : contacts) {
-        Contact k{ct[0].cast<int>(), ct[1].cast<int>(), ct[2].cast<int>(), ct[3].cast<double>()};
+        Contact k{ct[0].cast<int>(), ct[1].cast<int>(), ct[2].cast<int>(), ct[3].cast<double>(),
+                  ct[4].cast<int>()};
         check_index(k.wheel, size, "wheel");
+        check_index(k.wheelset, static_cast<int>(motors.size()), "wheelset");
         if (c.transient) check_index(k.creep, size, "creep");
         check_index(k.track, static_cast<int>(c.tracks.size()), "track");
         c.contacts.push_back(k);
@@ -599,6 +631,39 @@ PYBIND11_MODULE(_coupling, m) {
         mo.t0 = t0, mo.m_set = m_set, mo.c_cos = c_cos, mo.c_sin = c_sin;
         C.stamp = NaN;  // the cache's invalidate: the torque is recomputed at the next step
     });
+    // the controller sample's PT2 work for every motor in one call each (sampler.py):
+    // sample_motors(t_k) -> M_j(t_k) per motor (the measurement), its state kept;
+    // set_values(t_k, M_set per motor) -> [c_cos_0, c_sin_0, c_cos_1, ...] (the records)
+    m.def("sample_motors", [](double t) {
+        require_ready();
+        std::vector<double> out(C.motors.size());
+        for (std::size_t j = 0; j < C.motors.size(); ++j) {
+            Motor& mo = C.motors[j];
+            mo.state(t, mo.sample_torque, mo.sample_rate);
+            mo.sample_t = t;
+            out[j] = mo.sample_torque;
+        }
+        return out;
+    });
+    m.def("set_values", [](double t, const std::vector<double>& values) {
+        require_ready();
+        if (values.size() != C.motors.size())
+            throw std::invalid_argument("one set value per motor");
+        std::vector<double> out(2 * C.motors.size());
+        for (std::size_t j = 0; j < C.motors.size(); ++j) {
+            Motor& mo = C.motors[j];
+            mo.set_value(t, values[j]);
+            out[2 * j] = mo.c_cos, out[2 * j + 1] = mo.c_sin;
+        }
+        C.stamp = NaN;  // the torques are recomputed at the next step
+        return out;
+    });
+    m.def("motor_states", [] {
+        require_ready();
+        std::vector<py::tuple> out;
+        for (const Motor& mo : C.motors) out.push_back(py::make_tuple(mo.t0, mo.m_set, mo.c_cos, mo.c_sin));
+        return out;
+    });
     m.def("motor_torque", [](std::size_t j, double t) {
         require_ready();
         if (j >= C.motors.size()) throw std::out_of_range("motor index");
@@ -635,6 +700,21 @@ PYBIND11_MODULE(_coupling, m) {
         for (std::size_t k = 0; k < C.contacts.size(); ++k)
             C.contacts[k].lam = lam[k], C.contacts[k].kap = kap[k];
         C.loaded = true;
+    });
+    // the axle-load update of a sample (sampler.py, _load_update): Q per wheelset [N] over the
+    // laws' static load Q_0 [N] -> λ = Q / Q_0, κ = λ^(-1/3) of each of its contacts, as
+    // WheelLoads.set computes them; False (nothing changed) if a λ is not > 0
+    m.def("set_wheelset_loads", [](const std::vector<double>& q, double q0) {
+        require_ready();
+        if (q.size() != C.motors.size()) throw std::invalid_argument("one load per wheelset");
+        for (double qj : q)
+            if (!(qj / q0 > 0.0)) return false;
+        for (Contact& ct : C.contacts) {
+            ct.lam = q[ct.wheelset] / q0;
+            ct.kap = std::pow(ct.lam, third);
+        }
+        C.loaded = true;
+        return true;
     });
     m.def("contact_forces", [] { return C.last; });
     m.def("evaluations", [] { return C.evaluations; });

@@ -137,6 +137,7 @@ class NativeCoupling:
                 table.creep[k],
                 (table.wheelset[k] if len(profiles) > 1 else 0) * rails + table.side[k],
                 float(table.offset[k]),
+                table.wheelset[k],
             )
             for k in range(len(table.wheel))
         ]
