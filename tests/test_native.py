@@ -16,10 +16,11 @@ import pandas as pd
 import pytest
 
 from torsim import native
+from torsim.coupling import coupling_layout
 from torsim.model.contact import PolachLaw, contact_patch, resolve_condition
 from torsim.model.laws import make_contact_law
 from torsim.model.parameters import load_vehicle
-from torsim.native.coupling import law_spec
+from torsim.native.coupling import NativeCoupling, law_spec
 from torsim.scenario import Scenario, load_scenario
 from torsim.simulation import Simulation
 
@@ -33,20 +34,25 @@ def test_exudyn_calls_the_compiled_function_itself():
     with pytest.raises(TypeError):
         ext.coupling_forces(None, 0.0, 0, [0.0] * 4, [0.0] * 4)
     with pytest.raises(TypeError):
+        ext.coupling_jacobian(None, 0.0, 0, [0.0] * 4, [0.0] * 4, 0.0, 1.0)
+    with pytest.raises(TypeError):
         ext.gate_pre_step(None, 0.0)
     assert native._probe(ext) is None
     assert native.status() == (True, "compiled")
 
 
-def test_a_run_takes_the_compiled_forces_and_gate():
-    """In a run, the compiled forces are evaluated (their counter grows while Exudyn solves,
-    read from the gate's progress call) and the coupling is reported in the metadata."""
+def test_a_run_takes_the_compiled_forces_jacobian_and_gate():
+    """In a run, the compiled forces and Jacobian are evaluated (their counters grow while
+    Exudyn solves, read from the gate's progress call) and the coupling is reported in the
+    metadata."""
     counts = []
     sim = Simulation(load_vehicle(), load_scenario("acceleration", [("duration", 0.25)]))
-    result = sim.run(progress=lambda t: counts.append(ext.evaluations()))
+    result = sim.run(progress=lambda t: counts.append((ext.evaluations(), ext.jacobians())))
     assert result.metadata["solver"]["coupling"] == "compiled"
-    assert len(counts) >= 2 and counts[0] > 0 and counts[-1] > counts[0]
-    assert counts[-1] / (0.2 / 1e-4) > 2.0  # Newton's ~3 evaluations a step, all compiled
+    (forces, _), (forces_end, jacobians) = counts[0], counts[-1]
+    assert len(counts) >= 2 and forces > 0 and forces_end > forces
+    assert forces_end / (0.2 / 1e-4) > 2.0  # Newton's ~3 evaluations a step, all compiled
+    assert jacobians > 0  # Exudyn's Jacobian (renewed rarely in this quiet start): compiled
 
 
 def _pair(vehicle, scenario):
@@ -126,6 +132,71 @@ def test_the_wet_ride_and_a_step_reduction_are_identical():
     pd.testing.assert_frame_equal(py.data, cc.data, check_exact=True)
     reductions = py.metadata["solver"]["step_reductions"]
     assert reductions > 0 and cc.metadata["solver"]["step_reductions"] == reductions
+
+
+JACOBIAN_CASES = [
+    pytest.param(vehicle, law, transient, held, id=f"{vehicle}-{law}-{transient}-{held}")
+    for vehicle in ("br120", "br120_loco")
+    for law in ("polach", "fastsim", "kalker")
+    for transient in ("steady", "transient")
+    for held in ("moving", "held")
+]
+
+
+@pytest.mark.parametrize(("vehicle", "law", "transient", "held"), JACOBIAN_CASES)
+def test_the_compiled_jacobian_is_the_python_jacobian_element_by_element(
+    vehicle, law, transient, held
+):
+    """The compiled Jacobian (and forces) against the Python coupling's, matrix element by
+    matrix element, at many random states: slips of both signs up to gross sliding, creepage
+    states, speeds down to standstill, times and positions across the C1 steps and sections
+    (each contact's law looked up at its offset), Exudyn's factor f_qt; on the locomotive with
+    random wheel loads (λ, κ per contact: the load-scaled laws), on br120 at the static load."""
+    veh = load_vehicle(
+        vehicle, [("contact.law", law), ("contact.transient", transient == "transient")]
+    )
+    base = "acceleration" if held == "moving" else "adhesion_step"
+    sim = Simulation(veh, _sections(load_scenario(base, [("duration", 0.1)])), coupling="python")
+    model = sim._build()
+    python = model.coupling
+    sc, ws = sim.scenario, sim.wheelsets
+    layout = coupling_layout(ws.offsets, bool(sc.hold_speed), sim.creep is not None)
+    hold = sc.initial_speed if sc.hold_speed else None
+    compiled = NativeCoupling(
+        veh.wheel.radius, sim.profiles, model.motors, model.resistance, layout, hold, sim.creep,
+        model.wheel_loads,
+    )  # fmt: skip
+    assert native.claim()
+    try:
+        compiled.install()
+        assert compiled.functions.jacobian is ext.coupling_jacobian
+        rng = np.random.default_rng(7)
+        loads, static = model.wheel_loads, sim._patch_loads()
+        n, r = layout.size, veh.wheel.radius
+        for sample in range(300):
+            if loads is not None and sample % 10 == 0:  # new loads, as at a controller sample
+                loads.set(static * rng.uniform(0.7, 1.3, len(static)), static)
+                compiled.set_loads()
+            t = float(rng.choice([0.0, 0.05, 0.099, 0.1, 0.1001, 0.5])) + 1e-4 * sample
+            speed = float(rng.choice([0.0, 1e-3, 0.3, 1.0, 8.0, 30.0]))
+            q = rng.uniform(-1.0, 1.0, n)
+            q_t = speed / r + rng.normal(0.0, rng.choice([1e-3, 0.05, 2.0, 30.0]), n)
+            if layout.vehicle >= 0:
+                q[layout.vehicle] = rng.uniform(-0.5, 10.0)  # across the sections
+                q_t[layout.vehicle] = speed
+            for c in layout.contacts.creep:  # creepage states, small to saturated
+                if c >= 0:
+                    q_t[c] = rng.normal(0.0, rng.choice([1e-4, 5e-3, 0.2]))
+            f_qt = float(rng.choice([1.0, 0.37, 2.5e3]))
+            qs, qts = q.tolist(), q_t.tolist()
+            want = np.array(python.jacobian(None, t, 0, qs, qts, 0.0, f_qt))
+            got = ext.jacobian(t, qs, qts, f_qt)
+            assert got.shape == want.shape == (n, n)
+            mismatch = np.argwhere(~((got == want) | (np.isnan(got) & np.isnan(want))))
+            assert mismatch.size == 0, f"entries {mismatch[:5].tolist()} differ at t={t}"
+            assert ext.forces(t, qs, qts) == python.forces(None, t, 0, qs, qts)
+    finally:
+        native.release()
 
 
 @pytest.mark.parametrize("name", ["polach", "fastsim", "kalker"])

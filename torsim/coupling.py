@@ -308,9 +308,7 @@ def coupling_functions(
     size, rotors, iv, table = layout
     wheels = table.wheel
     n_w, n_c = len(rotors), len(wheels)
-    cache, refresh = _step_cache(
-        profiles, table, motor_torques, "fast_force", "fast_slopes", loads
-    )
+    cache, refresh = _step_cache(profiles, table, motor_torques, "fast_force", "fast_slopes", loads)
     stamp, torques, force_fns, slope_fns, c1s = cache
     last = [0.0] * n_c
 

@@ -316,7 +316,7 @@ class _ControlSampler:
         self.error: BaseException | None = None
         self._frozen: dict | None = None
         assert model.coupling is not None  # built by Simulation._add_coupling
-        records, motors = self.records, model.motors
+        records = self.records
         t_s, tol, r = sim.controller.sample_time, self.tol, veh.wheel.radius
         # built once, not per sample: per group its controller, its members' motor indices
         # and their measurements (a group of one acts on its own: no group_measurement call)
@@ -342,7 +342,7 @@ class _ControlSampler:
             v = system.GetODE2Coordinates_t(START_OF_STEP, copy=False).tolist()
             accel = system.GetODE2Coordinates_tt(START_OF_STEP, copy=False) if lag > 0.0 else None
             speed = 0.0
-            for (measure, m), torque in zip(reading, motor_torques(t_k)):
+            for (measure, m), torque in zip(reading, motor_torques(t_k), strict=True):
                 speed = measure.fill(m, t_k, torque, lag, q, v, accel)
             if update_loads is not None:
                 update_loads(t_k, speed)
@@ -357,7 +357,9 @@ class _ControlSampler:
                     values[j], states[j] = m_set, ctrl_state
             coefficients = set_values(t_k, values)  # (c_cos, c_sin) of each motor, flat
             for j, rec in per_motor:
-                rec.append((t_k, values[j], coefficients[2 * j], coefficients[2 * j + 1], *states[j]))
+                rec.append(
+                    (t_k, values[j], coefficients[2 * j], coefficients[2 * j + 1], *states[j])
+                )
             for j, (right, left) in enumerate(wheel_speeds):
                 if abs(right * r - speed) > RUNAWAY_SLIP or abs(left * r - speed) > RUNAWAY_SLIP:
                     for side, omega in zip(SIDES, (right, left), strict=True):

@@ -258,7 +258,7 @@ struct Coupling {
     std::vector<double> torques, c1s;
     std::vector<int> law_of;
     std::vector<double> last;  // F_k [N] of the last evaluation (the load transfer reads it)
-    long evaluations = 0;
+    long evaluations = 0, jacobians = 0;  // calls of the force and the Jacobian function
 };
 
 Coupling C;
@@ -350,6 +350,7 @@ double resistance_slope(double speed) {
 // through the piecewise constant track sections: no f_q term.
 void jacobian_into(double t, const std::vector<double>& q, const std::vector<double>& q_t,
                    double f_qt, double* jac) {
+    ++C.jacobians;
     const int n = C.size, iv = C.vehicle;
     const bool hold = C.hold;
     double speed = hold ? C.v0 : q_t[iv];
@@ -718,6 +719,7 @@ PYBIND11_MODULE(_coupling, m) {
     });
     m.def("contact_forces", [] { return C.last; });
     m.def("evaluations", [] { return C.evaluations; });
+    m.def("jacobians", [] { return C.jacobians; });
     m.def("law_steady", [](std::size_t i, double w, double v, double c1) {
         require_ready();
         if (i >= C.laws.size()) throw std::out_of_range("law index");

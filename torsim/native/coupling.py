@@ -185,4 +185,3 @@ class NativeCoupling:
         for j, state in enumerate(self._motors):
             self.ext.set_motor(j, *state)
         self.set_loads()
-
