@@ -148,31 +148,25 @@ def group_measurement(measurements: list[Measurement]) -> Measurement:
 
 
 def _load_update(sim: Simulation, model: _Model, records: list):
-    """``update(t_k, V)`` of the wheel loads at a controller sample (axle_loads.py: from the
+    """``update(t_k, V, a)`` of the wheel loads at a controller sample (axle_loads.py: from the
     last force evaluation, held over the sample), None without load transfer."""
     transfer, loads = sim.axle_loads, model.wheel_loads
     if transfer is None or loads is None:
         return None
     patch = sim._patch_loads()
     native, coupling = model.native, model.coupling
-    vehicle, system = model.vehicle_index, model.mbs.systemData
     records.append((0.0, *model.initial_loads))
     q0 = patch[0]
     if any(p != q0 for p in patch):  # one patch load for every contact (Simulation's)
         raise ValueError("the load update assumes one static load Q_0 for every contact")
-
-    def acceleration() -> float:
-        if vehicle < 0:
-            return 0.0
-        return float(system.GetODE2Coordinates_tt(START_OF_STEP, copy=False)[vehicle])
 
     if native is not None:
         # the compiled forces' last evaluation; λ, κ of each contact computed in the extension
         # (set_wheelset_loads: the same operations as below, libm's pow for κ)
         contact_forces, set_wheelset_loads = native.contact_forces, native.ext.set_wheelset_loads
 
-        def update_compiled(t_k: float, speed: float) -> None:
-            q = transfer.sample_loads(contact_forces(), acceleration(), speed)
+        def update_compiled(t_k: float, speed: float, accel: float) -> None:
+            q = transfer.sample_loads(contact_forces(), accel, speed)
             if not set_wheelset_loads(q, q0):  # a wheel off the rail: WheelLoads.set raises
                 loads.set(sim._per_contact(q), patch)
             records.append((t_k, *q))
@@ -186,8 +180,8 @@ def _load_update(sim: Simulation, model: _Model, records: list):
     factor, creep_factor = loads.factor, loads.creep_factor
     third = -1.0 / 3.0
 
-    def update(t_k: float, speed: float) -> None:
-        q = transfer.sample_loads(last, acceleration(), speed)
+    def update(t_k: float, speed: float, accel: float) -> None:
+        q = transfer.sample_loads(last, accel, speed)
         k = 0
         for q_j in q:
             lam = q_j / q0
@@ -202,35 +196,78 @@ def _load_update(sim: Simulation, model: _Model, records: list):
     return update
 
 
-def _pt2_sample(model: _Model):
-    """(torques(t_k), set_values(t_k, M_set per motor)) of the run's PT2 motors at a controller
-    sample: the motor torques M_j(t_k) [Nm] the sensors report, then the new set values, which
-    return each motor's new coefficients (c_cos, c_sin) as one flat list and make the coupling
-    take them from the next step on (control/motor.py, PT2Motor.set_value).
+def _python_sample(model: _Model, sensors: list[_Sensors], meas: list[Measurement], r: float):
+    """(read, set_values) of a controller sample with the Python coupling.
 
-    The compiled coupling solves its PT2s in the extension: one call each for all motors, the
-    state (M, M') at t_k evaluated once for both (PT2Motor.state's M is PT2Motor.torque's bit
-    for bit); the Python PT2Motor objects take the final state after the solve
-    (``_ControlSampler.freeze``). The Python coupling calls each PT2Motor, as it always did."""
-    motors = model.motors
-    if model.native is not None:
-        ext = model.native.ext  # installed before the solve starts
-        return ext.sample_motors, ext.set_values
-    assert model.coupling is not None  # built by Simulation._add_coupling
-    invalidate = model.coupling.invalidate
+    ``read(t_k, lag, with_accel)`` fills every wheelset's Measurement from Exudyn's state at
+    the step's start (``_Sensors.fill``, each PT2Motor's torque at t_k) and returns (V [m/s],
+    the vehicle's acceleration [m/s²] if ``with_accel`` (else 0), None or (wheelset, side,
+    slip [m/s]) of the first wheel slipping faster than RUNAWAY_SLIP). ``set_values(t_k,
+    M_set per motor)`` gives each PT2Motor its new set value and returns the new coefficients
+    (c_cos, c_sin) of every motor as one flat list (control/motor.py)."""
+    motors, invalidate = model.motors, model.coupling.invalidate if model.coupling else None
+    reading = list(zip(sensors, meas, motors, strict=True))
+    wheel_speeds = [m.wheel_speeds for m in meas]
+    system: Any = model.mbs.systemData  # its stubs: lists; copy=False gives numpy views
+    vehicle = model.vehicle_index
 
-    def torques(t_k: float) -> list[float]:
-        return [motor.torque(t_k) for motor in motors]
+    def read(t_k: float, lag: float, with_accel: bool):
+        # Exudyn's state once for all wheelsets (_Sensors.state, fill)
+        q = system.GetODE2Coordinates(START_OF_STEP, copy=False).tolist()
+        v = system.GetODE2Coordinates_t(START_OF_STEP, copy=False).tolist()
+        accel = None
+        if lag > 0.0 or with_accel:
+            accel = system.GetODE2Coordinates_tt(START_OF_STEP, copy=False)
+        speed = 0.0
+        for measure, m, motor in reading:
+            speed = measure.fill(m, t_k, motor.torque(t_k), lag, q, v, accel)
+        a_vehicle = float(accel[vehicle]) if accel is not None and vehicle >= 0 else 0.0
+        for j, (right, left) in enumerate(wheel_speeds):
+            if abs(right * r - speed) > RUNAWAY_SLIP or abs(left * r - speed) > RUNAWAY_SLIP:
+                for side, omega in enumerate((right, left)):
+                    slip = omega * r - speed
+                    if abs(slip) > RUNAWAY_SLIP:
+                        return speed, a_vehicle, (j, side, slip)
+        return speed, a_vehicle, None
 
     def set_values(t_k: float, values: list[float]) -> list[float]:
         out: list[float] = []
         for motor, value in zip(motors, values, strict=True):
             motor.set_value(t_k, value)
             out += (motor.c_cos, motor.c_sin)
+        assert invalidate is not None  # built by Simulation._add_coupling
         invalidate()  # the coupling's cache: the new torques from the next step on
         return out
 
-    return torques, set_values
+    return read, set_values
+
+
+def _compiled_sample(model: _Model):
+    """``_python_sample``'s (read, set_values) in the compiled coupling (_coupling.cpp,
+    ``measure`` and ``set_values``): one call each for all wheelsets, the same values.
+
+    ``measure`` reads Exudyn's state views (no copy) and writes each Measurement in place as
+    ``_Sensors.fill`` does (configured by ``_ControlSampler.install``); the PT2s' state (M, M')
+    at t_k is evaluated once for the measurement and the next set value (PT2Motor.state's M is
+    PT2Motor.torque's bit for bit); the Python PT2Motor objects take the compiled PT2s' final
+    state after the solve (``_ControlSampler.freeze``)."""
+    assert model.native is not None
+    ext, system = model.native.ext, model.mbs.systemData
+    measure = ext.measure
+
+    def read(t_k: float, lag: float, with_accel: bool):
+        accel = None
+        if lag > 0.0 or with_accel:
+            accel = system.GetODE2Coordinates_tt(START_OF_STEP, copy=False)
+        return measure(
+            t_k,
+            lag,
+            system.GetODE2Coordinates(START_OF_STEP, copy=False),
+            system.GetODE2Coordinates_t(START_OF_STEP, copy=False),
+            accel,
+        )
+
+    return read, ext.set_values
 
 
 class _GateState(TypedDict):
@@ -324,11 +361,12 @@ class _ControlSampler:
             (controllers[g], members, len(members) == 1, [meas[j] for j in members])
             for g, members in enumerate(ws.groups)
         ]
-        reading = list(zip(sensors, meas, strict=True))
-        system: Any = model.mbs.systemData  # its stubs: lists; copy=False gives numpy views
-        wheel_speeds = [m.wheel_speeds for m in meas]
         labels = [f"{ws.names[j]} " if not ws.single else "" for j in range(ws.count)]
-        motor_torques, set_values = _pt2_sample(model)
+        if model.native is None:
+            read, set_values = _python_sample(model, sensors, meas, r)
+        else:
+            read, set_values = _compiled_sample(model)
+        with_accel = update_loads is not None  # the load update needs the acceleration
         values: list[float] = [0.0] * ws.count  # M_set per motor at this sample [Nm]
         states: list[tuple] = [()] * ws.count  # its group controller's state
         per_motor = list(enumerate(records))
@@ -337,15 +375,9 @@ class _ControlSampler:
             """The controllers' sample at t_k [s], in the step starting at t0 [s]; False stops
             the solve (a wheel ran away)."""
             lag = t0 - t_k if t0 - t_k > tol else 0.0
-            # Exudyn's state once for all wheelsets (_Sensors.state, fill)
-            q = system.GetODE2Coordinates(START_OF_STEP, copy=False).tolist()
-            v = system.GetODE2Coordinates_t(START_OF_STEP, copy=False).tolist()
-            accel = system.GetODE2Coordinates_tt(START_OF_STEP, copy=False) if lag > 0.0 else None
-            speed = 0.0
-            for (measure, m), torque in zip(reading, motor_torques(t_k), strict=True):
-                speed = measure.fill(m, t_k, torque, lag, q, v, accel)
+            speed, accel, runaway = read(t_k, lag, with_accel)
             if update_loads is not None:
-                update_loads(t_k, speed)
+                update_loads(t_k, speed, accel)
             for ctrl, members, one, measured in groups:
                 try:
                     m_set = ctrl.step(measured[0] if one else group_measurement(measured))
@@ -355,20 +387,23 @@ class _ControlSampler:
                 ctrl_state = ctrl.state()
                 for j in members:
                     values[j], states[j] = m_set, ctrl_state
-            coefficients = set_values(t_k, values)  # (c_cos, c_sin) of each motor, flat
+            coefs = set_values(t_k, values)  # (c_cos, c_sin) of each motor, flat
             for j, rec in per_motor:
-                rec.append(
-                    (t_k, values[j], coefficients[2 * j], coefficients[2 * j + 1], *states[j])
-                )
-            for j, (right, left) in enumerate(wheel_speeds):
-                if abs(right * r - speed) > RUNAWAY_SLIP or abs(left * r - speed) > RUNAWAY_SLIP:
-                    for side, omega in zip(SIDES, (right, left), strict=True):
-                        slip = omega * r - speed
-                        if abs(slip) > RUNAWAY_SLIP:
-                            state["runaway"] = (f"{labels[j]}{side}", t0, slip)
-                            return False  # stop: reported as a run-away by Simulation._solve
+                rec.append((t_k, values[j], coefs[2 * j], coefs[2 * j + 1], *states[j]))
+            if runaway is not None:  # stop: reported as a run-away by Simulation._solve
+                j, side, slip = runaway
+                state["runaway"] = (f"{labels[j]}{SIDES[side]}", t0, slip)
+                return False
             return True
 
+        # the compiled sensors' configuration (installed with the gate, after the coupling's)
+        self._sensor_config = (
+            [(m, s.rotor, s.wheels, s.springs, s.axle) for s, m in zip(sensors, meas, strict=True)],
+            model.vehicle_index,
+            sc.initial_speed,
+            r,
+            RUNAWAY_SLIP,
+        )
         self.take_sample, self.progress = take_sample, progress
         self.pre_step = _python_pre_step(state, take_sample, t_s, tol, progress)
 
@@ -389,6 +424,7 @@ class _ControlSampler:
             mbs.SetPreStepUserFunction(self.pre_step)
             return
         ext = self.native.ext
+        ext.configure_sensors(*self._sensor_config)
         ext.configure_gate(self.t_s, self.tol, self.on_sample, self.progress)
         mbs.SetPreStepUserFunction(ext.gate_pre_step)
 

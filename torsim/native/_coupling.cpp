@@ -474,6 +474,131 @@ bool gate_pre_step(const MainSystem&, double t) {
     return true;
 }
 
+void require_ready();
+
+// The sensors of a controller sample (sampler.py, _Sensors.fill and the run-away check) for
+// every wheelset in one call, with the PT2s' torques at t_k (Motor::state, kept for
+// set_values): read from Exudyn's state views (numpy arrays, no copy), written into each
+// wheelset's Measurement (control/base.py) in place, as _Sensors.fill writes it.
+struct WheelsetSensors {
+    py::object m, speeds, torques;  // its Measurement and that Measurement's two lists
+    int rotor, wheels[2], axle;
+    std::vector<int> a, b;           // each spring's two coordinates
+    std::vector<double> k, d;        // its stiffness [Nm/rad] and damping [Nm s/rad]
+};
+
+struct Sensors {
+    std::vector<WheelsetSensors> ws;
+    int vehicle = -1;
+    double v0 = 0.0, r = 0.0, runaway = 0.0;
+};
+
+Sensors S;
+
+// the Measurement's attribute names, interned once (kept for the process's life)
+PyObject *TIME = nullptr, *ROTOR_SPEED, *MOTOR_TORQUE, *AXLE_TORQUE, *VEHICLE_SPEED;
+
+void set_float(py::handle obj, PyObject* name, double value) {
+    PyObject* f = PyFloat_FromDouble(value);
+    int failed = f == nullptr || PyObject_SetAttr(obj.ptr(), name, f) != 0;
+    Py_XDECREF(f);
+    if (failed) throw py::error_already_set();
+}
+
+void set_item(py::handle list, Py_ssize_t i, double value) {
+    // PyList_SetItem steals the new float and releases the old item (a slice assignment of
+    // the same length in Python: the list itself stays the one the controller holds)
+    if (PyList_SetItem(list.ptr(), i, PyFloat_FromDouble(value)) != 0) throw py::error_already_set();
+}
+
+// measure(t_k, lag, q, v, a) -> (V [m/s], the vehicle's acceleration [m/s²] (0 if a is None or
+// the speed is held), None or (wheelset, side, slip [m/s]) of the first wheel that ran away)
+py::tuple measure(double t, double lag, py::array_t<double> q_arr, py::array_t<double> v_arr,
+                  py::object a_obj) {
+    require_ready();
+    auto q = q_arr.unchecked<1>();
+    auto v = v_arr.unchecked<1>();
+    py::array_t<double> a_arr;
+    bool has_a = !a_obj.is_none();
+    if (has_a) a_arr = a_obj.cast<py::array_t<double>>();
+    if (lag > 0.0 && !has_a) throw std::invalid_argument("a lag needs the accelerations");
+    double speed = 0.0;
+    for (std::size_t j = 0; j < S.ws.size(); ++j) {
+        const WheelsetSensors& w = S.ws[j];
+        Motor& mo = C.motors[j];
+        mo.state(t, mo.sample_torque, mo.sample_rate);
+        mo.sample_t = t;
+        double rotor_speed = v(w.rotor);
+        if (lag > 0.0) rotor_speed -= lag * a_arr.at(w.rotor);
+        set_float(w.m, TIME, t);
+        set_float(w.m, ROTOR_SPEED, rotor_speed);
+        set_float(w.m, MOTOR_TORQUE, mo.sample_torque);
+        set_item(w.speeds, 0, v(w.wheels[0]));
+        set_item(w.speeds, 1, v(w.wheels[1]));
+        double axle = 0.0;
+        for (std::size_t i = 0; i < w.a.size(); ++i) {
+            int a = w.a[i], b = w.b[i];
+            double torque = w.k[i] * (q(a) - q(b)) + w.d[i] * (v(a) - v(b));
+            set_item(w.torques, static_cast<Py_ssize_t>(i), torque);
+            if (static_cast<int>(i) == w.axle) axle = torque;
+        }
+        set_float(w.m, AXLE_TORQUE, axle);
+        speed = S.vehicle < 0 ? S.v0 : v(S.vehicle);
+        set_float(w.m, VEHICLE_SPEED, speed);
+    }
+    double accel = has_a && S.vehicle >= 0 ? a_arr.at(S.vehicle) : 0.0;
+    py::object runaway = py::none();
+    for (std::size_t j = 0; j < S.ws.size() && runaway.is_none(); ++j) {
+        for (int side = 0; side < 2; ++side) {
+            double slip = v(S.ws[j].wheels[side]) * S.r - speed;
+            if (std::abs(slip) > S.runaway) {
+                runaway = py::make_tuple(j, side, slip);
+                break;
+            }
+        }
+    }
+    return py::make_tuple(speed, accel, runaway);
+}
+
+void configure_sensors(const std::vector<py::tuple>& wheelsets, int vehicle, double v0,
+                       double radius, double runaway) {
+    require_ready();
+    if (wheelsets.size() != C.motors.size())
+        throw std::invalid_argument("one wheelset's sensors per motor");
+    if (TIME == nullptr) {
+        TIME = PyUnicode_InternFromString("time");
+        ROTOR_SPEED = PyUnicode_InternFromString("rotor_speed");
+        MOTOR_TORQUE = PyUnicode_InternFromString("motor_torque");
+        AXLE_TORQUE = PyUnicode_InternFromString("axle_torque");
+        VEHICLE_SPEED = PyUnicode_InternFromString("vehicle_speed");
+    }
+    Sensors s;
+    s.vehicle = vehicle, s.v0 = v0, s.r = radius, s.runaway = runaway;
+    for (const auto& t : wheelsets) {
+        WheelsetSensors w;
+        w.m = t[0];
+        w.speeds = w.m.attr("wheel_speeds");
+        w.torques = w.m.attr("spring_torques");
+        w.rotor = t[1].cast<int>();
+        auto wheels = t[2].cast<std::vector<int>>();
+        if (wheels.size() != 2) throw std::invalid_argument("two wheels per wheelset");
+        w.wheels[0] = wheels[0], w.wheels[1] = wheels[1];
+        for (const auto& spring : t[3].cast<std::vector<py::tuple>>()) {
+            w.a.push_back(spring[0].cast<int>());
+            w.b.push_back(spring[1].cast<int>());
+            w.k.push_back(spring[2].cast<double>());
+            w.d.push_back(spring[3].cast<double>());
+        }
+        w.axle = t[4].cast<int>();
+        if (!PyList_Check(w.speeds.ptr()) || PyList_Size(w.speeds.ptr()) != 2 ||
+            !PyList_Check(w.torques.ptr()) ||
+            PyList_Size(w.torques.ptr()) != static_cast<Py_ssize_t>(w.a.size()))
+            throw std::invalid_argument("a Measurement's lists do not fit its sensors");
+        s.ws.push_back(std::move(w));
+    }
+    S = std::move(s);
+}
+
 // The probe of torsim.native.check(): one spring-damper coordinate, counted.
 long probe_count = 0;
 std::vector<double> probe_force(const MainSystem&, double, int, std::vector<double> q,
@@ -619,8 +744,11 @@ PYBIND11_MODULE(_coupling, m) {
     m.def("probe_jacobian_count", [] { return probe_jacobian_count; });
 
     m.def("configure", &configure);
+    m.def("configure_sensors", &configure_sensors);
+    m.def("measure", &measure);
     m.def("release", [] {
         C = Coupling();
+        S = Sensors();
         G.on_sample = py::none();
         G.on_progress = py::none();
         G.ready = false;
