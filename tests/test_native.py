@@ -16,7 +16,9 @@ import pandas as pd
 import pytest
 
 from torsim import native
+from torsim.control.motor import PT2Motor
 from torsim.coupling import coupling_layout
+from torsim.errors import SimulationFailed
 from torsim.model.contact import PolachLaw, contact_patch, resolve_condition
 from torsim.model.laws import make_contact_law
 from torsim.model.parameters import load_vehicle
@@ -223,6 +225,48 @@ def test_each_compiled_law_is_the_python_closure_bit_for_bit(name):
     for v in speeds:
         assert ext.resistance(v) == 1.0 * math.tanh(v / 0.01) + 2.0 * v * abs(v) + 3.0
     ext.release()
+
+
+def test_the_compiled_pt2_sample_is_the_python_pt2_bit_for_bit():
+    """The controller sample's PT2 work in the extension (the state at t_k evaluated once for
+    the measured torque and the new set value) against PT2Motor's torque and set_value, over a
+    random sequence of samples and set values; the final state is the Python motor's."""
+    veh = load_vehicle()
+    motor = PT2Motor(veh.motor, 12e3)
+    law = make_contact_law(
+        "polach", contact_patch(veh.wheel), resolve_condition(veh.contact), veh.contact
+    )
+    ext.configure(
+        4, 3, math.inf, 0.625, (0.0, 0.0, 0.0), 0.01, None, [law_spec(law)],
+        [([-math.inf], [0], [1.0], [-math.inf], [1.0])] * 2,
+        [(1, -1, 0, 0.0, 0), (2, -1, 1, 0.0, 0)], [(0, motor.sigma, motor.wd)],
+    )  # fmt: skip
+    ext.set_motor(0, motor.t0, motor.m_set, motor.c_cos, motor.c_sin)
+    rng = np.random.default_rng(3)
+    for k in range(1, 2000):
+        t_k = k * 1e-3 + float(rng.choice([0.0, 3e-5]))  # on the grid, and after a reduction
+        assert ext.sample_motors(t_k) == [motor.torque(t_k)]
+        value = float(rng.choice([0.0, -5e3, 30e3, rng.uniform(-40e3, 40e3)]))
+        motor.set_value(t_k, value)
+        assert ext.set_values(t_k, [value]) == [motor.c_cos, motor.c_sin]
+        assert ext.motor_torque(0, t_k + 4e-4) == motor.torque(t_k + 4e-4)
+    assert ext.motor_states() == [(motor.t0, motor.m_set, motor.c_cos, motor.c_sin)]
+    ext.release()
+
+
+def test_a_run_away_is_reported_alike_by_either_coupling():
+    """The compiled sensors' run-away check names the same wheel at the same time and slip as
+    the Python one (60 kNm on every axle of the locomotive exceeds what the rails carry)."""
+    veh = load_vehicle(
+        "br120_loco", [("control.kind", "constant_torque"), ("control.torque", 60e3)]
+    )
+    sc = load_scenario("acceleration", [("duration", 1.5)])
+    messages = []
+    for coupling in ("python", "auto"):
+        with pytest.raises(SimulationFailed, match="wheel ran away at t = ") as failed:
+            Simulation(veh, sc, coupling=coupling).run()
+        messages.append(str(failed.value))
+    assert messages[0] == messages[1] and messages[0].startswith("ws1 right wheel")
 
 
 def test_a_law_of_ones_own_runs_the_python_coupling_without_a_word():

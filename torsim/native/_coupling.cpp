@@ -1,6 +1,8 @@
 // torsim's compiled coupling: the contact forces, the train resistance and the PT2 motor torques
-// of the coupling object, and the preStep gate of the controller, as functions that Exudyn's
-// solver calls without Python (torsim/native/__init__.py, docs/performance.md).
+// of the coupling object and their analytic Jacobian, and the preStep gate of the controller, as
+// functions that Exudyn's solver calls without Python (torsim/native/__init__.py,
+// docs/performance.md); and the per-sample work of the sampler that scales with the number of
+// wheelsets (sensors, PT2 set values, load factors), called from Python once per sample.
 //
 // How Exudyn calls them without Python: Exudyn's user-function slots are pybind11
 // std::function arguments. pybind11 2.x (>= 2.10, < 3) does not wrap a *stateless* function that
@@ -11,7 +13,11 @@
 // did not go through Python.
 //
 // Stateless means: the configuration lives in this module's globals, set from Python before a
-// solve (configure, set_motor, configure_gate) — one compiled coupling per process at a time.
+// solve (configure, set_motor, set_loads, configure_sensors, configure_gate) — one compiled
+// coupling per process at a time.
+//
+// The Jacobian slot returns a py::object: a numpy array filled here under the GIL (acquired, a
+// mere check where the calling thread holds it already), which Exudyn copies into its matrix.
 //
 // Every formula is the one of the Python coupling (torsim/coupling.py, model/contact.py,
 // model/creep_laws.py, model/resistance.py, control/motor.py), written with the same operations
@@ -812,13 +818,6 @@ PYBIND11_MODULE(_coupling, m) {
         if (static_cast<int>(q.size()) != C.size || static_cast<int>(q_t.size()) != C.size)
             throw std::invalid_argument("q and q_t must have the coupling's size");
         return jacobian_array(t, q, q_t, f_qt);
-    });
-    // the cached step's (law index, C1) per contact, refreshed at (t, x) if t is a new step:
-    // the Python Jacobian uses the laws the compiled forces use
-    m.def("step_laws", [](double t, double x) {
-        require_ready();
-        if (t != C.stamp) refresh(t, x);
-        return py::make_tuple(C.law_of, C.c1s);
     });
     m.def("invalidate", [] { C.stamp = NaN; });
     // each contact's load factors λ_k, κ_k (read at every evaluation, as the Python closures do)

@@ -1,13 +1,13 @@
 """The compiled coupling of one run: the arguments of ``_coupling.configure`` from the run's
-contact table, laws, track and motors, and the Python Jacobian that uses the compiled cache.
+contact table, laws, track and motors.
 
-What is compiled (``_coupling.cpp``): the forces of the coupling object (torsim/coupling.py —
-the contact laws, the resistance, the PT2 motor torques, the per-step cache with the track's
-sections and C1 steps) and the preStep gate (sampler.py). What stays Python: the analytic
-Jacobian (Exudyn renews it in ~10 % of the steps: 0.08 s of a 20 s run), the controller, the
-PT2's new coefficients at each sample, the Result. The Jacobian asks the compiled cache for each
-contact's law and C1 (``step_laws``), so it sees the laws the compiled forces saw — at the same
-x as the Python coupling would (the first evaluation of the step).
+What is compiled (``_coupling.cpp``): the forces of the coupling object and their analytic
+Jacobian (torsim/coupling.py — the contact laws and their slopes, the load-scaled laws of
+axle-load transfer, the resistance, the PT2 motor torques, the per-step cache with the track's
+sections and C1 steps), the preStep gate, and at each controller sample (sampler.py) the
+sensors of every wheelset, the PT2s' new coefficients and the contacts' load factors. What
+stays Python: the controllers (user-pluggable by design), the axle-load balance (numpy's sum
+and matrix product, axle_loads.py), the records and the Result.
 
 The configuration is the coupling's flat contact table (torsim/coupling.py, ``CouplingLayout``),
 independent of the number of wheelsets: per contact its wheel and creep coordinate, track (rail)
@@ -96,9 +96,9 @@ def compilable(profile) -> bool:
 
 class NativeCoupling:
     """The compiled coupling of one run. ``functions`` are what the coupling object gets: the
-    compiled force function (a pybind11 function Exudyn calls directly), the Python Jacobian
-    and ``invalidate``; :meth:`install` puts this run's configuration into the extension,
-    :meth:`set_motor` and :meth:`set_loads` pass the per-sample values on."""
+    compiled force and Jacobian functions (pybind11 functions Exudyn calls directly) and
+    ``invalidate``; :meth:`install` puts this run's configuration into the extension (the
+    sampler passes the per-sample values on through the extension's own calls)."""
 
     def __init__(
         self,
@@ -162,12 +162,6 @@ class NativeCoupling:
         self.functions = CouplingFunctions(
             self.ext.coupling_forces, self.ext.coupling_jacobian, self.ext.invalidate, []
         )
-
-    def set_motor(self, j: int, motor) -> None:
-        """Motor j's PT2 (control/motor.py) from its last set value on."""
-        self._motors[j] = (motor.t0, motor.m_set, motor.c_cos, motor.c_sin)
-        if self.installed:
-            self.ext.set_motor(j, *self._motors[j])
 
     def set_loads(self) -> None:
         """The contacts' load factors, as the Python ``WheelLoads`` holds them now."""
