@@ -26,7 +26,8 @@ B7  the whole locomotive: the acceleration scenario, 20 s, on br120_loco (four w
     controllers, axle-load transfer) against the one-wheelset br120 run, interleaved, median of
     5 each: the ratio 4-wheelset / 1-wheelset (target ≤ 4.5, issue 22); in the same loop both
     with the Python coupling (``coupling="python"``): the compiled coupling's speed-up for one
-    and for four wheelsets (issue 25: the same);
+    and for four wheelsets (issue 25: the same); each also in CPU time (less affected by the
+    other sessions on a shared machine);
 
 B9  a 20 s acceleration run with the control in the loop as an FMU against the native one, in
     the same run, interleaved (benchmarks/fmu_loop.py; target ≤ 1.5×).
@@ -496,30 +497,45 @@ def b6(trees: list[Tree], repeats: int = 3) -> dict:
 def b7(repeats: int = 5) -> dict:
     """A 20 s run of the four-wheelset locomotive against the one-wheelset vehicle, and both
     with the Python coupling, the four interleaved in one loop (a busy spell of the shared
-    machine hits all)."""
+    machine hits all). Beside the wall time, each run's CPU time (this process, all its
+    threads): on the shared machine it varies less than the wall time, which also counts the
+    time the other sessions take the cores."""
     sc = load_scenario("acceleration")
     single, loco = load_vehicle("br120"), load_vehicle("br120_loco")
-    one, four, one_py, four_py, summary = [], [], [], [], {}
+    walls: dict[str, list[float]] = {k: [] for k in ("one", "four", "one_py", "four_py")}
+    cpus: dict[str, list[float]] = {k: [] for k in walls}
+    summary: dict = {}
+    runs = (("one", single, "auto"), ("one_py", single, "python"))
+    runs += (("four", loco, "auto"), ("four_py", loco, "python"))
     for _ in range(repeats):
-        one.append(_timed_run(single, sc)[0])
-        one_py.append(_timed_run(single, sc, coupling="python")[0])
-        wall, summary = _timed_run(loco, sc)
-        four.append(wall)
-        four_py.append(_timed_run(loco, sc, coupling="python")[0])
-    med = statistics.median
+        for key, veh, coupling in runs:
+            cpu = time.process_time()
+            wall, result = _timed_run(veh, sc, coupling=coupling)
+            cpus[key].append(time.process_time() - cpu)
+            walls[key].append(wall)
+            if key == "four":
+                summary = result
+    wall, cpu = ({k: statistics.median(v) for k, v in d.items()} for d in (walls, cpus))
     return {
-        "one_wheelset_s_median": med(one),
-        "four_wheelsets_s_median": med(four),
-        "one_wheelset_s_all": one,
-        "four_wheelsets_s_all": four,
-        "ratio_four_over_one": med(four) / med(one),
+        "one_wheelset_s_median": wall["one"],
+        "four_wheelsets_s_median": wall["four"],
+        "one_wheelset_s_all": walls["one"],
+        "four_wheelsets_s_all": walls["four"],
+        "ratio_four_over_one": wall["four"] / wall["one"],
+        "cpu": {
+            "one_wheelset_s_median": cpu["one"],
+            "four_wheelsets_s_median": cpu["four"],
+            "ratio_four_over_one": cpu["four"] / cpu["one"],
+            "speed_up_one_wheelset": cpu["one_py"] / cpu["one"],
+            "speed_up_four_wheelsets": cpu["four_py"] / cpu["four"],
+        },
         "python_coupling": {
-            "one_wheelset_s_median": med(one_py),
-            "four_wheelsets_s_median": med(four_py),
-            "one_wheelset_s_all": one_py,
-            "four_wheelsets_s_all": four_py,
-            "speed_up_one_wheelset": med(one_py) / med(one),
-            "speed_up_four_wheelsets": med(four_py) / med(four),
+            "one_wheelset_s_median": wall["one_py"],
+            "four_wheelsets_s_median": wall["four_py"],
+            "one_wheelset_s_all": walls["one_py"],
+            "four_wheelsets_s_all": walls["four_py"],
+            "speed_up_one_wheelset": wall["one_py"] / wall["one"],
+            "speed_up_four_wheelsets": wall["four_py"] / wall["four"],
             "target": "speed_up_four_wheelsets the same as speed_up_one_wheelset (issue 25)",
         },
         "speed_end_kmh": summary["speed_end_kmh"],
@@ -682,13 +698,21 @@ def _rows(r: dict, trees: list[Tree]) -> list[tuple[str, str, str]]:
                 f"{b['ratio_four_over_one']:.2f}× (target ≤ 4.5)",
             )
         )
-        p = b["python_coupling"]
+        p, c = b["python_coupling"], b["cpu"]
         rows.append(
             (
                 "B7 compiled coupling's speed-up, 1 / 4 ws",
                 f"{p['speed_up_one_wheelset']:.2f}× / {p['speed_up_four_wheelsets']:.2f}×",
                 f"Python coupling {p['one_wheelset_s_median']:.2f} s / "
                 f"{p['four_wheelsets_s_median']:.2f} s (target: the same)",
+            )
+        )
+        rows.append(
+            (
+                "B7 in CPU time: 4 / 1 ws; speed-up 1 / 4 ws",
+                f"{c['ratio_four_over_one']:.2f}×",
+                f"{c['four_wheelsets_s_median']:.2f} s / {c['one_wheelset_s_median']:.2f} s; "
+                f"{c['speed_up_one_wheelset']:.2f}× / {c['speed_up_four_wheelsets']:.2f}×",
             )
         )
     if "B6" in r:
