@@ -1,17 +1,24 @@
-"""The optional compiled coupling: contact forces, resistance, PT2 torques and the preStep gate
-in C++ (``_coupling.cpp``), called by Exudyn's Newton loop without Python.
+"""The optional compiled coupling: contact forces, resistance, PT2 torques, their analytic
+Jacobian and the preStep gate in C++ (``_coupling.cpp``), called by Exudyn's Newton loop without
+Python; and the controller sample's per-wheelset work (sensors, PT2 set values, load factors),
+one extension call each per sample for all wheelsets.
 
 Why it is fast (docs/performance.md): at the converged step Exudyn calls the coupling's force
-function ~3.1 times a step, and a call into Python costs ~1.7 µs before any physics. Exudyn's
-user-function slots are pybind11 ``std::function`` arguments, and pybind11 2.x (>= 2.10, < 3)
-hands a *stateless* pybind11-bound function of exactly the slot's C++ signature to the solver as
-the raw function pointer — no Python in between. pybind11 3 no longer does (the solve then
-fails with "incompatible function arguments"), hence the build requirement ``pybind11>=2.10,<3``.
+function ~3.1 times a step and renews its Jacobian in 10–26 % of the steps, and a call into
+Python costs ~1.7 µs before any physics. Exudyn's user-function slots are pybind11
+``std::function`` arguments, and pybind11 2.x (>= 2.10, < 3) hands a *stateless* pybind11-bound
+function of exactly the slot's C++ signature to the solver as the raw function pointer — no
+Python in between: the force slot's ``std::vector<double>(const MainSystem&, double, int,
+std::vector<double>, std::vector<double>)`` and the Jacobian slot's ``py::object(const
+MainSystem&, double, int, std::vector<double>, std::vector<double>, double, double)`` (a numpy
+array filled in C++). pybind11 3 no longer does (the solve then fails with "incompatible
+function arguments"), hence the build requirement ``pybind11>=2.10,<3``.
 
 Whether it is used: :func:`status` checks once per process, cheaply, before the first run —
-the extension imports, its slot function called from Python refuses (TypeError: so Exudyn cannot
-be calling it through Python), and a tiny Exudyn system solved with it gives the solution the
-same system gives with a Python function. If any of that fails — the extension was not built
+the extension imports, its slot functions called from Python refuse (TypeError: so Exudyn
+cannot be calling them through Python), and a tiny Exudyn system solved with the compiled force
+and Jacobian gives the solution the same system gives with Python functions (a Jacobian every
+step; both compiled functions must have been called). If any of that fails — the extension was not built
 (no compiler at install time), cannot be loaded, or the installed Exudyn/pybind11 no longer pass
 the function through — torsim runs its Python coupling and says so once (a warning).
 ``TORSIM_COUPLING=python`` in the environment chooses the Python coupling without a word (the
