@@ -18,9 +18,10 @@ Whether it is used: :func:`status` checks once per process, cheaply, before the 
 the extension imports, its slot functions called from Python refuse (TypeError: so Exudyn
 cannot be calling them through Python), and a tiny Exudyn system solved with the compiled force
 and Jacobian gives the solution the same system gives with Python functions (a Jacobian every
-step; both compiled functions must have been called). If any of that fails — the extension was not built
-(no compiler at install time), cannot be loaded, or the installed Exudyn/pybind11 no longer pass
-the function through — torsim runs its Python coupling and says so once (a warning).
+step; both compiled functions must have been called). If any of that fails — the extension was
+not built (no compiler at install time), cannot be loaded, or the installed Exudyn/pybind11 no
+longer pass the functions through — torsim runs its Python coupling and says so once (a
+warning).
 ``TORSIM_COUPLING=python`` in the environment chooses the Python coupling without a word (the
 benchmarks compare both this way). A contact law of one's own always runs the Python coupling
 (:func:`torsim.native.coupling.law_spec` knows only the built-ins).
