@@ -269,6 +269,15 @@ def test_a_run_away_is_reported_alike_by_either_coupling():
     assert messages[0] == messages[1] and messages[0].startswith("ws1 right wheel")
 
 
+def test_an_extension_from_older_sources_runs_the_python_coupling(monkeypatch):
+    """A build without one of the functions torsim calls (an editable install whose sources
+    were updated, not rebuilt) is not used: the Python coupling runs and the reason says so."""
+    monkeypatch.setattr(native, "_status", None)
+    monkeypatch.delattr(ext, "coupling_jacobian")
+    ok, reason = native.status()
+    assert not ok and reason == "its compiled coupling is out of date (no coupling_jacobian)"
+
+
 def test_a_law_of_ones_own_runs_the_python_coupling_without_a_word():
     veh = load_vehicle()
 

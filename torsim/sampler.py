@@ -205,7 +205,8 @@ def _python_sample(model: _Model, sensors: list[_Sensors], meas: list[Measuremen
     slip [m/s]) of the first wheel slipping faster than RUNAWAY_SLIP). ``set_values(t_k,
     M_set per motor)`` gives each PT2Motor its new set value and returns the new coefficients
     (c_cos, c_sin) of every motor as one flat list (control/motor.py)."""
-    motors, invalidate = model.motors, model.coupling.invalidate if model.coupling else None
+    assert model.coupling is not None  # built by Simulation._add_coupling
+    motors, invalidate = model.motors, model.coupling.invalidate
     reading = list(zip(sensors, meas, motors, strict=True))
     wheel_speeds = [m.wheel_speeds for m in meas]
     system: Any = model.mbs.systemData  # its stubs: lists; copy=False gives numpy views
@@ -235,7 +236,6 @@ def _python_sample(model: _Model, sensors: list[_Sensors], meas: list[Measuremen
         for motor, value in zip(motors, values, strict=True):
             motor.set_value(t_k, value)
             out += (motor.c_cos, motor.c_sin)
-        assert invalidate is not None  # built by Simulation._add_coupling
         invalidate()  # the coupling's cache: the new torques from the next step on
         return out
 

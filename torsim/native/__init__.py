@@ -36,6 +36,18 @@ import warnings
 
 ENV = "TORSIM_COUPLING"  # "python": always the Python coupling; anything else: compiled if it can
 
+# what torsim calls in the extension beyond configure/release (a build from older sources lacks
+# some: then the Python coupling runs, and the warning says to reinstall)
+REQUIRED = (
+    "coupling_forces",
+    "coupling_jacobian",
+    "gate_pre_step",
+    "probe_jacobian",
+    "measure",
+    "set_values",
+    "set_wheelset_loads",
+)
+
 _status: tuple[bool, str] | None = None
 _said = False
 
@@ -109,7 +121,11 @@ def status() -> tuple[bool, str]:
             why = "not built" if "cannot import name" in str(exc) else f"not loadable: {exc}"
             _status = (False, f"its compiled coupling is {why}")
         else:
-            reason = _probe(_coupling)
+            missing = [name for name in REQUIRED if not hasattr(_coupling, name)]
+            if missing:  # an extension built from older sources (an editable install, pulled)
+                reason = f"its compiled coupling is out of date (no {missing[0]})"
+            else:
+                reason = _probe(_coupling)
             _status = (True, "compiled") if reason is None else (False, reason)
     return _status
 
