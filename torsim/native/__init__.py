@@ -122,6 +122,7 @@ def status() -> tuple[bool, str]:
             _status = (False, f"its compiled coupling is {why}")
         else:
             missing = [name for name in REQUIRED if not hasattr(_coupling, name)]
+            reason: str | None = None
             if missing:  # an extension built from older sources (an editable install, pulled)
                 reason = f"its compiled coupling is out of date (no {missing[0]})"
             else:
