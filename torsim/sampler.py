@@ -35,7 +35,8 @@ class _Sensors:
     After a step reduction the sample grid may lie a fraction δ of h (< h) before the step's
     start: the rotor speed is then taken back to t_k with its acceleration (an error of
     O(δ² ω'')); the wheel speeds and spring torques are those at the step's start (an error of
-    O(δ ω') — small beside the 1 ms sample)."""
+    O(δ ω') — small beside the 1 ms sample). With the compiled coupling the extension's
+    ``measure`` does ``fill``'s work for every wheelset (configured from ``bind``'s indices)."""
 
     def __init__(self, nodes: dict, drivetrain, vehicle_node, v0: float):
         self.nodes, self.vehicle_node, self.v0 = nodes, vehicle_node, v0
