@@ -16,10 +16,13 @@ import pandas as pd
 import pytest
 
 from torsim import native
+from torsim.control.motor import PT2Motor
+from torsim.coupling import coupling_layout
+from torsim.errors import SimulationFailed
 from torsim.model.contact import PolachLaw, contact_patch, resolve_condition
 from torsim.model.laws import make_contact_law
 from torsim.model.parameters import load_vehicle
-from torsim.native.coupling import law_spec
+from torsim.native.coupling import NativeCoupling, law_spec
 from torsim.scenario import Scenario, load_scenario
 from torsim.simulation import Simulation
 
@@ -33,20 +36,25 @@ def test_exudyn_calls_the_compiled_function_itself():
     with pytest.raises(TypeError):
         ext.coupling_forces(None, 0.0, 0, [0.0] * 4, [0.0] * 4)
     with pytest.raises(TypeError):
+        ext.coupling_jacobian(None, 0.0, 0, [0.0] * 4, [0.0] * 4, 0.0, 1.0)
+    with pytest.raises(TypeError):
         ext.gate_pre_step(None, 0.0)
     assert native._probe(ext) is None
     assert native.status() == (True, "compiled")
 
 
-def test_a_run_takes_the_compiled_forces_and_gate():
-    """In a run, the compiled forces are evaluated (their counter grows while Exudyn solves,
-    read from the gate's progress call) and the coupling is reported in the metadata."""
+def test_a_run_takes_the_compiled_forces_jacobian_and_gate():
+    """In a run, the compiled forces and Jacobian are evaluated (their counters grow while
+    Exudyn solves, read from the gate's progress call) and the coupling is reported in the
+    metadata."""
     counts = []
     sim = Simulation(load_vehicle(), load_scenario("acceleration", [("duration", 0.25)]))
-    result = sim.run(progress=lambda t: counts.append(ext.evaluations()))
+    result = sim.run(progress=lambda t: counts.append((ext.evaluations(), ext.jacobians())))
     assert result.metadata["solver"]["coupling"] == "compiled"
-    assert len(counts) >= 2 and counts[0] > 0 and counts[-1] > counts[0]
-    assert counts[-1] / (0.2 / 1e-4) > 2.0  # Newton's ~3 evaluations a step, all compiled
+    (forces, _), (forces_end, jacobians) = counts[0], counts[-1]
+    assert len(counts) >= 2 and forces > 0 and forces_end > forces
+    assert forces_end / (0.2 / 1e-4) > 2.0  # Newton's ~3 evaluations a step, all compiled
+    assert jacobians > 0  # Exudyn's Jacobian (renewed rarely in this quiet start): compiled
 
 
 def _pair(vehicle, scenario):
@@ -128,6 +136,71 @@ def test_the_wet_ride_and_a_step_reduction_are_identical():
     assert reductions > 0 and cc.metadata["solver"]["step_reductions"] == reductions
 
 
+JACOBIAN_CASES = [
+    pytest.param(vehicle, law, transient, held, id=f"{vehicle}-{law}-{transient}-{held}")
+    for vehicle in ("br120", "br120_loco")
+    for law in ("polach", "fastsim", "kalker")
+    for transient in ("steady", "transient")
+    for held in ("moving", "held")
+]
+
+
+@pytest.mark.parametrize(("vehicle", "law", "transient", "held"), JACOBIAN_CASES)
+def test_the_compiled_jacobian_is_the_python_jacobian_element_by_element(
+    vehicle, law, transient, held
+):
+    """The compiled Jacobian (and forces) against the Python coupling's, matrix element by
+    matrix element, at many random states: slips of both signs up to gross sliding, creepage
+    states, speeds down to standstill, times and positions across the C1 steps and sections
+    (each contact's law looked up at its offset), Exudyn's factor f_qt; on the locomotive with
+    random wheel loads (λ, κ per contact: the load-scaled laws), on br120 at the static load."""
+    veh = load_vehicle(
+        vehicle, [("contact.law", law), ("contact.transient", transient == "transient")]
+    )
+    base = "acceleration" if held == "moving" else "adhesion_step"
+    sim = Simulation(veh, _sections(load_scenario(base, [("duration", 0.1)])), coupling="python")
+    model = sim._build()
+    python = model.coupling
+    sc, ws = sim.scenario, sim.wheelsets
+    layout = coupling_layout(ws.offsets, bool(sc.hold_speed), sim.creep is not None)
+    hold = sc.initial_speed if sc.hold_speed else None
+    compiled = NativeCoupling(
+        veh.wheel.radius, sim.profiles, model.motors, model.resistance, layout, hold, sim.creep,
+        model.wheel_loads,
+    )  # fmt: skip
+    assert native.claim()
+    try:
+        compiled.install()
+        assert compiled.functions.jacobian is ext.coupling_jacobian
+        rng = np.random.default_rng(7)
+        loads, static = model.wheel_loads, sim._patch_loads()
+        n, r = layout.size, veh.wheel.radius
+        for sample in range(300):
+            if loads is not None and sample % 10 == 0:  # new loads, as at a controller sample
+                loads.set(static * rng.uniform(0.7, 1.3, len(static)), static)
+                compiled.set_loads()
+            t = float(rng.choice([0.0, 0.05, 0.099, 0.1, 0.1001, 0.5])) + 1e-4 * sample
+            speed = float(rng.choice([0.0, 1e-3, 0.3, 1.0, 8.0, 30.0]))
+            q = rng.uniform(-1.0, 1.0, n)
+            q_t = speed / r + rng.normal(0.0, rng.choice([1e-3, 0.05, 2.0, 30.0]), n)
+            if layout.vehicle >= 0:
+                q[layout.vehicle] = rng.uniform(-0.5, 10.0)  # across the sections
+                q_t[layout.vehicle] = speed
+            for c in layout.contacts.creep:  # creepage states, small to saturated
+                if c >= 0:
+                    q_t[c] = rng.normal(0.0, rng.choice([1e-4, 5e-3, 0.2]))
+            f_qt = float(rng.choice([1.0, 0.37, 2.5e3]))
+            qs, qts = q.tolist(), q_t.tolist()
+            want = np.array(python.jacobian(None, t, 0, qs, qts, 0.0, f_qt))
+            got = ext.jacobian(t, qs, qts, f_qt)
+            assert got.shape == want.shape == (n, n)
+            mismatch = np.argwhere(~((got == want) | (np.isnan(got) & np.isnan(want))))
+            assert mismatch.size == 0, f"entries {mismatch[:5].tolist()} differ at t={t}"
+            assert ext.forces(t, qs, qts) == python.forces(None, t, 0, qs, qts)
+    finally:
+        native.release()
+
+
 @pytest.mark.parametrize("name", ["polach", "fastsim", "kalker"])
 def test_each_compiled_law_is_the_python_closure_bit_for_bit(name):
     """The law kernels alone, over slip, speed, creepage and C1 (zero, both signs, beyond
@@ -138,7 +211,7 @@ def test_each_compiled_law_is_the_python_closure_bit_for_bit(name):
     ext.configure(
         4, 3, math.inf, 0.625, (1.0, 2.0, 3.0), 0.01, None, [law_spec(law)],
         [([-math.inf], [0], [1.0], [-math.inf], [1.0])] * 2,
-        [(1, -1, 0, 0.0), (2, -1, 1, 0.0)], [(0, 1.0, 1.0)],
+        [(1, -1, 0, 0.0, 0), (2, -1, 1, 0.0, 0)], [(0, 1.0, 1.0)],
     )  # fmt: skip
     rng = np.random.default_rng(1)
     slips = np.concatenate([[0.0, -0.0, 1e-9, -1e-9, 40.0, -40.0], rng.normal(0, 0.5, 300)])
@@ -152,6 +225,57 @@ def test_each_compiled_law_is_the_python_closure_bit_for_bit(name):
     for v in speeds:
         assert ext.resistance(v) == 1.0 * math.tanh(v / 0.01) + 2.0 * v * abs(v) + 3.0
     ext.release()
+
+
+def test_the_compiled_pt2_sample_is_the_python_pt2_bit_for_bit():
+    """The controller sample's PT2 work in the extension (the state at t_k evaluated once for
+    the measured torque and the new set value) against PT2Motor's torque and set_value, over a
+    random sequence of samples and set values; the final state is the Python motor's."""
+    veh = load_vehicle()
+    motor = PT2Motor(veh.motor, 12e3)
+    law = make_contact_law(
+        "polach", contact_patch(veh.wheel), resolve_condition(veh.contact), veh.contact
+    )
+    ext.configure(
+        4, 3, math.inf, 0.625, (0.0, 0.0, 0.0), 0.01, None, [law_spec(law)],
+        [([-math.inf], [0], [1.0], [-math.inf], [1.0])] * 2,
+        [(1, -1, 0, 0.0, 0), (2, -1, 1, 0.0, 0)], [(0, motor.sigma, motor.wd)],
+    )  # fmt: skip
+    ext.set_motor(0, motor.t0, motor.m_set, motor.c_cos, motor.c_sin)
+    rng = np.random.default_rng(3)
+    for k in range(1, 2000):
+        t_k = k * 1e-3 + float(rng.choice([0.0, 3e-5]))  # on the grid, and after a reduction
+        assert ext.sample_motors(t_k) == [motor.torque(t_k)]
+        value = float(rng.choice([0.0, -5e3, 30e3, rng.uniform(-40e3, 40e3)]))
+        motor.set_value(t_k, value)
+        assert ext.set_values(t_k, [value]) == [motor.c_cos, motor.c_sin]
+        assert ext.motor_torque(0, t_k + 4e-4) == motor.torque(t_k + 4e-4)
+    assert ext.motor_states() == [(motor.t0, motor.m_set, motor.c_cos, motor.c_sin)]
+    ext.release()
+
+
+def test_a_run_away_is_reported_alike_by_either_coupling():
+    """The compiled sensors' run-away check names the same wheel at the same time and slip as
+    the Python one (60 kNm on every axle of the locomotive exceeds what the rails carry)."""
+    veh = load_vehicle(
+        "br120_loco", [("control.kind", "constant_torque"), ("control.torque", 60e3)]
+    )
+    sc = load_scenario("acceleration", [("duration", 1.5)])
+    messages = []
+    for coupling in ("python", "auto"):
+        with pytest.raises(SimulationFailed, match="wheel ran away at t = ") as failed:
+            Simulation(veh, sc, coupling=coupling).run()
+        messages.append(str(failed.value))
+    assert messages[0] == messages[1] and messages[0].startswith("ws1 right wheel")
+
+
+def test_an_extension_from_older_sources_runs_the_python_coupling(monkeypatch):
+    """A build without one of the functions torsim calls (an editable install whose sources
+    were updated, not rebuilt) is not used: the Python coupling runs and the reason says so."""
+    monkeypatch.setattr(native, "_status", None)
+    monkeypatch.delattr(ext, "coupling_jacobian")
+    ok, reason = native.status()
+    assert not ok and reason == "its compiled coupling is out of date (no coupling_jacobian)"
 
 
 def test_a_law_of_ones_own_runs_the_python_coupling_without_a_word():

@@ -35,7 +35,8 @@ class _Sensors:
     After a step reduction the sample grid may lie a fraction δ of h (< h) before the step's
     start: the rotor speed is then taken back to t_k with its acceleration (an error of
     O(δ² ω'')); the wheel speeds and spring torques are those at the step's start (an error of
-    O(δ ω') — small beside the 1 ms sample)."""
+    O(δ ω') — small beside the 1 ms sample). With the compiled coupling the extension's
+    ``measure`` does ``fill``'s work for every wheelset (configured from ``bind``'s indices)."""
 
     def __init__(self, nodes: dict, drivetrain, vehicle_node, v0: float):
         self.nodes, self.vehicle_node, self.v0 = nodes, vehicle_node, v0
@@ -148,37 +149,40 @@ def group_measurement(measurements: list[Measurement]) -> Measurement:
 
 
 def _load_update(sim: Simulation, model: _Model, records: list):
-    """``update(t_k, V)`` of the wheel loads at a controller sample (axle_loads.py: from the
+    """``update(t_k, V, a)`` of the wheel loads at a controller sample (axle_loads.py: from the
     last force evaluation, held over the sample), None without load transfer."""
     transfer, loads = sim.axle_loads, model.wheel_loads
     if transfer is None or loads is None:
         return None
     patch = sim._patch_loads()
     native, coupling = model.native, model.coupling
-    if native is None:
-        assert coupling is not None  # built by Simulation._add_coupling before the sampler
-        last = coupling.contact_forces
-
-        def contact_forces() -> list:
-            return last
-
-    else:  # the compiled forces' last evaluation, and the new factors back to them
-        contact_forces = native.contact_forces
-    vehicle, system = model.vehicle_index, model.mbs.systemData
     records.append((0.0, *model.initial_loads))
-    # λ = Q / Q_0 and κ = λ^(−1/3) once per wheelset (its two contacts share Q and Q_0: the
-    # same values WheelLoads.set gives each), written into its lists in place
-    factor, creep_factor = loads.factor, loads.creep_factor
     q0 = patch[0]
     if any(p != q0 for p in patch):  # one patch load for every contact (Simulation's)
         raise ValueError("the load update assumes one static load Q_0 for every contact")
+
+    if native is not None:
+        # the compiled forces' last evaluation; λ, κ of each contact computed in the extension
+        # (set_wheelset_loads: the same operations as below, libm's pow for κ)
+        contact_forces, set_wheelset_loads = native.contact_forces, native.ext.set_wheelset_loads
+
+        def update_compiled(t_k: float, speed: float, accel: float) -> None:
+            q = transfer.sample_loads(contact_forces(), accel, speed)
+            if not set_wheelset_loads(q, q0):  # a wheel off the rail: WheelLoads.set raises
+                loads.set(sim._per_contact(q), patch)
+            records.append((t_k, *q))
+
+        return update_compiled
+
+    assert coupling is not None  # built by Simulation._add_coupling before the sampler
+    last = coupling.contact_forces
+    # λ = Q / Q_0 and κ = λ^(−1/3) once per wheelset (its two contacts share Q and Q_0: the
+    # same values WheelLoads.set gives each), written into its lists in place
+    factor, creep_factor = loads.factor, loads.creep_factor
     third = -1.0 / 3.0
 
-    def update(t_k: float, speed: float) -> None:
-        accel = 0.0
-        if vehicle >= 0:
-            accel = float(system.GetODE2Coordinates_tt(START_OF_STEP, copy=False)[vehicle])
-        q = transfer.sample_loads(contact_forces(), accel, speed)
+    def update(t_k: float, speed: float, accel: float) -> None:
+        q = transfer.sample_loads(last, accel, speed)
         k = 0
         for q_j in q:
             lam = q_j / q0
@@ -188,11 +192,83 @@ def _load_update(sim: Simulation, model: _Model, records: list):
             factor[k] = factor[k + 1] = lam
             creep_factor[k] = creep_factor[k + 1] = kappa
             k += 2
-        if native is not None:
-            native.set_loads()
         records.append((t_k, *q))
 
     return update
+
+
+def _python_sample(model: _Model, sensors: list[_Sensors], meas: list[Measurement], r: float):
+    """(read, set_values) of a controller sample with the Python coupling.
+
+    ``read(t_k, lag, with_accel)`` fills every wheelset's Measurement from Exudyn's state at
+    the step's start (``_Sensors.fill``, each PT2Motor's torque at t_k) and returns (V [m/s],
+    the vehicle's acceleration [m/s²] if ``with_accel`` (else 0), None or (wheelset, side,
+    slip [m/s]) of the first wheel slipping faster than RUNAWAY_SLIP). ``set_values(t_k,
+    M_set per motor)`` gives each PT2Motor its new set value and returns the new coefficients
+    (c_cos, c_sin) of every motor as one flat list (control/motor.py)."""
+    assert model.coupling is not None  # built by Simulation._add_coupling
+    motors, invalidate = model.motors, model.coupling.invalidate
+    reading = list(zip(sensors, meas, motors, strict=True))
+    wheel_speeds = [m.wheel_speeds for m in meas]
+    system: Any = model.mbs.systemData  # its stubs: lists; copy=False gives numpy views
+    vehicle = model.vehicle_index
+
+    def read(t_k: float, lag: float, with_accel: bool):
+        # Exudyn's state once for all wheelsets (_Sensors.state, fill)
+        q = system.GetODE2Coordinates(START_OF_STEP, copy=False).tolist()
+        v = system.GetODE2Coordinates_t(START_OF_STEP, copy=False).tolist()
+        accel = None
+        if lag > 0.0 or with_accel:
+            accel = system.GetODE2Coordinates_tt(START_OF_STEP, copy=False)
+        speed = 0.0
+        for measure, m, motor in reading:
+            speed = measure.fill(m, t_k, motor.torque(t_k), lag, q, v, accel)
+        a_vehicle = float(accel[vehicle]) if accel is not None and vehicle >= 0 else 0.0
+        for j, (right, left) in enumerate(wheel_speeds):
+            if abs(right * r - speed) > RUNAWAY_SLIP or abs(left * r - speed) > RUNAWAY_SLIP:
+                for side, omega in enumerate((right, left)):
+                    slip = omega * r - speed
+                    if abs(slip) > RUNAWAY_SLIP:
+                        return speed, a_vehicle, (j, side, slip)
+        return speed, a_vehicle, None
+
+    def set_values(t_k: float, values: list[float]) -> list[float]:
+        out: list[float] = []
+        for motor, value in zip(motors, values, strict=True):
+            motor.set_value(t_k, value)
+            out += (motor.c_cos, motor.c_sin)
+        invalidate()  # the coupling's cache: the new torques from the next step on
+        return out
+
+    return read, set_values
+
+
+def _compiled_sample(model: _Model):
+    """``_python_sample``'s (read, set_values) in the compiled coupling (_coupling.cpp,
+    ``measure`` and ``set_values``): one call each for all wheelsets, the same values.
+
+    ``measure`` reads Exudyn's state views (no copy) and writes each Measurement in place as
+    ``_Sensors.fill`` does (configured by ``_ControlSampler.install``); the PT2s' state (M, M')
+    at t_k is evaluated once for the measurement and the next set value (PT2Motor.state's M is
+    PT2Motor.torque's bit for bit); the Python PT2Motor objects take the compiled PT2s' final
+    state after the solve (``_ControlSampler.freeze``)."""
+    assert model.native is not None
+    ext, system = model.native.ext, model.mbs.systemData
+    measure = ext.measure
+
+    def read(t_k: float, lag: float, with_accel: bool):
+        accel = None
+        if lag > 0.0 or with_accel:
+            accel = system.GetODE2Coordinates_tt(START_OF_STEP, copy=False)
+        return measure(
+            t_k,
+            lag,
+            system.GetODE2Coordinates(START_OF_STEP, copy=False),
+            system.GetODE2Coordinates_t(START_OF_STEP, copy=False),
+            accel,
+        )
+
+    return read, ext.set_values
 
 
 class _GateState(TypedDict):
@@ -274,67 +350,61 @@ class _ControlSampler:
             "runaway": None,
         }
         self._state, self.t_s = state, sim.controller.sample_time
-        self.native = model.native
+        self.native, self._motors = model.native, model.motors
         self.error: BaseException | None = None
         self._frozen: dict | None = None
         assert model.coupling is not None  # built by Simulation._add_coupling
-        records, invalidate, motors = self.records, model.coupling.invalidate, model.motors
+        records = self.records
         t_s, tol, r = sim.controller.sample_time, self.tol, veh.wheel.radius
-        # built once, not per sample: per group its controller, its members' (motor, records)
+        # built once, not per sample: per group its controller, its members' motor indices
         # and their measurements (a group of one acts on its own: no group_measurement call)
         groups = [
-            (
-                controllers[g],
-                [(motors[j], records[j]) for j in members],
-                len(members) == 1,
-                [meas[j] for j in members],
-            )
+            (controllers[g], members, len(members) == 1, [meas[j] for j in members])
             for g, members in enumerate(ws.groups)
         ]
-        reading = list(zip(sensors, meas, motors, strict=True))
-        system: Any = model.mbs.systemData  # its stubs: lists; copy=False gives numpy views
-        wheel_speeds = [m.wheel_speeds for m in meas]
         labels = [f"{ws.names[j]} " if not ws.single else "" for j in range(ws.count)]
-        if model.native is not None:  # the compiled PT2s take the new coefficients
-            set_motor = model.native.ext.set_motor  # installed before the solve starts
-
-            def invalidate() -> None:
-                for j, m in enumerate(motors):
-                    set_motor(j, m.t0, m.m_set, m.c_cos, m.c_sin)
+        if model.native is None:
+            read, set_values = _python_sample(model, sensors, meas, r)
+        else:
+            read, set_values = _compiled_sample(model)
+        with_accel = update_loads is not None  # the load update needs the acceleration
+        values: list[float] = [0.0] * ws.count  # M_set per motor at this sample [Nm]
+        states: list[tuple] = [()] * ws.count  # its group controller's state
+        per_motor = list(enumerate(records))
 
         def take_sample(t_k: float, t0: float) -> bool:
             """The controllers' sample at t_k [s], in the step starting at t0 [s]; False stops
             the solve (a wheel ran away)."""
             lag = t0 - t_k if t0 - t_k > tol else 0.0
-            # Exudyn's state once for all wheelsets (_Sensors.state, fill)
-            q = system.GetODE2Coordinates(START_OF_STEP, copy=False).tolist()
-            v = system.GetODE2Coordinates_t(START_OF_STEP, copy=False).tolist()
-            accel = system.GetODE2Coordinates_tt(START_OF_STEP, copy=False) if lag > 0.0 else None
-            speed = 0.0
-            for measure, m, motor in reading:
-                speed = measure.fill(m, t_k, motor.torque(t_k), lag, q, v, accel)
+            speed, accel, runaway = read(t_k, lag, with_accel)
             if update_loads is not None:
-                update_loads(t_k, speed)
-            for ctrl, driven, one, measured in groups:
+                update_loads(t_k, speed, accel)
+            for ctrl, members, one, measured in groups:
                 try:
                     m_set = ctrl.step(measured[0] if one else group_measurement(measured))
                 except SimulationFailed as exc:  # an FMU's failed step: raised by _solve
                     self.error = exc
                     return False
                 ctrl_state = ctrl.state()
-                for motor, rec in driven:
-                    motor.set_value(t_k, m_set)
-                    rec.append((t_k, m_set, motor.c_cos, motor.c_sin, *ctrl_state))
-            invalidate()
-            for j, (right, left) in enumerate(wheel_speeds):
-                if abs(right * r - speed) > RUNAWAY_SLIP or abs(left * r - speed) > RUNAWAY_SLIP:
-                    for side, omega in zip(SIDES, (right, left), strict=True):
-                        slip = omega * r - speed
-                        if abs(slip) > RUNAWAY_SLIP:
-                            state["runaway"] = (f"{labels[j]}{side}", t0, slip)
-                            return False  # stop: reported as a run-away by Simulation._solve
+                for j in members:
+                    values[j], states[j] = m_set, ctrl_state
+            coefs = set_values(t_k, values)  # (c_cos, c_sin) of each motor, flat
+            for j, rec in per_motor:
+                rec.append((t_k, values[j], coefs[2 * j], coefs[2 * j + 1], *states[j]))
+            if runaway is not None:  # stop: reported as a run-away by Simulation._solve
+                j, side, slip = runaway
+                state["runaway"] = (f"{labels[j]}{SIDES[side]}", t0, slip)
+                return False
             return True
 
+        # the compiled sensors' configuration (installed with the gate, after the coupling's)
+        self._sensor_config = (
+            [(m, s.rotor, s.wheels, s.springs, s.axle) for s, m in zip(sensors, meas, strict=True)],
+            model.vehicle_index,
+            sc.initial_speed,
+            r,
+            RUNAWAY_SLIP,
+        )
         self.take_sample, self.progress = take_sample, progress
         self.pre_step = _python_pre_step(state, take_sample, t_s, tol, progress)
 
@@ -355,6 +425,7 @@ class _ControlSampler:
             mbs.SetPreStepUserFunction(self.pre_step)
             return
         ext = self.native.ext
+        ext.configure_sensors(*self._sensor_config)
         ext.configure_gate(self.t_s, self.tol, self.on_sample, self.progress)
         mbs.SetPreStepUserFunction(ext.gate_pre_step)
 
@@ -364,8 +435,14 @@ class _ControlSampler:
         return self.native.ext.gate_state()
 
     def freeze(self) -> None:
-        """Keep the compiled gate's counts (before the extension is released)."""
+        """Keep the compiled gate's counts and give the Python PT2 motors the compiled PT2s'
+        final state (before the extension is released)."""
         self._frozen = dict(self._gate())
+        if self.native is not None:
+            for motor, (t0, m_set, c_cos, c_sin) in zip(
+                self._motors, self.native.ext.motor_states(), strict=True
+            ):
+                motor.t0, motor.m_set, motor.c_cos, motor.c_sin = t0, m_set, c_cos, c_sin
 
     @property
     def reductions(self) -> int:

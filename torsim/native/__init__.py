@@ -1,19 +1,27 @@
-"""The optional compiled coupling: contact forces, resistance, PT2 torques and the preStep gate
-in C++ (``_coupling.cpp``), called by Exudyn's Newton loop without Python.
+"""The optional compiled coupling: contact forces, resistance, PT2 torques, their analytic
+Jacobian and the preStep gate in C++ (``_coupling.cpp``), called by Exudyn's Newton loop without
+Python; and the controller sample's per-wheelset work (sensors, PT2 set values, load factors),
+one extension call each per sample for all wheelsets.
 
 Why it is fast (docs/performance.md): at the converged step Exudyn calls the coupling's force
-function ~3.1 times a step, and a call into Python costs ~1.7 µs before any physics. Exudyn's
-user-function slots are pybind11 ``std::function`` arguments, and pybind11 2.x (>= 2.10, < 3)
-hands a *stateless* pybind11-bound function of exactly the slot's C++ signature to the solver as
-the raw function pointer — no Python in between. pybind11 3 no longer does (the solve then
-fails with "incompatible function arguments"), hence the build requirement ``pybind11>=2.10,<3``.
+function ~3.1 times a step and renews its Jacobian in 10–26 % of the steps, and a call into
+Python costs ~1.7 µs before any physics. Exudyn's user-function slots are pybind11
+``std::function`` arguments, and pybind11 2.x (>= 2.10, < 3) hands a *stateless* pybind11-bound
+function of exactly the slot's C++ signature to the solver as the raw function pointer — no
+Python in between: the force slot's ``std::vector<double>(const MainSystem&, double, int,
+std::vector<double>, std::vector<double>)`` and the Jacobian slot's ``py::object(const
+MainSystem&, double, int, std::vector<double>, std::vector<double>, double, double)`` (a numpy
+array filled in C++). pybind11 3 no longer does (the solve then fails with "incompatible
+function arguments"), hence the build requirement ``pybind11>=2.10,<3``.
 
 Whether it is used: :func:`status` checks once per process, cheaply, before the first run —
-the extension imports, its slot function called from Python refuses (TypeError: so Exudyn cannot
-be calling it through Python), and a tiny Exudyn system solved with it gives the solution the
-same system gives with a Python function. If any of that fails — the extension was not built
-(no compiler at install time), cannot be loaded, or the installed Exudyn/pybind11 no longer pass
-the function through — torsim runs its Python coupling and says so once (a warning).
+the extension imports, its slot functions called from Python refuse (TypeError: so Exudyn
+cannot be calling them through Python), and a tiny Exudyn system solved with the compiled force
+and Jacobian gives the solution the same system gives with Python functions (a Jacobian every
+step; both compiled functions must have been called). If any of that fails — the extension was
+not built (no compiler at install time), cannot be loaded, or the installed Exudyn/pybind11 no
+longer pass the functions through — torsim runs its Python coupling and says so once (a
+warning).
 ``TORSIM_COUPLING=python`` in the environment chooses the Python coupling without a word (the
 benchmarks compare both this way). A contact law of one's own always runs the Python coupling
 (:func:`torsim.native.coupling.law_spec` knows only the built-ins).
@@ -28,34 +36,57 @@ import warnings
 
 ENV = "TORSIM_COUPLING"  # "python": always the Python coupling; anything else: compiled if it can
 
+# what torsim calls in the extension beyond configure/release (a build from older sources lacks
+# some: then the Python coupling runs, and the warning says to reinstall)
+REQUIRED = (
+    "coupling_forces",
+    "coupling_jacobian",
+    "gate_pre_step",
+    "probe_jacobian",
+    "measure",
+    "set_values",
+    "set_wheelset_loads",
+)
+
 _status: tuple[bool, str] | None = None
 _said = False
 
 
 def _probe(module) -> str | None:
-    """None if Exudyn calls ``module.probe_force`` directly, else why not."""
+    """None if Exudyn calls ``module.probe_force`` and ``module.probe_jacobian`` directly,
+    else why not."""
     import exudyn as exu
     import exudyn.itemInterface as eii
     import numpy as np
 
-    try:
-        module.probe_force(None, 0.0, 0, [0.0], [0.0])
-    except TypeError:
-        pass
-    else:  # pragma: no cover - a build that registered MainSystem would be called via Python
-        return "its slot function is callable from Python (it would not bypass Python)"
+    for call in (
+        lambda: module.probe_force(None, 0.0, 0, [0.0], [0.0]),
+        lambda: module.probe_jacobian(None, 0.0, 0, [0.0], [0.0], 1.0, 1.0),
+    ):
+        try:
+            call()
+        except TypeError:
+            pass
+        else:  # pragma: no cover - a build that registered MainSystem would be called via Python
+            return "its slot function is callable from Python (it would not bypass Python)"
 
-    def solve(force) -> float:
+    def solve(force, jacobian) -> float:
         ex = exu.SystemContainer()
         mbs = ex.AddSystem()
         node = mbs.AddNode(eii.Node1D(referenceCoordinates=[0.0], initialCoordinates=[1.0]))
         mbs.AddObject(
-            eii.ObjectGenericODE2(nodeNumbers=[node], massMatrix=np.eye(1), forceUserFunction=force)
+            eii.ObjectGenericODE2(
+                nodeNumbers=[node],
+                massMatrix=np.eye(1),
+                forceUserFunction=force,
+                jacobianUserFunction=jacobian,
+            )
         )
         mbs.Assemble()
         s = exu.SimulationSettings()
         s.timeIntegration.endTime, s.timeIntegration.numberOfSteps = 0.02, 20
         s.timeIntegration.verboseMode = 0
+        s.timeIntegration.newton.modifiedNewtonJacUpdatePerStep = True  # a Jacobian each step
         s.solution.file.write = False
         exu.SolveDynamic(mbs, s, solverType=exu.DynamicSolverType.GeneralizedAlpha)
         return float(mbs.systemData.GetODE2Coordinates()[0])
@@ -63,15 +94,19 @@ def _probe(module) -> str | None:
     printing = exu.config.printToConsole
     exu.config.printToConsole = False
     try:
-        calls = module.probe_count()
-        compiled = solve(module.probe_force)
+        calls, jacobians = module.probe_count(), module.probe_jacobian_count()
+        compiled = solve(module.probe_force, module.probe_jacobian)
     except Exception as exc:  # noqa: BLE001 - e.g. "incompatible function arguments"
         return f"Exudyn did not accept the compiled function ({str(exc).strip()[:120]})"
     finally:
         exu.config.printToConsole = printing
-    python = solve(lambda mbs, t, item, q, q_t: [-1000.0 * q[0] - 10.0 * q_t[0]])
-    if module.probe_count() == calls or compiled != python:
-        return "Exudyn's solve with the compiled function did not use it"
+    python = solve(
+        lambda mbs, t, item, q, q_t: [-1000.0 * q[0] - 10.0 * q_t[0]],
+        lambda mbs, t, item, q, q_t, f_q, f_qt: [[1000.0 * f_q + 10.0 * f_qt]],
+    )
+    used = module.probe_count() > calls and module.probe_jacobian_count() > jacobians
+    if not used or compiled != python:
+        return "Exudyn's solve with the compiled functions did not use them"
     return None
 
 
@@ -86,7 +121,12 @@ def status() -> tuple[bool, str]:
             why = "not built" if "cannot import name" in str(exc) else f"not loadable: {exc}"
             _status = (False, f"its compiled coupling is {why}")
         else:
-            reason = _probe(_coupling)
+            missing = [name for name in REQUIRED if not hasattr(_coupling, name)]
+            reason: str | None = None
+            if missing:  # an extension built from older sources (an editable install, pulled)
+                reason = f"its compiled coupling is out of date (no {missing[0]})"
+            else:
+                reason = _probe(_coupling)
             _status = (True, "compiled") if reason is None else (False, reason)
     return _status
 

@@ -1,6 +1,8 @@
 // torsim's compiled coupling: the contact forces, the train resistance and the PT2 motor torques
-// of the coupling object, and the preStep gate of the controller, as functions that Exudyn's
-// solver calls without Python (torsim/native/__init__.py, docs/performance.md).
+// of the coupling object and their analytic Jacobian, and the preStep gate of the controller, as
+// functions that Exudyn's solver calls without Python (torsim/native/__init__.py,
+// docs/performance.md); and the per-sample work of the sampler that scales with the number of
+// wheelsets (sensors, PT2 set values, load factors), called from Python once per sample.
 //
 // How Exudyn calls them without Python: Exudyn's user-function slots are pybind11
 // std::function arguments. pybind11 2.x (>= 2.10, < 3) does not wrap a *stateless* function that
@@ -11,7 +13,11 @@
 // did not go through Python.
 //
 // Stateless means: the configuration lives in this module's globals, set from Python before a
-// solve (configure, set_motor, configure_gate) — one compiled coupling per process at a time.
+// solve (configure, set_motor, set_loads, configure_sensors, configure_gate) — one compiled
+// coupling per process at a time.
+//
+// The Jacobian slot returns a py::object: a numpy array filled here under the GIL (acquired, a
+// mere check where the calling thread holds it already), which Exudyn copies into its matrix.
 //
 // Every formula is the one of the Python coupling (torsim/coupling.py, model/contact.py,
 // model/creep_laws.py, model/resistance.py, control/motor.py), written with the same operations
@@ -21,6 +27,7 @@
 // motors and 2N contacts, each with its wheel coordinate, creep coordinate, track and offset.
 
 #include <pybind11/functional.h>
+#include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
@@ -63,6 +70,14 @@ struct Law {
         return c0[i] + d * (c1[i] + d * (c2[i] + d * c3[i]));
     }
 
+    double phi_prime(double x) const {  // x >= 0: the interpolant's own derivative
+        if (x >= u_sat) return 0.0;
+        long i = static_cast<long>(x * inv_du);
+        i = i > last ? last : i;
+        double d = x - static_cast<double>(i) * du;
+        return c1[i] + d * (2.0 * c2[i] + d * 3.0 * c3[i]);
+    }
+
     // fast_force(w, V, C1) [N]: the steady law at slip velocity w and speed V
     double steady(double w, double v, double c1_) const {
         switch (kind) {
@@ -100,6 +115,84 @@ struct Law {
                 return stiffness * xi;
         }
     }
+
+    // fast_slopes(w, V, C1): (∂F/∂w, ∂F/∂V) [N s/m] of the steady law (the Jacobian)
+    void steady_slopes(double w, double v, double c1_, double& f_w, double& f_v) const {
+        double v_reg2 = v * v + vmin2;
+        double v_reg = std::sqrt(v_reg2);
+        switch (kind) {
+            case POLACH: {
+                double s = w / v_reg;
+                double scale = mu0 * c1_;
+                double decay = scale * one_minus_a * std::exp(-b * (w >= 0.0 ? w : -w));
+                double mu = decay + scale * a_inf;
+                if (mu <= 0.0) {
+                    f_w = 0.0, f_v = 0.0;
+                    return;
+                }
+                double mu_w = w > 0.0 ? -b * decay : w < 0.0 ? b * decay : 0.0;
+                double eps = eps_coef * s / mu;
+                double ka_eps = ka * eps, ks_eps = ks * eps;
+                double den = 1.0 + ka_eps * ka_eps;
+                double g = ka_eps / den + std::atan(ks_eps);
+                double g_eps =
+                    ka * (1.0 - ka_eps * ka_eps) / (den * den) + ks / (1.0 + ks_eps * ks_eps);
+                double eps_w = eps_coef * (mu / v_reg - s * mu_w) / (mu * mu);
+                double eps_v = -eps_coef * s * v / (v_reg2 * mu);
+                f_w = k * (mu_w * g + mu * g_eps * eps_w);
+                f_v = k * mu * g_eps * eps_v;
+                return;
+            }
+            case FASTSIM: {
+                double s = w / v_reg, f_s, unused;
+                creep_slopes(s, w, c1_, f_s, unused);
+                f_w = f_s / v_reg;
+                f_v = -f_s * s * v / v_reg2;
+                return;
+            }
+            default:  // KALKER
+                f_w = stiffness / v_reg;
+                f_v = -stiffness * w * v / (v_reg2 * v_reg);
+        }
+    }
+
+    // fast_creep_slopes(ξ, w, C1): (∂F/∂ξ [N], ∂F/∂w at fixed ξ [N s/m])
+    void creep_slopes(double xi, double w, double c1_, double& f_xi, double& f_w) const {
+        switch (kind) {
+            case POLACH: {
+                double scale = mu0 * c1_;
+                double decay = scale * one_minus_a * std::exp(-b * (w >= 0.0 ? w : -w));
+                double mu = decay + scale * a_inf;
+                if (mu <= 0.0) {
+                    f_xi = 0.0, f_w = 0.0;
+                    return;
+                }
+                double mu_w = w > 0.0 ? -b * decay : w < 0.0 ? b * decay : 0.0;
+                double eps = eps_coef * xi / mu;
+                double ka_eps = ka * eps, ks_eps = ks * eps;
+                double den = 1.0 + ka_eps * ka_eps;
+                double g = ka_eps / den + std::atan(ks_eps);
+                double g_eps =
+                    ka * (1.0 - ka_eps * ka_eps) / (den * den) + ks / (1.0 + ks_eps * ks_eps);
+                f_xi = k * g_eps * eps_coef;
+                f_w = k * mu_w * (g - eps * g_eps);
+                return;
+            }
+            case FASTSIM: {
+                double mu_q = mu0q * c1_;
+                if (mu_q <= 0.0) {
+                    f_xi = 0.0, f_w = 0.0;
+                    return;
+                }
+                double u = stiffness * xi / mu_q;
+                f_xi = stiffness * phi_prime(u >= 0.0 ? u : -u);  // φ' even; no μ(w)
+                f_w = 0.0;
+                return;
+            }
+            default:  // KALKER
+                f_xi = stiffness, f_w = 0.0;
+        }
+    }
 };
 
 // The law and C1 of one rail along the track (scenario.py, AdhesionProfile): sections by
@@ -112,18 +205,47 @@ struct Track {
 struct Contact {
     int wheel, creep, track;  // coordinate indices in the coupling object; the track's index
     double offset;            // [m] along the vehicle
+    int wheelset;             // its wheelset's index (the load update per wheelset)
     // its load Q as λ = Q / Q_0 on the laws' static load Q_0, and κ = λ^(-1/3) (axle-load
     // transfer, torsim/coupling.py WheelLoads: F(s, w; Q) = λ F(κ s, w; Q_0))
     double lam = 1.0, kap = 1.0;
 };
 
-struct Motor {  // PT2 solved exactly per sample (control/motor.py)
+struct Motor {  // PT2 solved exactly per sample (control/motor.py, PT2Motor)
     int rotor;
     double sigma, wd, t0, m_set, c_cos, c_sin;
-    double torque(double t) const {
+    // the state (M, M') at the last controller sample (sample_motors), for set_values
+    double sample_t = NaN, sample_torque = 0.0, sample_rate = 0.0;
+
+    double torque(double t) const {  // PT2Motor.torque
         double tau = t - t0;
         double wt = wd * tau;
         return m_set + std::exp(-sigma * tau) * (c_cos * std::cos(wt) + c_sin * std::sin(wt));
+    }
+
+    // PT2Motor.state: (M [Nm], dM/dt [Nm/s]) at t; its M is torque(t) bit for bit (the same
+    // operations), so one evaluation serves the measurement and the next set value
+    void state(double t, double& m, double& rate) const {
+        double tau = t - t0;
+        double e = std::exp(-sigma * tau);
+        double c = std::cos(wd * tau), s = std::sin(wd * tau);
+        m = m_set + e * (c_cos * c + c_sin * s);
+        rate = e * ((c_sin * wd - sigma * c_cos) * c - (c_cos * wd + sigma * c_sin) * s);
+    }
+
+    // PT2Motor.set_value: a new set value [Nm] from t on, the state at t carried over
+    void set_value(double t, double value) {
+        double m, rate;
+        if (t == sample_t) {
+            m = sample_torque, rate = sample_rate;
+        } else {
+            state(t, m, rate);
+        }
+        double delta = m - value;
+        t0 = t, m_set = value;
+        c_cos = delta;
+        c_sin = (rate + sigma * delta) / wd;
+        sample_t = NaN;
     }
 };
 
@@ -142,7 +264,7 @@ struct Coupling {
     std::vector<double> torques, c1s;
     std::vector<int> law_of;
     std::vector<double> last;  // F_k [N] of the last evaluation (the load transfer reads it)
-    long evaluations = 0;
+    long evaluations = 0, jacobians = 0;  // calls of the force and the Jacobian function
 };
 
 Coupling C;
@@ -217,6 +339,109 @@ std::vector<double> evaluate(double t, const std::vector<double>& q, const std::
     return out;
 }
 
+// ∂F_res/∂V [N s/m] (coupling.py, _resistance_slope). cosh(arg)**2 in Python is libm's pow:
+// called through a volatile exponent so that the compiler does not turn it into a product.
+volatile double two = 2.0;
+volatile double third = -1.0 / 3.0;  // κ = λ^(-1/3): libm's pow, as Python's ** calls it
+
+double resistance_slope(double speed) {
+    double arg = (speed >= 0.0 ? speed : -speed) / C.v_eps;
+    double sech2 = arg > 30.0 ? 0.0 : 1.0 / std::pow(std::cosh(arg), two);
+    return C.f_roll / C.v_eps * sech2 + 2.0 * C.c_air * std::abs(speed);
+}
+
+// The analytic Jacobian −∂f/∂q_t · f_qt (coupling.py, ``jacobian`` of coupling_functions and
+// of _transient_functions): the same entries, the same operations in the same order, written
+// into ``jac`` (size × size, row-major, zeroed by the caller). The forces depend on q only
+// through the piecewise constant track sections: no f_q term.
+void jacobian_into(double t, const std::vector<double>& q, const std::vector<double>& q_t,
+                   double f_qt, double* jac) {
+    ++C.jacobians;
+    const int n = C.size, iv = C.vehicle;
+    const bool hold = C.hold;
+    double speed = hold ? C.v0 : q_t[iv];
+    if (t != C.stamp) refresh(t, hold ? C.v0 * t : q[iv]);
+    double r = C.r, dsum = 0.0;
+    auto at = [jac, n](int row, int col) -> double& { return jac[row * n + col]; };
+    if (C.transient) {
+        double v_reg = std::sqrt(speed * speed + C.vmin2);
+        double dvreg = speed / v_reg;  // ∂V_reg/∂V
+        double k_ = f_qt, kr = f_qt * r, kv = f_qt * C.scale;
+        for (std::size_t k = 0; k < C.contacts.size(); ++k) {
+            const Contact& ct = C.contacts[k];
+            const Law& L = C.laws[C.law_of[k]];
+            int i = ct.wheel, c = ct.creep;
+            double xi = q_t[c], f_xi, f_w;
+            if (C.loaded) {  // coupling.py _loaded: λ F(κ ξ, w)
+                double lam = ct.lam, kap = ct.kap, g_xi, g_w;
+                L.creep_slopes(kap * xi, v_reg * xi, C.c1s[k], g_xi, g_w);
+                f_xi = lam * kap * g_xi, f_w = lam * g_w;
+            } else {
+                L.creep_slopes(xi, v_reg * xi, C.c1s[k], f_xi, f_w);
+            }
+            // F = F(ξ, V_reg ξ): total derivatives in ξ and in V (through V_reg)
+            double d_xi = f_xi + f_w * v_reg;
+            at(i, c) = kr * d_xi;
+            at(c, i) = -kv * r;
+            at(c, c) = kv * v_reg;
+            if (!hold) {
+                double d_v = f_w * xi * dvreg;
+                at(i, iv) = kr * d_v;
+                at(iv, c) = -k_ * d_xi;
+                at(c, iv) = kv * (1.0 + dvreg * xi);
+                dsum += d_v;
+            }
+        }
+        if (!hold) at(iv, iv) = -k_ * (dsum - resistance_slope(speed));
+        return;
+    }
+    double r2 = r * r, fr = f_qt * r;
+    for (std::size_t k = 0; k < C.contacts.size(); ++k) {
+        const Contact& ct = C.contacts[k];
+        const Law& L = C.laws[C.law_of[k]];
+        int i = ct.wheel;
+        double w = q_t[i] * r - speed, f_w, f_v;
+        if (C.loaded) {  // coupling.py _loaded: (∂F/∂w, ∂F/∂V) of λ F(κ w / V_reg, w)
+            double lam = ct.lam, kap = ct.kap, g_xi, g_w;
+            double v_reg2 = speed * speed + L.vmin2;
+            double v_reg = std::sqrt(v_reg2);
+            double s = w / v_reg;
+            L.creep_slopes(kap * s, w, C.c1s[k], g_xi, g_w);
+            f_w = lam * (kap * g_xi / v_reg + g_w);
+            f_v = -lam * kap * g_xi * s * speed / v_reg2;
+        } else {
+            L.steady_slopes(w, speed, C.c1s[k], f_w, f_v);
+        }
+        at(i, i) = f_qt * r2 * f_w;
+        if (!hold) {
+            double d = f_v - f_w;  // d/dV at fixed ω (w = ω r − V)
+            at(i, iv) = fr * d;
+            at(iv, i) = -fr * f_w;
+            dsum += d;
+        }
+    }
+    if (!hold) at(iv, iv) = -f_qt * (dsum - resistance_slope(speed));
+}
+
+py::array_t<double> jacobian_array(double t, const std::vector<double>& q,
+                                   const std::vector<double>& q_t, double f_qt) {
+    const py::ssize_t n = C.size;
+    py::array_t<double> out({n, n});
+    double* data = out.mutable_data();
+    std::fill(data, data + n * n, 0.0);
+    jacobian_into(t, q, q_t, f_qt, data);
+    return out;
+}
+
+// Exudyn's ObjectGenericODE2.jacobianUserFunction: (mbs, t, itemNumber, q, q_t, fODE2,
+// fODE2_t) -> the matrix, here a numpy array filled in C++ (no Python frame; the GIL is held
+// for the array, as Exudyn holds it for a Python user function)
+py::object coupling_jacobian(const MainSystem&, double t, int, std::vector<double> q,
+                             std::vector<double> q_t, double, double f_qt) {
+    py::gil_scoped_acquire gil;
+    return jacobian_array(t, q, q_t, f_qt);
+}
+
 // Exudyn's ObjectGenericODE2.forceUserFunction: (mbs, t, itemNumber, q, q_t) -> forces
 std::vector<double> coupling_forces(const MainSystem&, double t, int, std::vector<double> q,
                                     std::vector<double> q_t) {
@@ -255,12 +480,148 @@ bool gate_pre_step(const MainSystem&, double t) {
     return true;
 }
 
+void require_ready();
+
+// The sensors of a controller sample (sampler.py, _Sensors.fill and the run-away check) for
+// every wheelset in one call, with the PT2s' torques at t_k (Motor::state, kept for
+// set_values): read from Exudyn's state views (numpy arrays, no copy), written into each
+// wheelset's Measurement (control/base.py) in place, as _Sensors.fill writes it.
+struct WheelsetSensors {
+    py::object m, speeds, torques;  // its Measurement and that Measurement's two lists
+    int rotor, wheels[2], axle;
+    std::vector<int> a, b;           // each spring's two coordinates
+    std::vector<double> k, d;        // its stiffness [Nm/rad] and damping [Nm s/rad]
+};
+
+struct Sensors {
+    std::vector<WheelsetSensors> ws;
+    int vehicle = -1;
+    double v0 = 0.0, r = 0.0, runaway = 0.0;
+};
+
+Sensors S;
+
+// the Measurement's attribute names, interned once (kept for the process's life)
+PyObject *TIME = nullptr, *ROTOR_SPEED, *MOTOR_TORQUE, *AXLE_TORQUE, *VEHICLE_SPEED;
+
+void set_float(py::handle obj, PyObject* name, double value) {
+    PyObject* f = PyFloat_FromDouble(value);
+    int failed = f == nullptr || PyObject_SetAttr(obj.ptr(), name, f) != 0;
+    Py_XDECREF(f);
+    if (failed) throw py::error_already_set();
+}
+
+void set_item(py::handle list, Py_ssize_t i, double value) {
+    // PyList_SetItem steals the new float and releases the old item (a slice assignment of
+    // the same length in Python: the list itself stays the one the controller holds)
+    if (PyList_SetItem(list.ptr(), i, PyFloat_FromDouble(value)) != 0) throw py::error_already_set();
+}
+
+// measure(t_k, lag, q, v, a) -> (V [m/s], the vehicle's acceleration [m/s²] (0 if a is None or
+// the speed is held), None or (wheelset, side, slip [m/s]) of the first wheel that ran away)
+py::tuple measure(double t, double lag, py::array_t<double> q_arr, py::array_t<double> v_arr,
+                  py::object a_obj) {
+    require_ready();
+    auto q = q_arr.unchecked<1>();
+    auto v = v_arr.unchecked<1>();
+    py::array_t<double> a_arr;
+    bool has_a = !a_obj.is_none();
+    if (has_a) a_arr = a_obj.cast<py::array_t<double>>();
+    if (lag > 0.0 && !has_a) throw std::invalid_argument("a lag needs the accelerations");
+    double speed = 0.0;
+    for (std::size_t j = 0; j < S.ws.size(); ++j) {
+        const WheelsetSensors& w = S.ws[j];
+        Motor& mo = C.motors[j];
+        mo.state(t, mo.sample_torque, mo.sample_rate);
+        mo.sample_t = t;
+        double rotor_speed = v(w.rotor);
+        if (lag > 0.0) rotor_speed -= lag * a_arr.at(w.rotor);
+        set_float(w.m, TIME, t);
+        set_float(w.m, ROTOR_SPEED, rotor_speed);
+        set_float(w.m, MOTOR_TORQUE, mo.sample_torque);
+        set_item(w.speeds, 0, v(w.wheels[0]));
+        set_item(w.speeds, 1, v(w.wheels[1]));
+        double axle = 0.0;
+        for (std::size_t i = 0; i < w.a.size(); ++i) {
+            int a = w.a[i], b = w.b[i];
+            double torque = w.k[i] * (q(a) - q(b)) + w.d[i] * (v(a) - v(b));
+            set_item(w.torques, static_cast<Py_ssize_t>(i), torque);
+            if (static_cast<int>(i) == w.axle) axle = torque;
+        }
+        set_float(w.m, AXLE_TORQUE, axle);
+        speed = S.vehicle < 0 ? S.v0 : v(S.vehicle);
+        set_float(w.m, VEHICLE_SPEED, speed);
+    }
+    double accel = has_a && S.vehicle >= 0 ? a_arr.at(S.vehicle) : 0.0;
+    py::object runaway = py::none();
+    for (std::size_t j = 0; j < S.ws.size() && runaway.is_none(); ++j) {
+        for (int side = 0; side < 2; ++side) {
+            double slip = v(S.ws[j].wheels[side]) * S.r - speed;
+            if (std::abs(slip) > S.runaway) {
+                runaway = py::make_tuple(j, side, slip);
+                break;
+            }
+        }
+    }
+    return py::make_tuple(speed, accel, runaway);
+}
+
+void configure_sensors(const std::vector<py::tuple>& wheelsets, int vehicle, double v0,
+                       double radius, double runaway) {
+    require_ready();
+    if (wheelsets.size() != C.motors.size())
+        throw std::invalid_argument("one wheelset's sensors per motor");
+    if (TIME == nullptr) {
+        TIME = PyUnicode_InternFromString("time");
+        ROTOR_SPEED = PyUnicode_InternFromString("rotor_speed");
+        MOTOR_TORQUE = PyUnicode_InternFromString("motor_torque");
+        AXLE_TORQUE = PyUnicode_InternFromString("axle_torque");
+        VEHICLE_SPEED = PyUnicode_InternFromString("vehicle_speed");
+    }
+    Sensors s;
+    s.vehicle = vehicle, s.v0 = v0, s.r = radius, s.runaway = runaway;
+    for (const auto& t : wheelsets) {
+        WheelsetSensors w;
+        w.m = t[0];
+        w.speeds = w.m.attr("wheel_speeds");
+        w.torques = w.m.attr("spring_torques");
+        w.rotor = t[1].cast<int>();
+        auto wheels = t[2].cast<std::vector<int>>();
+        if (wheels.size() != 2) throw std::invalid_argument("two wheels per wheelset");
+        w.wheels[0] = wheels[0], w.wheels[1] = wheels[1];
+        for (const auto& spring : t[3].cast<std::vector<py::tuple>>()) {
+            w.a.push_back(spring[0].cast<int>());
+            w.b.push_back(spring[1].cast<int>());
+            w.k.push_back(spring[2].cast<double>());
+            w.d.push_back(spring[3].cast<double>());
+        }
+        w.axle = t[4].cast<int>();
+        if (!PyList_Check(w.speeds.ptr()) || PyList_Size(w.speeds.ptr()) != 2 ||
+            !PyList_Check(w.torques.ptr()) ||
+            PyList_Size(w.torques.ptr()) != static_cast<Py_ssize_t>(w.a.size()))
+            throw std::invalid_argument("a Measurement's lists do not fit its sensors");
+        s.ws.push_back(std::move(w));
+    }
+    S = std::move(s);
+}
+
 // The probe of torsim.native.check(): one spring-damper coordinate, counted.
 long probe_count = 0;
 std::vector<double> probe_force(const MainSystem&, double, int, std::vector<double> q,
                                 std::vector<double> q_t) {
     ++probe_count;
     return {-1000.0 * q[0] - 10.0 * q_t[0]};
+}
+
+// ... and its Jacobian −∂f/∂q f_q − ∂f/∂q_t f_qt as a numpy array filled in C++, counted
+long probe_jacobian_count = 0;
+py::object probe_jacobian(const MainSystem&, double, int, std::vector<double>,
+                          std::vector<double>, double f_q, double f_qt) {
+    ++probe_jacobian_count;
+    py::gil_scoped_acquire gil;
+    py::array_t<double> out({py::ssize_t(1), py::ssize_t(1)});
+    out.mutable_data()[0] = 1000.0 * f_q + 10.0 * f_qt;
+    return out;
 }
 
 Law make_law(const py::dict& d) {
@@ -346,8 +707,10 @@ void configure(int size, int vehicle, double hold_speed, double radius, py::tupl
         c.tracks.push_back(tr);
     }
     for (const auto& ct : contacts) {
-        Contact k{ct[0].cast<int>(), ct[1].cast<int>(), ct[2].cast<int>(), ct[3].cast<double>()};
+        Contact k{ct[0].cast<int>(), ct[1].cast<int>(), ct[2].cast<int>(), ct[3].cast<double>(),
+                  ct[4].cast<int>()};
         check_index(k.wheel, size, "wheel");
+        check_index(k.wheelset, static_cast<int>(motors.size()), "wheelset");
         if (c.transient) check_index(k.creep, size, "creep");
         check_index(k.track, static_cast<int>(c.tracks.size()), "track");
         c.contacts.push_back(k);
@@ -379,13 +742,19 @@ PYBIND11_MODULE(_coupling, m) {
                                          std::to_string(PYBIND11_VERSION_PATCH));
     // the slot functions: Exudyn calls them without Python; from Python they raise TypeError
     m.def("coupling_forces", &coupling_forces);
+    m.def("coupling_jacobian", &coupling_jacobian);
     m.def("gate_pre_step", &gate_pre_step);
     m.def("probe_force", &probe_force);
     m.def("probe_count", [] { return probe_count; });
+    m.def("probe_jacobian", &probe_jacobian);
+    m.def("probe_jacobian_count", [] { return probe_jacobian_count; });
 
     m.def("configure", &configure);
+    m.def("configure_sensors", &configure_sensors);
+    m.def("measure", &measure);
     m.def("release", [] {
         C = Coupling();
+        S = Sensors();
         G.on_sample = py::none();
         G.on_progress = py::none();
         G.ready = false;
@@ -396,6 +765,39 @@ PYBIND11_MODULE(_coupling, m) {
         Motor& mo = C.motors[j];
         mo.t0 = t0, mo.m_set = m_set, mo.c_cos = c_cos, mo.c_sin = c_sin;
         C.stamp = NaN;  // the cache's invalidate: the torque is recomputed at the next step
+    });
+    // the controller sample's PT2 work for every motor in one call each (sampler.py):
+    // sample_motors(t_k) -> M_j(t_k) per motor (the measurement), its state kept;
+    // set_values(t_k, M_set per motor) -> [c_cos_0, c_sin_0, c_cos_1, ...] (the records)
+    m.def("sample_motors", [](double t) {
+        require_ready();
+        std::vector<double> out(C.motors.size());
+        for (std::size_t j = 0; j < C.motors.size(); ++j) {
+            Motor& mo = C.motors[j];
+            mo.state(t, mo.sample_torque, mo.sample_rate);
+            mo.sample_t = t;
+            out[j] = mo.sample_torque;
+        }
+        return out;
+    });
+    m.def("set_values", [](double t, const std::vector<double>& values) {
+        require_ready();
+        if (values.size() != C.motors.size())
+            throw std::invalid_argument("one set value per motor");
+        std::vector<double> out(2 * C.motors.size());
+        for (std::size_t j = 0; j < C.motors.size(); ++j) {
+            Motor& mo = C.motors[j];
+            mo.set_value(t, values[j]);
+            out[2 * j] = mo.c_cos, out[2 * j + 1] = mo.c_sin;
+        }
+        C.stamp = NaN;  // the torques are recomputed at the next step
+        return out;
+    });
+    m.def("motor_states", [] {
+        require_ready();
+        std::vector<py::tuple> out;
+        for (const Motor& mo : C.motors) out.push_back(py::make_tuple(mo.t0, mo.m_set, mo.c_cos, mo.c_sin));
+        return out;
     });
     m.def("motor_torque", [](std::size_t j, double t) {
         require_ready();
@@ -409,12 +811,13 @@ PYBIND11_MODULE(_coupling, m) {
             throw std::invalid_argument("q and q_t must have the coupling's size");
         return evaluate(t, q, q_t);
     });
-    // the cached step's (law index, C1) per contact, refreshed at (t, x) if t is a new step:
-    // the Python Jacobian uses the laws the compiled forces use
-    m.def("step_laws", [](double t, double x) {
+    // the same Jacobian as coupling_jacobian, callable from Python (tests)
+    m.def("jacobian", [](double t, const std::vector<double>& q, const std::vector<double>& q_t,
+                         double f_qt) {
         require_ready();
-        if (t != C.stamp) refresh(t, x);
-        return py::make_tuple(C.law_of, C.c1s);
+        if (static_cast<int>(q.size()) != C.size || static_cast<int>(q_t.size()) != C.size)
+            throw std::invalid_argument("q and q_t must have the coupling's size");
+        return jacobian_array(t, q, q_t, f_qt);
     });
     m.def("invalidate", [] { C.stamp = NaN; });
     // each contact's load factors λ_k, κ_k (read at every evaluation, as the Python closures do)
@@ -426,8 +829,24 @@ PYBIND11_MODULE(_coupling, m) {
             C.contacts[k].lam = lam[k], C.contacts[k].kap = kap[k];
         C.loaded = true;
     });
+    // the axle-load update of a sample (sampler.py, _load_update): Q per wheelset [N] over the
+    // laws' static load Q_0 [N] -> λ = Q / Q_0, κ = λ^(-1/3) of each of its contacts, as
+    // WheelLoads.set computes them; False (nothing changed) if a λ is not > 0
+    m.def("set_wheelset_loads", [](const std::vector<double>& q, double q0) {
+        require_ready();
+        if (q.size() != C.motors.size()) throw std::invalid_argument("one load per wheelset");
+        for (double qj : q)
+            if (!(qj / q0 > 0.0)) return false;
+        for (Contact& ct : C.contacts) {
+            ct.lam = q[ct.wheelset] / q0;
+            ct.kap = std::pow(ct.lam, third);
+        }
+        C.loaded = true;
+        return true;
+    });
     m.def("contact_forces", [] { return C.last; });
     m.def("evaluations", [] { return C.evaluations; });
+    m.def("jacobians", [] { return C.jacobians; });
     m.def("law_steady", [](std::size_t i, double w, double v, double c1) {
         require_ready();
         if (i >= C.laws.size()) throw std::out_of_range("law index");

@@ -1,13 +1,13 @@
 """The compiled coupling of one run: the arguments of ``_coupling.configure`` from the run's
-contact table, laws, track and motors, and the Python Jacobian that uses the compiled cache.
+contact table, laws, track and motors.
 
-What is compiled (``_coupling.cpp``): the forces of the coupling object (torsim/coupling.py —
-the contact laws, the resistance, the PT2 motor torques, the per-step cache with the track's
-sections and C1 steps) and the preStep gate (sampler.py). What stays Python: the analytic
-Jacobian (Exudyn renews it in ~10 % of the steps: 0.08 s of a 20 s run), the controller, the
-PT2's new coefficients at each sample, the Result. The Jacobian asks the compiled cache for each
-contact's law and C1 (``step_laws``), so it sees the laws the compiled forces saw — at the same
-x as the Python coupling would (the first evaluation of the step).
+What is compiled (``_coupling.cpp``): the forces of the coupling object and their analytic
+Jacobian (torsim/coupling.py — the contact laws and their slopes, the load-scaled laws of
+axle-load transfer, the resistance, the PT2 motor torques, the per-step cache with the track's
+sections and C1 steps), the preStep gate, and at each controller sample (sampler.py) the
+sensors of every wheelset, the PT2s' new coefficients and the contacts' load factors. What
+stays Python: the controllers (user-pluggable by design), the axle-load balance (numpy's sum
+and matrix product, axle_loads.py), the records and the Result.
 
 The configuration is the coupling's flat contact table (torsim/coupling.py, ``CouplingLayout``),
 independent of the number of wheelsets: per contact its wheel and creep coordinate, track (rail)
@@ -21,13 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from torsim.coupling import (
-    CouplingFunctions,
-    CouplingLayout,
-    CreepRelaxation,
-    WheelLoads,
-    coupling_functions,
-)
+from torsim.coupling import CouplingFunctions, CouplingLayout, CreepRelaxation, WheelLoads
 from torsim.model.contact import PolachLaw
 from torsim.model.creep_laws import FastsimLaw, KalkerLinearLaw
 from torsim.model.resistance import V_EPS
@@ -102,9 +96,9 @@ def compilable(profile) -> bool:
 
 class NativeCoupling:
     """The compiled coupling of one run. ``functions`` are what the coupling object gets: the
-    compiled force function (a pybind11 function Exudyn calls directly), the Python Jacobian
-    and ``invalidate``; :meth:`install` puts this run's configuration into the extension,
-    :meth:`set_motor` and :meth:`set_loads` pass the per-sample values on."""
+    compiled force and Jacobian functions (pybind11 functions Exudyn calls directly) and
+    ``invalidate``; :meth:`install` puts this run's configuration into the extension (the
+    sampler passes the per-sample values on through the extension's own calls)."""
 
     def __init__(
         self,
@@ -143,6 +137,7 @@ class NativeCoupling:
                 table.creep[k],
                 (table.wheelset[k] if len(profiles) > 1 else 0) * rails + table.side[k],
                 float(table.offset[k]),
+                table.wheelset[k],
             )
             for k in range(len(table.wheel))
         ]
@@ -162,34 +157,11 @@ class NativeCoupling:
         self._motors = [(m.t0, m.m_set, m.c_cos, m.c_sin) for m in motors]
         self._loads = loads
         self.installed = False
-        ext = self.ext
-
-        def laws_at(t: float, x: float) -> list:
-            law_index, c1 = ext.step_laws(t, x)
-            return [(laws[i], f) for i, f in zip(law_index, c1, strict=True)]
-
-        # on a track without sections and steps every contact keeps its law and C1: the
-        # Jacobian's own cache holds them (no call into the extension per step)
-        python = coupling_functions(
-            radius,
-            profile,
-            [_no_torque] * len(motors),
-            resistance,
-            layout,
-            hold_speed,
-            creep,
-            loads,
-            laws_at=None if all(p.is_static() for p in profiles) else laws_at,
-        )
+        # the force and the Jacobian slots: compiled functions Exudyn calls without Python; the
+        # last contact forces are read from the extension (contact_forces), not from a list
         self.functions = CouplingFunctions(
-            ext.coupling_forces, python.jacobian, ext.invalidate, python.contact_forces
+            self.ext.coupling_forces, self.ext.coupling_jacobian, self.ext.invalidate, []
         )
-
-    def set_motor(self, j: int, motor) -> None:
-        """Motor j's PT2 (control/motor.py) from its last set value on."""
-        self._motors[j] = (motor.t0, motor.m_set, motor.c_cos, motor.c_sin)
-        if self.installed:
-            self.ext.set_motor(j, *self._motors[j])
 
     def set_loads(self) -> None:
         """The contacts' load factors, as the Python ``WheelLoads`` holds them now."""
@@ -207,7 +179,3 @@ class NativeCoupling:
         for j, state in enumerate(self._motors):
             self.ext.set_motor(j, *state)
         self.set_loads()
-
-
-def _no_torque(t: float) -> float:  # the Jacobian's cache needs no motor torque
-    return 0.0
