@@ -30,6 +30,7 @@ Resources that run out (see README "Database"):
 from __future__ import annotations
 
 import contextlib
+import gc
 import logging
 import multiprocessing
 import os
@@ -232,7 +233,8 @@ def run_campaign(
             if client is not None:
                 _run_dask(payloads, client, keep)
             elif payloads:
-                _run_local(payloads, workers or os.cpu_count() or 1, keep, worker_memory)
+                n = workers or os.cpu_count() or 1
+                _run_local(payloads, n, keep, worker_memory, store.release_connections)
         except ResourceExhausted as exc:  # the workers are stopped: say what is stored
             if todo is None:  # before any case: nothing stored by this run
                 raise ResourceExhausted(
@@ -246,6 +248,8 @@ def run_campaign(
         finally:
             if client is not None:
                 _close(client)
+            with contextlib.suppress(Exception):  # closed, its WAL checkpointed (SQLite)
+                store.release_connections()
     return CampaignReport(
         spec.name,
         len(cases),
@@ -269,8 +273,15 @@ def _longest_first(payload: dict) -> tuple[float, int]:
 
 
 def _run_local(
-    payloads: list[dict], workers: int, keep: Callable[[dict], None], memory: int | None = None
+    payloads: list[dict],
+    workers: int,
+    keep: Callable[[dict], None],
+    memory: int | None = None,
+    before_fork: Callable[[], None] = lambda: None,
 ) -> None:
+    """Run ``payloads`` in pools of ``workers`` processes (in this one if 1 and no memory
+    cap), a case that breaks a pool alone; ``before_fork()`` before each fork (the store
+    closes its connections)."""
     if workers == 1 and memory is None:
         for p in payloads:
             keep(run_case(p))
@@ -292,7 +303,7 @@ def _run_local(
     native.use_compiled(True)  # checked (and said, if unusable) once here: the forks inherit it
     queue, idle_breaks = payloads, 0
     while queue:
-        queue, in_flight = _run_pool(queue, workers, kept, memory)
+        queue, in_flight = _run_pool(queue, workers, kept, memory, before_fork)
         if in_flight is None:  # the pool finished
             return
         idle_breaks = 0 if in_flight else idle_breaks + 1
@@ -302,11 +313,16 @@ def _run_local(
                 "row); campaign stopped"
             )
         for payload in in_flight:  # alone, so that the one that kills its worker is known
-            kept(_run_alone(payload, memory, deaths=1 if len(in_flight) == 1 else 0))
+            deaths = 1 if len(in_flight) == 1 else 0
+            kept(_run_alone(payload, memory, deaths, before_fork))
 
 
 def _run_pool(
-    payloads: list[dict], workers: int, keep: Callable[[dict], None], memory: int | None
+    payloads: list[dict],
+    workers: int,
+    keep: Callable[[dict], None],
+    memory: int | None,
+    before_fork: Callable[[], None],
 ) -> tuple[list[dict], list[dict] | None]:
     """Run ``payloads`` in a pool of ``workers`` processes until done or a worker dies.
     Returns ([], None) when all are done, else (the cases not started, the cases in flight
@@ -321,7 +337,9 @@ def _run_pool(
         initializer=_init_worker,
         initargs=(os.getpid(), slots, counter, memory),
     )
-    futures = {pool.submit(_run_tracked, p): p for p in payloads}
+    before_fork()
+    with frozen_for_fork():  # the first submit forks the workers (all of them, with fork)
+        futures = {pool.submit(_run_tracked, p): p for p in payloads}
     pending, done = set(futures), set()
     try:
         while pending:
@@ -358,8 +376,10 @@ def _run_tracked(payload: dict) -> dict:
 
 
 def _init_worker(parent_pid: int, slots, counter, memory: int | None) -> None:
-    """Worker initializer: die with the parent, cap the memory, take a slot."""
+    """Worker initializer: die with the parent, cap the memory, take a slot; the garbage
+    collector on (see :func:`frozen_for_fork`)."""
     global _SLOTS, _SLOT
+    gc.enable()
     die_with_parent(parent_pid)
     limit_memory(memory)
     if slots is not None:
@@ -369,13 +389,19 @@ def _init_worker(parent_pid: int, slots, counter, memory: int | None) -> None:
         _SLOTS = slots
 
 
-def _run_alone(payload: dict, memory: int | None, deaths: int = 0) -> dict:
+def _run_alone(
+    payload: dict,
+    memory: int | None,
+    deaths: int = 0,
+    before_fork: Callable[[], None] = lambda: None,
+) -> dict:
     """Run one case in a fresh process of its own, again if that dies, until it returns or
     ``MAX_DEATHS_PER_CASE`` deaths (``deaths`` already counted) — then its result is a
     failure saying what killed the process (``worker_died``)."""
     t0 = time.perf_counter()
     reason = "died in a pool"
     while deaths < MAX_DEATHS_PER_CASE:
+        before_fork()
         outcome = _one_process(payload, memory)
         if isinstance(outcome, dict):
             return outcome
@@ -388,7 +414,8 @@ def _one_process(payload: dict, memory: int | None) -> dict | str:
     ctx = _context()
     reader, writer = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_alone_main, args=(os.getpid(), writer, payload, memory))
-    proc.start()
+    with frozen_for_fork():
+        proc.start()
     writer.close()  # the child's copy remains: EOF once the child is gone
     try:
         try:
@@ -520,6 +547,23 @@ def die_with_parent(parent_pid: int) -> None:
     libc.prctl(pr_set_pdeathsig, signal.SIGKILL, 0, 0, 0)
     if os.getppid() != parent_pid:
         os._exit(1)
+
+
+@contextlib.contextmanager
+def frozen_for_fork():
+    """Processes forked inside see the parent's objects as frozen (``gc.freeze``): a worker's
+    garbage collections do not traverse the ~0.3 million objects of the imported numerical
+    stack — each collection would touch them all and copy their memory pages (copy-on-write)
+    — as Python's documentation of ``gc.freeze`` advises before ``fork()``. The parent's objects
+    are unfrozen again after the fork unless the caller had frozen them (the command line
+    does: its process ends with the campaign)."""
+    frozen_before = gc.get_freeze_count() > 0
+    gc.freeze()
+    try:
+        yield
+    finally:
+        if not frozen_before:
+            gc.unfreeze()
 
 
 def _context():

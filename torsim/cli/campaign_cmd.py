@@ -9,7 +9,14 @@ from pathlib import Path
 import typer
 
 from torsim.campaigns import check_worker_options
-from torsim.cli.common import DB_HELP, clean_errors, output_dir, parse_size, print_json
+from torsim.cli.common import (
+    DB_HELP,
+    clean_errors,
+    collected_after_startup,
+    output_dir,
+    parse_size,
+    print_json,
+)
 from torsim.errors import TorsimInputError
 
 app = typer.Typer(no_args_is_help=True)
@@ -34,6 +41,19 @@ def run(
     ),
 ) -> None:
     """Run every case of a campaign that is not stored yet; store peak torques and events."""
+    with collected_after_startup() as startup_done:
+        _run(campaign, db, workers, scheduler, fresh, worker_memory, startup_done)
+
+
+def _run(
+    campaign: str,
+    db: str | None,
+    workers: int | None,
+    scheduler: str | None,
+    fresh: bool,
+    worker_memory: str | None,
+    startup_done: Callable[[], None],
+) -> None:
     from rich.console import Console
     from rich.progress import (
         BarColumn,
@@ -101,6 +121,7 @@ def run(
         bar.update(task, advance=1, failed=state["failed"])
         bar.refresh()
 
+    startup_done()  # the start is done: what it built is frozen, shared with the forked workers
     try:
         report = run_campaign(
             spec,

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import functools
+import gc
 import json
 import math
 import os
@@ -66,6 +69,44 @@ def clean_errors(func: Callable) -> Callable:
             fail(f"{exc.filename}: {exc.strerror or exc}")
 
     return wrapper
+
+
+_FREEZE_AT_EXIT: list[bool] = []  # registered once per process
+
+
+@contextlib.contextmanager
+def collected_after_startup():
+    """A command that imports the numerical stack and forks workers (``campaign run``): no
+    garbage collection while it starts, then its objects frozen (``gc.freeze``), as Python's
+    documentation of ``gc`` advises for a process that forks: disable the collector early,
+    freeze before ``fork()``, enable it in the children (the runner does).
+
+    Yields ``started()``, to be called once the start is done (imports, checks, the store
+    opened): it freezes what exists then and enables the collector again. Why (measured on the
+    2-core machine, ``campaign run adhesion_drop``): the imports (NumPy, pandas, SciPy, Exudyn,
+    SQLAlchemy: ~0.3 million objects) ran three full collections, and the interpreter's own
+    collections at exit traversed them all once more — together ~0.3 s of a 2.6 s command.
+    At exit the objects are frozen again (``atexit``), so the interpreter's last collections
+    skip them. An in-process caller (tests) gets its objects unfrozen when the command ends.
+    """
+    was_enabled, was_frozen = gc.isenabled(), gc.get_freeze_count() > 0
+    if not _FREEZE_AT_EXIT:
+        atexit.register(gc.freeze)
+        _FREEZE_AT_EXIT.append(True)
+    gc.disable()
+
+    def started() -> None:
+        gc.freeze()
+        if was_enabled:
+            gc.enable()
+
+    try:
+        yield started
+    finally:
+        if not was_frozen:
+            gc.unfreeze()
+        if was_enabled:
+            gc.enable()
 
 
 @overload

@@ -13,7 +13,9 @@ SQLite connections are made here, not by SQLAlchemy's URL parser, so that
   a transaction before DDL, so the schema would otherwise be created statement by statement;
   with it off, the ``BEGIN IMMEDIATE`` above makes the whole creation one transaction;
 * a read-only store opens the file with ``mode=ro`` (SQLite URI): it cannot write the database
-  or change its journal mode, whatever runs on it.
+  or change its journal mode, whatever runs on it;
+* a writing connection to a file in WAL mode commits with ``synchronous=NORMAL`` (no fsync per
+  commit; see ``_sqlite_connect`` and docs/guide/database.md).
 
 PostgreSQL connections are checked before use (``pool_pre_ping``: a connection the server
 dropped while the campaign computed — a restart — is replaced, not failed on), time out when
@@ -107,12 +109,17 @@ def make_engine(url: str, readonly: bool) -> Engine:
     kwargs: dict[str, Any] = {"json_serializer": json_dumps, "json_deserializer": json_loads}
     try:
         if path is not None:
-            # a new connection per transaction (cheap for SQLite): the parent holds no open
-            # connection when it forks its workers
+            # A writer keeps its connection open between transactions: a new connection to a
+            # WAL file makes its -wal and -shm files anew, and the last one closed checkpoints
+            # and deletes them — measured 20–30 ms per stored case (ext4 with discard), against
+            # ~2 ms on an open connection. The runner releases it before it forks workers
+            # (Store.release_connections), so that no open connection is forked. A reader
+            # opens one per query (NullPool): it never holds the file between commands.
+            pool: dict[str, Any] = {"poolclass": NullPool} if readonly else {"pool_size": 1}
             engine = create_engine(
                 "sqlite://",
                 creator=lambda: _sqlite_connect(path, readonly),
-                poolclass=NullPool,
+                **pool,
                 **kwargs,
             )
         else:
@@ -146,7 +153,27 @@ def _sqlite_connect(path: Path, readonly: bool) -> sqlite3.Connection:
         check_same_thread=False,  # the pool hands connections between threads (Dask client)
     )
     con.execute("PRAGMA foreign_keys=ON")
+    if not readonly and con.execute("PRAGMA journal_mode").fetchone()[0] == "wal":
+        wal_settings(con)
     return con
+
+
+def wal_settings(con: sqlite3.Connection) -> None:
+    """A writing connection to a WAL file (docs/guide/database.md, "Durability"):
+
+    * ``synchronous=NORMAL``, SQLite's recommended setting for WAL: no fsync per commit, the
+      WAL is synced at each checkpoint. The file stays consistent after a crash or a power
+      cut, which may lose the last commits (a killed process loses nothing committed); a
+      resumed campaign runs those cases again. Not on a file still in rollback-journal mode
+      (its first open creates the schema there), where NORMAL could corrupt it on a power cut.
+    * a checkpoint after every commit (``wal_autocheckpoint=1``) and the WAL truncated after
+      it (``journal_size_limit=0``): the WAL holds one case at most, as it did when every
+      commit closed its connection, so a disk that fills leaves no large WAL behind and the
+      space a resumed campaign needs is that of its cases (measured: +0.5 ms a commit).
+    """
+    con.execute("PRAGMA synchronous=NORMAL")
+    con.execute("PRAGMA wal_autocheckpoint=1")
+    con.execute("PRAGMA journal_size_limit=0")
 
 
 # libpq settings for a campaign's PostgreSQL connections (see the module docstring)

@@ -129,6 +129,7 @@ class Store:
             self._open_schema(create)
             if path is not None and not readonly:
                 self._sqlite_wal(path)
+                self.release_connections()  # the next one opens in WAL mode (synchronous)
         except DBAPIError as exc:
             lack = resource_error(exc, self.url)  # a full disk: not the user's input
             if isinstance(lack, DiskFull):
@@ -248,6 +249,13 @@ class Store:
                     time.sleep(0.01)
         finally:
             raw.close()
+
+    def release_connections(self) -> None:
+        """Close the connections the store keeps open (a writer keeps one between its
+        transactions); the next transaction opens a new one. Before a fork, so that no child
+        process inherits an open connection (SQLite: https://sqlite.org/howtocorrupt.html
+        §2.6; PostgreSQL: a socket shared with the child)."""
+        self.engine.dispose()
 
     # ------------------------------------------------------------------ writing
 
