@@ -42,12 +42,15 @@ from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Any
 
 from torsim.campaigns import check_worker_options
 from torsim.campaigns.spec import CampaignSpec, Case, expand_cases
-from torsim.db.store import Store
 from torsim.errors import ResourceExhausted, SimulationFailed, TorsimInputError
 from torsim.plugins import check_reach_workers
+
+if TYPE_CHECKING:  # the store is the caller's: SQLAlchemy is imported where it is opened
+    from torsim.db.store import Store
 
 MAX_DEATHS_PER_CASE = 2  # worker deaths while a case runs (the last alone): stored as failed
 MAX_DEAD_CASES_IN_A_ROW = 3  # such cases one after the other, none done between: stop
@@ -164,6 +167,7 @@ def run_campaign(
     on_result: Callable[[dict], None] | None = None,
     cases: list[Case] | None = None,
     worker_memory: int | None = None,
+    pool: LocalPool | None = None,
 ) -> CampaignReport:
     """Run every case of ``spec`` that is not stored yet, in parallel, and store each.
 
@@ -187,6 +191,9 @@ def run_campaign(
     worker_memory : int, optional
         The address space of each local worker process [bytes] (then even one worker is a
         process of its own).
+    pool : LocalPool, optional
+        Local workers started already (:func:`local_workers`, with the same ``workers`` and
+        ``worker_memory``), used for the first cases.
 
     Returns
     -------
@@ -234,7 +241,7 @@ def run_campaign(
                 _run_dask(payloads, client, keep)
             elif payloads:
                 n = workers or os.cpu_count() or 1
-                _run_local(payloads, n, keep, worker_memory, store.release_connections)
+                _run_local(payloads, n, keep, worker_memory, store.release_connections, pool)
         except ResourceExhausted as exc:  # the workers are stopped: say what is stored
             if todo is None:  # before any case: nothing stored by this run
                 raise ResourceExhausted(
@@ -278,11 +285,12 @@ def _run_local(
     keep: Callable[[dict], None],
     memory: int | None = None,
     before_fork: Callable[[], None] = lambda: None,
+    pool: LocalPool | None = None,
 ) -> None:
     """Run ``payloads`` in pools of ``workers`` processes (in this one if 1 and no memory
-    cap), a case that breaks a pool alone; ``before_fork()`` before each fork (the store
-    closes its connections)."""
-    if workers == 1 and memory is None:
+    cap), a case that breaks a pool alone; the first pool ``pool`` if started already;
+    ``before_fork()`` before each fork (the store closes its connections)."""
+    if workers == 1 and memory is None and pool is None:
         for p in payloads:
             keep(run_case(p))
         return
@@ -303,7 +311,8 @@ def _run_local(
     native.use_compiled(True)  # checked (and said, if unusable) once here: the forks inherit it
     queue, idle_breaks = payloads, 0
     while queue:
-        queue, in_flight = _run_pool(queue, workers, kept, memory, before_fork)
+        queue, in_flight = _run_pool(queue, workers, kept, memory, before_fork, pool)
+        pool = None  # used up: a pool that broke is made anew
         if in_flight is None:  # the pool finished
             return
         idle_breaks = 0 if in_flight else idle_breaks + 1
@@ -317,50 +326,107 @@ def _run_local(
             kept(_run_alone(payload, memory, deaths, before_fork))
 
 
+@dataclass
+class LocalPool:
+    """Local worker processes, forked and importing what a case needs: the executor, the
+    shared array of the case index each worker runs (``IDLE`` between cases) and its size."""
+
+    executor: ProcessPoolExecutor
+    slots: Any
+    size: int
+
+
+def start_pool(workers: int, memory: int | None = None) -> LocalPool:
+    """Fork ``workers`` worker processes now (capped at ``memory`` bytes each). Each imports
+    what a case needs beyond this process's imports (:func:`_warm_up`) at once, so that the
+    command line can open the store meanwhile (:func:`local_workers`)."""
+    ctx = _context()
+    slots = ctx.Array("q", [IDLE] * workers, lock=False)
+    counter = ctx.Value("i", 0)  # hands out the slots
+    executor = ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=ctx,
+        initializer=_init_worker,
+        initargs=(os.getpid(), slots, counter, memory),
+    )
+    with frozen_for_fork():  # the first submit forks the workers (all of them, with fork)
+        executor.submit(int)  # a no-op task: its only purpose is that fork
+    return LocalPool(executor, slots, workers)
+
+
+@contextlib.contextmanager
+def local_workers(
+    workers: int | None, memory: int | None, cases: int, scheduler: str | None = None
+):
+    """The local worker pool of a campaign of ``cases`` cases, started before the store is
+    opened — or None where the campaign needs none (a Dask ``scheduler``, one worker without
+    a memory cap, no cases). Pass it to :func:`run_campaign` (``pool``); it is ended here if
+    the campaign did not use it up (a refused store, Ctrl-C, every case stored already).
+
+    Why (the command line, measured on 2 cores): the workers' own imports (SciPy's signal
+    module for the analysis, ~0.3 s each) then run while this process imports SQLAlchemy
+    and opens the database, instead of after it.
+    """
+    n = min(workers or os.cpu_count() or 1, cases)
+    if scheduler or n < 1 or (n == 1 and memory is None):
+        yield None
+        return
+    pool = start_pool(n, memory)
+    try:
+        yield pool
+    finally:  # workers left unused hold nothing: ended at once (nothing to do if used up)
+        _stop_workers(pool.executor)
+
+
+def _warm_up() -> None:
+    """In a new worker: import what a case needs that the parent may not have imported (the
+    analysis and SciPy's signal module, whose import parses docstrings for ~0.3 s). Errors
+    are left for the case to meet (a memory cap too small: the case's MemoryError)."""
+    with contextlib.suppress(Exception):
+        import scipy.signal  # noqa: F401
+
+        import torsim.analysis  # noqa: F401
+
+
 def _run_pool(
     payloads: list[dict],
     workers: int,
     keep: Callable[[dict], None],
     memory: int | None,
     before_fork: Callable[[], None],
+    pool: LocalPool | None = None,
 ) -> tuple[list[dict], list[dict] | None]:
-    """Run ``payloads`` in a pool of ``workers`` processes until done or a worker dies.
-    Returns ([], None) when all are done, else (the cases not started, the cases in flight
-    when the pool broke)."""
-    ctx = _context()
-    n = min(workers, len(payloads))
-    slots = ctx.Array("q", [IDLE] * n, lock=False)  # case index per worker, IDLE between cases
-    counter = ctx.Value("i", 0)  # hands out the slots
-    pool = ProcessPoolExecutor(
-        max_workers=n,
-        mp_context=ctx,
-        initializer=_init_worker,
-        initargs=(os.getpid(), slots, counter, memory),
-    )
-    before_fork()
-    with frozen_for_fork():  # the first submit forks the workers (all of them, with fork)
-        futures = {pool.submit(_run_tracked, p): p for p in payloads}
-    pending, done = set(futures), set()
+    """Run ``payloads`` in ``pool`` (or a new pool of ``workers`` processes) until done or a
+    worker dies. Returns ([], None) when all are done, else (the cases not started, the
+    cases in flight when the pool broke)."""
+    if pool is None:
+        before_fork()
+        pool = start_pool(min(workers, len(payloads)), memory)
+    futures: dict = {}
+    pending, done = set(), set()
     try:
+        for p in payloads:
+            futures[pool.executor.submit(_run_tracked, p)] = p
+        pending = set(futures)
         while pending:
             finished, pending = wait(pending, return_when=FIRST_COMPLETED)
             for fut in finished:
                 result = fut.result()
                 done.add(result["case_index"])
                 keep(result)
-        pool.shutdown()
+        pool.executor.shutdown()
         return [], None
     except BrokenProcessPool:
         # a worker died: the executor has ended the others; the slots say what ran
-        pool.shutdown(wait=True, cancel_futures=True)
-        running = {i for i in slots if i != IDLE} - done
+        pool.executor.shutdown(wait=True, cancel_futures=True)
+        running = {i for i in pool.slots if i != IDLE} - done
         in_flight = [p for p in payloads if p["case_index"] in running]
         rest = [p for p in payloads if p["case_index"] not in running | done]
         return rest, in_flight
     except BaseException:  # Ctrl-C, a store that cannot write: the cases in flight are lost
         for fut in pending:
             fut.cancel()
-        _stop_workers(pool)
+        _stop_workers(pool.executor)
         raise
 
 
@@ -382,6 +448,7 @@ def _init_worker(parent_pid: int, slots, counter, memory: int | None) -> None:
     gc.enable()
     die_with_parent(parent_pid)
     limit_memory(memory)
+    _warm_up()
     if slots is not None:
         with counter.get_lock():
             _SLOT = counter.value

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
@@ -41,8 +42,8 @@ def run(
     ),
 ) -> None:
     """Run every case of a campaign that is not stored yet; store peak torques and events."""
-    with collected_after_startup() as startup_done:
-        _run(campaign, db, workers, scheduler, fresh, worker_memory, startup_done)
+    with collected_after_startup() as startup_done, contextlib.ExitStack() as stack:
+        _run(campaign, db, workers, scheduler, fresh, worker_memory, startup_done, stack)
 
 
 def _run(
@@ -53,6 +54,7 @@ def _run(
     fresh: bool,
     worker_memory: str | None,
     startup_done: Callable[[], None],
+    stack: contextlib.ExitStack,
 ) -> None:
     from rich.console import Console
     from rich.progress import (
@@ -70,12 +72,15 @@ def _run(
     memory = parse_size(worker_memory, "--worker-memory")
     check_worker_options(workers, memory, scheduler, shown=worker_memory)
     spec = load_campaign(campaign)
-    # SQLAlchemy, pandas, Exudyn and SciPy once the definition is known to be good; the workers
-    # (forked) find them imported
-    from torsim.campaigns.runner import run_campaign
+    # pandas, Exudyn and SciPy once the definition is known to be good; the workers (forked)
+    # find them imported
+    from torsim.campaigns.runner import local_workers, run_campaign
     from torsim.campaigns.spec import expand_cases
 
     cases = expand_cases(spec)  # every case checked before the database is opened or created
+    # the workers start now and import the rest of what a case needs while this process
+    # imports SQLAlchemy and opens the database; ended at the stack's exit if left unused
+    pool = stack.enter_context(local_workers(workers, memory, len(cases), scheduler))
     from torsim.db.store import Store
 
     store = Store(db)
@@ -133,6 +138,7 @@ def _run(
             on_result=finished,
             cases=cases,
             worker_memory=memory,
+            pool=pool,
         )
     except KeyboardInterrupt:
         stop_bar()
