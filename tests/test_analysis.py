@@ -133,6 +133,49 @@ def test_energy_balance_stability_limit():
     ) == pytest.approx(5.0)
 
 
+def _amplitude_one_by_one(laws, slips, speed, omega, damping, amplitudes, radius) -> float:
+    """energy_balance_amplitude as it was written before its grid was vectorised: each
+    amplitude of the grid in calls of its own."""
+    cos = np.cos(np.linspace(0.0, 2.0 * math.pi, 181)[:-1])
+
+    def surplus(v_hat: float) -> float:
+        e_in = 0.0
+        for (lw, cc), amp, w0 in zip(laws, amplitudes, slips, strict=True):
+            vj = v_hat * amp
+            forces = lw.force_array(w0 + vj * cos, speed, cc)
+            e_in -= np.mean(forces * vj * cos) * 2.0 * math.pi / omega
+        return e_in - math.pi * damping * omega * (v_hat / (radius * omega)) ** 2
+
+    grid = np.geomspace(1e-4, 5.0, 80)
+    values = np.array([surplus(float(v)) for v in grid])
+    positive = np.flatnonzero(values > 0)
+    if len(positive) == 0:
+        return 0.0
+    k = positive[-1]
+    if k == len(grid) - 1:
+        return float(grid[-1])
+    lo, hi = grid[k], grid[k + 1]
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if surplus(mid) > 0 else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+@pytest.mark.parametrize("slip", [0.05, 0.3, 1.0])
+def test_energy_balance_grid_in_one_call_is_bit_identical(br120, slip):
+    """The amplitude grid evaluated in one call of each law (a 2-D array) gives exactly the
+    amplitude of evaluating it amplitude by amplitude (campaign results must not change)."""
+    from torsim.model.contact import PolachLaw, contact_patch, load_condition
+
+    patch = contact_patch(br120.wheel)
+    law = PolachLaw(patch, load_condition(br120.contact.condition), br120.contact.v_min)
+    r, omega, c = br120.wheel.radius, 2 * math.pi * 50.76, 30.0
+    laws, slips, amps = ((law, 1.0), (law, 0.8)), (slip, 0.5 * slip), (1.0, 0.7)
+    fast = energy_balance_amplitude(laws, slips, 20 / 3.6, omega, c, amps, r)
+    assert fast > 0.0 or slip < 0.1  # left of the maximum no limit cycle, right of it one
+    assert fast == _amplitude_one_by_one(laws, slips, 20 / 3.6, omega, c, amps, r)
+
+
 @pytest.fixture(scope="module")
 def study(br120):
     return adhesion_step_study(br120)

@@ -219,17 +219,21 @@ def energy_balance_amplitude(
     theta = np.linspace(0.0, 2.0 * math.pi, 181)[:-1]
     cos = np.cos(theta)
 
-    def surplus(v_hat: float) -> float:
+    def surplus(v_hat):
+        """E_in − E_d at the amplitude ``v_hat`` [m/s], a float or a column (n, 1) of them
+        (then n values, each computed as for the float alone: elementwise, one mean per row)."""
         e_in = 0.0
         for (lw, cc), amp, w0 in zip(laws, wheel_amplitudes, slips, strict=True):
             vj = v_hat * amp
             forces = lw.force_array(w0 + vj * cos, speed, cc)
-            e_in -= np.mean(forces * vj * cos) * 2.0 * math.pi / omega
+            e_in -= np.mean(forces * vj * cos, axis=-1) * 2.0 * math.pi / omega
         e_d = math.pi * modal_damping * omega * (v_hat / (radius * omega)) ** 2
-        return e_in - e_d
+        return e_in - (e_d[:, 0] if np.ndim(e_d) else e_d)
 
     grid = np.geomspace(1e-4, 5.0, 80)
-    values = np.array([surplus(v) for v in grid])
+    # the grid in one call of each law (80 × 180 slips; the laws broadcast, torsim.model.laws):
+    # ~4 ms less per event than 80 calls, the same values (tests/test_analysis.py)
+    values = surplus(grid[:, None])
     positive = np.flatnonzero(values > 0)
     if len(positive) == 0:
         return 0.0
@@ -417,7 +421,13 @@ def event_growth_rate(t: np.ndarray, torque: np.ndarray, frequency: float) -> fl
     largest = float(inner.max())
     limit = 0.3 * largest if largest > 30.0 * inner[0] else float("inf")
     return oscillation_growth_rate(
-        t, torque, frequency, amplitude_max=limit, amplitude_min=0.01 * largest, order=4
+        t,
+        torque,
+        frequency,
+        amplitude_max=limit,
+        amplitude_min=0.01 * largest,
+        order=4,
+        envelope=envelope,  # the same band and order: not filtered twice
     )
 
 
@@ -657,6 +667,7 @@ def oscillation_growth_rate(
     settle: float = 0.1,
     amplitude_min: float = 0.0,
     order: int = 2,
+    envelope: np.ndarray | None = None,
 ) -> float:
     """Exponential growth rate σ [1/s] of the oscillation of x(t) near ``frequency`` [Hz].
 
@@ -664,9 +675,11 @@ def oscillation_growth_rate(
     envelope, and a log-linear fit where the envelope lies between ``amplitude_min`` and
     ``amplitude_max`` (the linear range, above the leakage of other modes), leaving out
     ``settle`` seconds at both ends (filter transients). σ > 0 grows, σ < 0 decays.
+    ``envelope``: :func:`band_envelope` of x at this frequency and order, if the caller has it.
     """
     t = np.asarray(t, float)
-    envelope = band_envelope(t, x, frequency, order)
+    if envelope is None:
+        envelope = band_envelope(t, x, frequency, order)
     sel = (t > t[0] + settle) & (t < t[-1] - settle) & (envelope < amplitude_max)
     sel &= envelope > amplitude_min
     sel &= envelope > 0
