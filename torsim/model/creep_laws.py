@@ -13,12 +13,15 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
 
 from torsim.errors import TorsimInputError
 from torsim.model.contact import AdhesionCondition, ContactPatch, fastsim_force
+
+if TYPE_CHECKING:  # imported where FASTSIM's table is made: ~30 ms of every run's start else
+    from scipy.interpolate import PchipInterpolator
 
 
 def initial_reduction(condition: AdhesionCondition) -> float:
@@ -174,6 +177,8 @@ def fastsim_table(patch: ContactPatch, grid: int, pressure: str) -> PchipInterpo
     u_sat = scan[min(unsaturated[-1] + 1, SCAN_POINTS - 1)]
     nodes = np.linspace(0.0, u_sat, TABLE_POINTS)
     phi = fastsim_force(patch, nodes * q / k, 1.0, grid=grid, pressure=pressure) / q
+    from scipy.interpolate import PchipInterpolator
+
     return PchipInterpolator(nodes, phi)
 
 
