@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
@@ -9,7 +10,14 @@ from pathlib import Path
 import typer
 
 from torsim.campaigns import check_worker_options
-from torsim.cli.common import DB_HELP, clean_errors, output_dir, parse_size, print_json
+from torsim.cli.common import (
+    DB_HELP,
+    clean_errors,
+    collected_after_startup,
+    output_dir,
+    parse_size,
+    print_json,
+)
 from torsim.errors import TorsimInputError
 
 app = typer.Typer(no_args_is_help=True)
@@ -34,6 +42,20 @@ def run(
     ),
 ) -> None:
     """Run every case of a campaign that is not stored yet; store peak torques and events."""
+    with collected_after_startup() as startup_done, contextlib.ExitStack() as stack:
+        _run(campaign, db, workers, scheduler, fresh, worker_memory, startup_done, stack)
+
+
+def _run(
+    campaign: str,
+    db: str | None,
+    workers: int | None,
+    scheduler: str | None,
+    fresh: bool,
+    worker_memory: str | None,
+    startup_done: Callable[[], None],
+    stack: contextlib.ExitStack,
+) -> None:
     from rich.console import Console
     from rich.progress import (
         BarColumn,
@@ -50,12 +72,15 @@ def run(
     memory = parse_size(worker_memory, "--worker-memory")
     check_worker_options(workers, memory, scheduler, shown=worker_memory)
     spec = load_campaign(campaign)
-    # SQLAlchemy, pandas, Exudyn and SciPy once the definition is known to be good; the workers
-    # (forked) find them imported
-    from torsim.campaigns.runner import run_campaign
+    # pandas, Exudyn and SciPy once the definition is known to be good; the workers (forked)
+    # find them imported
+    from torsim.campaigns.runner import local_workers, run_campaign
     from torsim.campaigns.spec import expand_cases
 
     cases = expand_cases(spec)  # every case checked before the database is opened or created
+    # the workers start now and import the rest of what a case needs while this process
+    # imports SQLAlchemy and opens the database; ended at the stack's exit if left unused
+    pool = stack.enter_context(local_workers(workers, memory, len(cases), scheduler))
     from torsim.db.store import Store
 
     store = Store(db)
@@ -101,6 +126,7 @@ def run(
         bar.update(task, advance=1, failed=state["failed"])
         bar.refresh()
 
+    startup_done()  # the start is done: what it built is frozen, shared with the forked workers
     try:
         report = run_campaign(
             spec,
@@ -112,6 +138,7 @@ def run(
             on_result=finished,
             cases=cases,
             worker_memory=memory,
+            pool=pool,
         )
     except KeyboardInterrupt:
         stop_bar()
