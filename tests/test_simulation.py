@@ -467,3 +467,26 @@ def test_transient_creep_hardly_changes_the_adhesion_drop_swing_up(drop):
     assert abs(relaxed.mt_first_max - steady.mt_first_max) < 0.03 * steady.mt_before
     swing = steady.mt_first_max - steady.mt_before
     assert relaxed.mt_first_max - relaxed.mt_before == pytest.approx(swing, rel=0.03)
+
+
+def test_the_state_check_names_the_non_finite_column_and_a_runaway_wheel():
+    """Simulation._check (after every solve): the non-finite columns named, text columns
+    ignored; a wheel beyond the runaway slip named with its side."""
+    from torsim.errors import SimulationFailed
+
+    frame = pd.DataFrame(
+        {
+            "time": np.arange(4.0),
+            "axle_torque": [1.0, np.inf, 2.0, 3.0],
+            "motor_torque": [1.0, 2.0, np.nan, 3.0],
+            "phase": list("abcd"),
+            "slip_velocity_left": np.zeros(4),
+        }
+    )
+    with pytest.raises(SimulationFailed, match=r"non-finite \(axle_torque, motor_torque\)"):
+        Simulation._check(frame)
+    frame[["axle_torque", "motor_torque"]] = 1.0
+    Simulation._check(frame)  # finite, no runaway: passes
+    frame.loc[2, "slip_velocity_left"] = -1e3
+    with pytest.raises(SimulationFailed, match="left wheel ran away"):
+        Simulation._check(frame)

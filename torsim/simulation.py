@@ -746,9 +746,10 @@ class Simulation:
 
     @staticmethod
     def _check(frame: pd.DataFrame) -> None:
-        values = frame.select_dtypes("number").to_numpy()
-        if not np.all(np.isfinite(values)):
-            bad = frame.columns[~np.all(np.isfinite(frame.select_dtypes("number")), axis=0)]
+        # column by column: one 2-D copy of the whole frame cost ~30 ms per wet_intervals case
+        numeric = frame.select_dtypes("number").columns
+        bad = [c for c in numeric if not np.isfinite(frame[c].to_numpy()).all()]
+        if bad:
             raise SimulationFailed(f"state became non-finite ({', '.join(map(str, bad))})")
         for column in frame.columns:
             if column.startswith("slip_velocity_"):
