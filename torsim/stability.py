@@ -68,6 +68,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -427,6 +428,8 @@ def stability_map(
                 }
             else:  # by family, localised per wheelset (module docstring)
                 tracked = _track_localised(vehicle, previous, lam, shapes, matrices)
+            mu: Any  # one wheelset: the law's value; N: an array over the 2N contacts
+            slope: Any
             if single:  # the law at the static load (one wheelset, no load transfer)
                 mu, slope = law.force(w, speed) / patch.load, law.fast_slopes(w, speed, 1.0)[0]
             else:

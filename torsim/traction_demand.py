@@ -88,6 +88,7 @@ def _first_interval_c1(scenario: Scenario) -> tuple[float, float]:
     if sp is None:
         return (1.0, 1.0)
     levels = sp.wetness_levels()
-    return tuple(
+    right, left = (
         wetness_factor(levels[rail][0]) if rail in levels else 1.0 for rail in ("right", "left")
     )
+    return (right, left)

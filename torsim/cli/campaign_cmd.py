@@ -70,7 +70,7 @@ def _run(
     if workers is not None and workers < 1:
         raise TorsimInputError(f"must be at least 1, got {workers}", source="--workers")
     memory = parse_size(worker_memory, "--worker-memory")
-    check_worker_options(workers, memory, scheduler, shown=worker_memory)
+    check_worker_options(workers, memory, scheduler, shown=worker_memory or "")
     spec = load_campaign(campaign)
     # pandas, Exudyn and SciPy once the definition is known to be good; the workers (forked)
     # find them imported

@@ -283,7 +283,9 @@ def _load_factors(load_factor: Any, size: int) -> list[float]:
     return np.broadcast_to(np.asarray(load_factor, dtype=float), (size,)).tolist()
 
 
-def contact_forces(law: ContactLaw, slip_velocity, speed: float, c1=1.0, load_factor=1.0):
+def contact_forces(
+    law: ContactLaw, slip_velocity: Any, speed: float, c1: Any = 1.0, load_factor: Any = 1.0
+) -> tuple[Any, Any, Any]:
     """The steady law per contact at its load: F, ∂F/∂w, ∂F/∂V, each an array over contacts.
 
     Parameters
@@ -337,7 +339,9 @@ def contact_forces(law: ContactLaw, slip_velocity, speed: float, c1=1.0, load_fa
     return out[0], out[1], out[2]
 
 
-def contact_creep_forces(law: ContactLaw, creepage, slip_velocity, c1=1.0, load_factor=1.0):
+def contact_creep_forces(
+    law: ContactLaw, creepage: Any, slip_velocity: Any, c1: Any = 1.0, load_factor: Any = 1.0
+) -> tuple[Any, Any, Any]:
     """The law per contact from its creepage state (transient creep) at its load: F, ∂F/∂ξ,
     ∂F/∂w (w the patch's slip velocity V_reg ξ, at fixed ξ), arrays over contacts [N, N,
     N s/m]. λ = 1: the law's ``fast_creep_*``; else F = λ F(κ ξ, w; Q0) as in
