@@ -116,27 +116,38 @@ struct Law {
         }
     }
 
+    // The two slope functions' Polach pieces, with the operations of the Python slopes (which
+    // write μ as μ0 C1 (1 − A) e^(−B|w|) + μ0 C1 A, not as steady() and creep() do):
+    // μ(w) and dμ/dw [s/m] (falling friction)
+    double polach_mu(double w, double c1_, double& mu_w) const {
+        double scale = mu0 * c1_;
+        double decay = scale * one_minus_a * std::exp(-b * (w >= 0.0 ? w : -w));
+        mu_w = w > 0.0 ? -b * decay : w < 0.0 ? b * decay : 0.0;
+        return decay + scale * a_inf;
+    }
+
+    // g(ε) = kA ε / (1 + (kA ε)²) + atan(kS ε) and g'(ε)
+    double polach_g(double eps, double& g_eps) const {
+        double ka_eps = ka * eps, ks_eps = ks * eps;
+        double den = 1.0 + ka_eps * ka_eps;
+        g_eps = ka * (1.0 - ka_eps * ka_eps) / (den * den) + ks / (1.0 + ks_eps * ks_eps);
+        return ka_eps / den + std::atan(ks_eps);
+    }
+
     // fast_slopes(w, V, C1): (∂F/∂w, ∂F/∂V) [N s/m] of the steady law (the Jacobian)
     void steady_slopes(double w, double v, double c1_, double& f_w, double& f_v) const {
         double v_reg2 = v * v + vmin2;
         double v_reg = std::sqrt(v_reg2);
         switch (kind) {
             case POLACH: {
-                double s = w / v_reg;
-                double scale = mu0 * c1_;
-                double decay = scale * one_minus_a * std::exp(-b * (w >= 0.0 ? w : -w));
-                double mu = decay + scale * a_inf;
+                double s = w / v_reg, mu_w, g_eps;
+                double mu = polach_mu(w, c1_, mu_w);
                 if (mu <= 0.0) {
                     f_w = 0.0, f_v = 0.0;
                     return;
                 }
-                double mu_w = w > 0.0 ? -b * decay : w < 0.0 ? b * decay : 0.0;
                 double eps = eps_coef * s / mu;
-                double ka_eps = ka * eps, ks_eps = ks * eps;
-                double den = 1.0 + ka_eps * ka_eps;
-                double g = ka_eps / den + std::atan(ks_eps);
-                double g_eps =
-                    ka * (1.0 - ka_eps * ka_eps) / (den * den) + ks / (1.0 + ks_eps * ks_eps);
+                double g = polach_g(eps, g_eps);
                 double eps_w = eps_coef * (mu / v_reg - s * mu_w) / (mu * mu);
                 double eps_v = -eps_coef * s * v / (v_reg2 * mu);
                 f_w = k * (mu_w * g + mu * g_eps * eps_w);
@@ -160,20 +171,14 @@ struct Law {
     void creep_slopes(double xi, double w, double c1_, double& f_xi, double& f_w) const {
         switch (kind) {
             case POLACH: {
-                double scale = mu0 * c1_;
-                double decay = scale * one_minus_a * std::exp(-b * (w >= 0.0 ? w : -w));
-                double mu = decay + scale * a_inf;
+                double mu_w, g_eps;
+                double mu = polach_mu(w, c1_, mu_w);
                 if (mu <= 0.0) {
                     f_xi = 0.0, f_w = 0.0;
                     return;
                 }
-                double mu_w = w > 0.0 ? -b * decay : w < 0.0 ? b * decay : 0.0;
                 double eps = eps_coef * xi / mu;
-                double ka_eps = ka * eps, ks_eps = ks * eps;
-                double den = 1.0 + ka_eps * ka_eps;
-                double g = ka_eps / den + std::atan(ks_eps);
-                double g_eps =
-                    ka * (1.0 - ka_eps * ka_eps) / (den * den) + ks / (1.0 + ks_eps * ks_eps);
+                double g = polach_g(eps, g_eps);
                 f_xi = k * g_eps * eps_coef;
                 f_w = k * mu_w * (g - eps * g_eps);
                 return;
