@@ -45,14 +45,12 @@ class _Sensors:
         self.wheel_names = (drivetrain.right_wheel, drivetrain.left_wheel)
         self.names = tuple(self.springs_by_name)
         self.axle = self.names.index(drivetrain.axle)
-        self.system: Any = None  # Exudyn's systemData, from bind on
         self.rotor, self.vehicle = 0, -1
         self.wheels: tuple[int, ...] = ()
         self.springs: tuple[tuple[int, int, float, float], ...] = ()
 
     def bind(self, mbs) -> None:
         index = {name: mbs.GetNodeODE2Index(node) for name, node in self.nodes.items()}
-        self.system = mbs.systemData
         self.rotor = index[self.rotor_name]
         self.vehicle = -1 if self.vehicle_node is None else mbs.GetNodeODE2Index(self.vehicle_node)
         self.wheels = tuple(index[w] for w in self.wheel_names)
@@ -74,27 +72,11 @@ class _Sensors:
             spring_names=self.names,
         )
 
-    def state(self) -> tuple[list[float], list[float]]:
-        """(coordinates, velocities) at the step's start as lists: read once per sample for
-        all wheelsets (two calls into Exudyn), then indexed as Python floats (the same values
-        and operations as on numpy's views, faster)."""
-        return (
-            self.system.GetODE2Coordinates(START_OF_STEP, copy=False).tolist(),
-            self.system.GetODE2Coordinates_t(START_OF_STEP, copy=False).tolist(),
-        )
-
-    def update(
-        self, m: Measurement, t: float, motor_torque: float, lag: float, state=None
-    ) -> float:
-        """Fill ``m`` in place for the sample at ``t`` [s], ``lag`` [s] before the step's start;
-        return the vehicle speed [m/s]. ``state``: :meth:`state`, read here if not given."""
-        q, v = self.state() if state is None else state
-        accel = self.system.GetODE2Coordinates_tt(START_OF_STEP, copy=False) if lag > 0.0 else None
-        return self.fill(m, t, motor_torque, lag, q, v, accel)
-
     def fill(self, m: Measurement, t, motor_torque, lag, q: list, v: list, accel) -> float:
-        """:meth:`update` from the state read once for all wheelsets: q, v as lists of floats
-        (:meth:`state`), ``accel`` the accelerations' view (None unless ``lag`` > 0)."""
+        """Fill ``m`` in place for the sample at ``t`` [s], ``lag`` [s] before the step's start,
+        from the state read once for all wheelsets (``_python_sample``): q, v as lists of
+        floats, ``accel`` the accelerations' view (None unless ``lag`` > 0); return the vehicle
+        speed [m/s]."""
         rotor_speed = v[self.rotor]
         if lag > 0.0:
             rotor_speed -= lag * float(accel[self.rotor])
@@ -214,7 +196,8 @@ def _python_sample(model: _Model, sensors: list[_Sensors], meas: list[Measuremen
     vehicle = model.vehicle_index
 
     def read(t_k: float, lag: float, with_accel: bool):
-        # Exudyn's state once for all wheelsets (_Sensors.state, fill)
+        # Exudyn's state once for all wheelsets as lists (indexed as Python floats: the same
+        # values and operations as on numpy's views, faster), for every _Sensors.fill
         q = system.GetODE2Coordinates(START_OF_STEP, copy=False).tolist()
         v = system.GetODE2Coordinates_t(START_OF_STEP, copy=False).tolist()
         accel = None
@@ -315,7 +298,7 @@ class _ControlSampler:
 
     On the nominal step grid that step starts at t_k exactly; after a step reduction the grid
     may be offset by a fraction of h, and the rotor speed is then taken back to t_k with its
-    acceleration (``_Sensors.update``). A step that Exudyn retries with half the step after a
+    acceleration (``_Sensors.fill``). A step that Exudyn retries with half the step after a
     Newton failure starts at the same time: it is counted (``reductions``), and the sample is
     not taken twice. At a sample every wheelset is measured, every group's controller gets its
     :func:`group_measurement` and its set value goes to every motor of the group. Each sample
