@@ -238,6 +238,13 @@ struct Motor {  // PT2 solved exactly per sample (control/motor.py, PT2Motor)
         rate = e * ((c_sin * wd - sigma * c_cos) * c - (c_cos * wd + sigma * c_sin) * s);
     }
 
+    // the state at a controller sample t_k, kept for set_value at t_k; returns M(t_k) [Nm]
+    double sample(double t) {
+        state(t, sample_torque, sample_rate);
+        sample_t = t;
+        return sample_torque;
+    }
+
     // PT2Motor.set_value: a new set value [Nm] from t on, the state at t carried over
     void set_value(double t, double value) {
         double m, rate;
@@ -536,14 +543,12 @@ py::tuple measure(double t, double lag, py::array_t<double> q_arr, py::array_t<d
     double speed = 0.0;
     for (std::size_t j = 0; j < S.ws.size(); ++j) {
         const WheelsetSensors& w = S.ws[j];
-        Motor& mo = C.motors[j];
-        mo.state(t, mo.sample_torque, mo.sample_rate);
-        mo.sample_t = t;
+        double motor_torque = C.motors[j].sample(t);
         double rotor_speed = v(w.rotor);
         if (lag > 0.0) rotor_speed -= lag * a_arr.at(w.rotor);
         set_float(w.m, TIME, t);
         set_float(w.m, ROTOR_SPEED, rotor_speed);
-        set_float(w.m, MOTOR_TORQUE, mo.sample_torque);
+        set_float(w.m, MOTOR_TORQUE, motor_torque);
         set_item(w.speeds, 0, v(w.wheels[0]));
         set_item(w.speeds, 1, v(w.wheels[1]));
         double axle = 0.0;
@@ -777,12 +782,7 @@ PYBIND11_MODULE(_coupling, m) {
     m.def("sample_motors", [](double t) {
         require_ready();
         std::vector<double> out(C.motors.size());
-        for (std::size_t j = 0; j < C.motors.size(); ++j) {
-            Motor& mo = C.motors[j];
-            mo.state(t, mo.sample_torque, mo.sample_rate);
-            mo.sample_t = t;
-            out[j] = mo.sample_torque;
-        }
+        for (std::size_t j = 0; j < C.motors.size(); ++j) out[j] = C.motors[j].sample(t);
         return out;
     });
     m.def("set_values", [](double t, const std::vector<double>& values) {
