@@ -306,24 +306,18 @@ double resistance(double speed) {
 
 std::vector<double> evaluate(double t, const std::vector<double>& q, const std::vector<double>& q_t) {
     ++C.evaluations;
-    double speed;
-    if (C.hold) {
-        speed = C.v0;
-        if (t != C.stamp) refresh(t, C.v0 * t);
-    } else {
-        speed = q_t[C.vehicle];
-        if (t != C.stamp) refresh(t, q[C.vehicle]);
-    }
+    double speed = C.hold ? C.v0 : q_t[C.vehicle];
+    if (t != C.stamp) refresh(t, C.hold ? C.v0 * t : q[C.vehicle]);
     std::vector<double> out(C.size, 0.0);
     for (std::size_t j = 0; j < C.motors.size(); ++j) out[C.motors[j].rotor] = C.torques[j];
     double total = 0.0, r = C.r;
     if (C.transient) {
         double v_reg = std::sqrt(speed * speed + C.vmin2);
         for (std::size_t k = 0; k < C.contacts.size(); ++k) {
-            int i = C.contacts[k].wheel, c = C.contacts[k].creep;
+            const Contact& ct = C.contacts[k];
+            int i = ct.wheel, c = ct.creep;
             double xi = q_t[c];
             double slide = v_reg * xi;  // the patch's slip velocity V_reg ξ
-            const Contact& ct = C.contacts[k];
             double f = C.loaded ? ct.lam * C.laws[C.law_of[k]].creep(ct.kap * xi, slide, C.c1s[k])
                                 : C.laws[C.law_of[k]].creep(xi, slide, C.c1s[k]);
             out[i] = -f * r;
@@ -743,6 +737,13 @@ void require_ready() {
     if (!C.ready) throw std::runtime_error("torsim.native: configure() first");
 }
 
+// forces() and jacobian() called from Python: configured, q and q_t of the coupling's size
+void require_state(const std::vector<double>& q, const std::vector<double>& q_t) {
+    require_ready();
+    if (static_cast<int>(q.size()) != C.size || static_cast<int>(q_t.size()) != C.size)
+        throw std::invalid_argument("q and q_t must have the coupling's size");
+}
+
 }  // namespace
 
 PYBIND11_MODULE(_coupling, m) {
@@ -811,17 +812,13 @@ PYBIND11_MODULE(_coupling, m) {
     });
     // the same evaluation as coupling_forces, callable from Python (tests)
     m.def("forces", [](double t, const std::vector<double>& q, const std::vector<double>& q_t) {
-        require_ready();
-        if (static_cast<int>(q.size()) != C.size || static_cast<int>(q_t.size()) != C.size)
-            throw std::invalid_argument("q and q_t must have the coupling's size");
+        require_state(q, q_t);
         return evaluate(t, q, q_t);
     });
     // the same Jacobian as coupling_jacobian, callable from Python (tests)
     m.def("jacobian", [](double t, const std::vector<double>& q, const std::vector<double>& q_t,
                          double f_qt) {
-        require_ready();
-        if (static_cast<int>(q.size()) != C.size || static_cast<int>(q_t.size()) != C.size)
-            throw std::invalid_argument("q and q_t must have the coupling's size");
+        require_state(q, q_t);
         return jacobian_array(t, q, q_t, f_qt);
     });
     m.def("invalidate", [] { C.stamp = NaN; });
