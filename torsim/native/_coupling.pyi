@@ -24,20 +24,12 @@ def coupling_jacobian(
     /,
 ) -> Any: ...
 def gate_pre_step(mbs: Any, t: float, /) -> bool: ...
-def probe_force(
-    mbs: Any, t: float, item: int, q: Sequence[float], q_t: Sequence[float], /
-) -> list[float]: ...
+
+# the probe of torsim.native.check(): the two slots' signatures, and its call counts
+probe_force = coupling_forces
+probe_jacobian = coupling_jacobian
+
 def probe_count() -> int: ...
-def probe_jacobian(
-    mbs: Any,
-    t: float,
-    item: int,
-    q: Sequence[float],
-    q_t: Sequence[float],
-    f_q: float,
-    f_qt: float,
-    /,
-) -> Any: ...
 def probe_jacobian_count() -> int: ...
 def configure(
     size: int,
