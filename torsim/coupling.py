@@ -313,14 +313,9 @@ def coupling_functions(
     last = [0.0] * n_c
 
     def forces(mbs, t, item, q, q_t):
-        if hold:
-            speed = v0
-            if t != stamp[0]:
-                refresh(t, v0 * t)
-        else:
-            speed = q_t[iv]
-            if t != stamp[0]:
-                refresh(t, q[iv])
+        speed = v0 if hold else q_t[iv]
+        if t != stamp[0]:
+            refresh(t, v0 * t if hold else q[iv])
         out = [0.0] * size
         for j in range(n_w):
             out[rotors[j]] = torques[j]
@@ -379,14 +374,9 @@ def _transient_functions(
     last = [0.0] * n_c
 
     def forces(mbs, t, item, q, q_t):
-        if hold:
-            speed = v0
-            if t != stamp[0]:
-                refresh(t, v0 * t)
-        else:
-            speed = q_t[iv]
-            if t != stamp[0]:
-                refresh(t, q[iv])
+        speed = v0 if hold else q_t[iv]
+        if t != stamp[0]:
+            refresh(t, v0 * t if hold else q[iv])
         out = [0.0] * size
         for j in range(n_w):
             out[rotors[j]] = torques[j]
