@@ -225,11 +225,11 @@ def _step_cache(
     slopes,
     loads: WheelLoads | None = None,
 ):
-    """The per-step cache (module docstring) and its ``refresh(t, x)``: ``stamp`` [t of the
-    cached step], the motor torques per wheelset, and per contact the law's ``force`` and
-    ``slopes`` closures and C1 at (t, x + offset) on its wheelset's profile — with ``loads``,
-    the laws scaled to each contact's load (:class:`WheelLoads`; closures built once per law
-    and contact)."""
+    """The per-step cache (module docstring), its ``refresh(t, x)`` and ``invalidate()``:
+    ``stamp`` [t of the cached step], the motor torques per wheelset, and per contact the law's
+    ``force`` and ``slopes`` closures and C1 at (t, x + offset) on its wheelset's profile — with
+    ``loads``, the laws scaled to each contact's load (:class:`WheelLoads`; closures built once
+    per law and contact)."""
     static = all(p.is_static() for p in profiles)
     sides, offsets, n_contacts = table.side, table.offset, len(table.side)
     # the profile of each contact's wheelset (one for all unless the rail differs per wheelset)
@@ -261,7 +261,10 @@ def _step_cache(
         if not static:
             laws(t, x)
 
-    return (stamp, torques, forces, slope_fns, c1s), refresh
+    def invalidate() -> None:
+        stamp[0] = math.nan
+
+    return (stamp, torques, forces, slope_fns, c1s), refresh, invalidate
 
 
 def _resistance(resistance, speed: float) -> float:
@@ -308,7 +311,9 @@ def coupling_functions(
     size, rotors, iv, table = layout
     wheels = table.wheel
     n_w, n_c = len(rotors), len(wheels)
-    cache, refresh = _step_cache(profiles, table, motor_torques, "fast_force", "fast_slopes", loads)
+    cache, refresh, invalidate = _step_cache(
+        profiles, table, motor_torques, "fast_force", "fast_slopes", loads
+    )
     stamp, torques, force_fns, slope_fns, c1s = cache
     last = [0.0] * n_c
 
@@ -349,9 +354,6 @@ def coupling_functions(
             jac[iv][iv] = -f_qt * (dsum - _resistance_slope(resistance, speed))
         return jac
 
-    def invalidate() -> None:
-        stamp[0] = math.nan
-
     return CouplingFunctions(forces, jacobian, invalidate, last)
 
 
@@ -367,7 +369,7 @@ def _transient_functions(
     size, rotors, iv, table = layout
     wheels, creeps = table.wheel, table.creep
     n_w, n_c = len(rotors), len(wheels)
-    cache, refresh = _step_cache(
+    cache, refresh, invalidate = _step_cache(
         profiles, table, motor_torques, "fast_creep_force", "fast_creep_slopes", loads
     )
     stamp, torques, force_fns, slope_fns, c1s = cache
@@ -422,8 +424,5 @@ def _transient_functions(
         if not hold:
             jac[iv][iv] = -k_ * (dsum - _resistance_slope(resistance, speed))
         return jac
-
-    def invalidate() -> None:
-        stamp[0] = math.nan
 
     return CouplingFunctions(forces, jacobian, invalidate, last)
