@@ -172,7 +172,6 @@ class FmuController:
         self.n_in, self.n_out = n_in, n_out
         self.messages: list[str] = []  # the FMU's log messages of the current call
         self.started = False
-        self.last = (0.0,) * len(recorded)
         self._instantiate(instance_name)
 
     # ---------------------------------------------------------------- instance
@@ -203,6 +202,14 @@ class FmuController:
                 self._set_reals = self.slave.fmi3SetFloat64
                 self._get_reals = self.slave.fmi3GetFloat64
                 self._do_step = self._do_step3
+                # doStep's four output arguments, made once (not at every sample)
+                self._terminate = ctypes.c_bool()
+                self._step3_outputs = (
+                    ctypes.byref(ctypes.c_bool()),
+                    ctypes.byref(self._terminate),
+                    ctypes.byref(ctypes.c_bool()),
+                    ctypes.byref(ctypes.c_double()),
+                )
             else:
                 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
                 from fmpy.fmi2 import defaultCallbacks as default
@@ -231,6 +238,14 @@ class FmuController:
                 f"{fmu.path.name} cannot be instantiated: {self._reason(exc)}", key=f"{KEY}.file"
             ) from None
         weakref.finalize(self, _free, self.slave)
+        # the arguments of every sample's set and get call (FMI 3.0 also takes the number of
+        # values), bound once: the instance and the buffers stay the same through a reset
+        component, n_in, n_out = self.slave.component, self.n_in, self.n_out
+        self._set_args: tuple = (component, self.in_refs, n_in, self.in_values)
+        self._get_args: tuple = (component, self.out_refs, n_out, self.out_values)
+        if fmu.fmi3:
+            self._set_args += (n_in,)
+            self._get_args += (n_out,)
         self._set_starts(error=TorsimInputError)
 
     def _set_starts(self, error: type[Exception]) -> None:
@@ -296,7 +311,7 @@ class FmuController:
                 slave.setupExperiment(startTime=m.time)
                 slave.enterInitializationMode()
             self._set_inputs(m)
-            self._set_reals(slave.component, self.in_refs, self.n_in, *self._value_args())
+            self._set_reals(*self._set_args)
             slave.exitInitializationMode()  # FMI 3.0 without event mode: now in step mode
         except SimulationFailed:
             raise
@@ -307,43 +322,20 @@ class FmuController:
             ) from None
         self.started = True
 
-    def _value_args(self) -> tuple:
-        if self.fmu.fmi3:
-            return self.in_values, self.n_in
-        return (self.in_values,)
-
     def _do_step2(self, t: float) -> None:
         self.slave.fmi2DoStep(self.slave.component, t, self.sample_time, 1)
 
     def _do_step3(self, t: float) -> None:
-        end, terminate, early = ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool()
-        last = ctypes.c_double()
-        self.slave.fmi3DoStep(
-            self.slave.component,
-            t,
-            self.sample_time,
-            True,
-            ctypes.byref(end),
-            ctypes.byref(terminate),
-            ctypes.byref(early),
-            ctypes.byref(last),
-        )
-        if terminate.value:
+        self.slave.fmi3DoStep(self.slave.component, t, self.sample_time, True, *self._step3_outputs)
+        if self._terminate.value:
             raise RuntimeError("the FMU asked to terminate the simulation")
 
     def step(self, m: Measurement) -> float:
-        values, component = self.in_values, self.slave.component
-        for j, get in enumerate(self.getters):
-            values[j] = get(m)
+        self._set_inputs(m)
         try:
-            if self.fmu.fmi3:
-                self._set_reals(component, self.in_refs, self.n_in, values, self.n_in)
-                self._do_step(m.time)
-                self._get_reals(component, self.out_refs, self.n_out, self.out_values, self.n_out)
-            else:
-                self._set_reals(component, self.in_refs, self.n_in, values)
-                self._do_step(m.time)
-                self._get_reals(component, self.out_refs, self.n_out, self.out_values)
+            self._set_reals(*self._set_args)
+            self._do_step(m.time)
+            self._get_reals(*self._get_args)
         except Exception as exc:
             raise SimulationFailed(
                 f"FMU {self.fmu.path.name} failed at t = {m.time:.4f} s: {self._reason(exc)}"
