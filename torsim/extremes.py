@@ -99,6 +99,12 @@ def gev_quantile(p, mu, sigma, xi):
     return stats.genextreme.ppf(p, -np.asarray(xi, float), loc=mu, scale=sigma)
 
 
+def gev_cdf(x, mu, sigma, xi):
+    """GEV non-exceedance probability F(x) (Coles eq. 3.2), the inverse of :func:`gev_quantile`;
+    ξ = 0 gives Gumbel's."""
+    return stats.genextreme.cdf(x, -np.asarray(xi, float), loc=mu, scale=sigma)
+
+
 def return_period_probability(rides: float) -> float:
     """Non-exceedance probability 1 − 1/N of the N-ride return level."""
     if not rides > 1:
@@ -206,7 +212,7 @@ def fit_extremes(
     bg_ad = anderson_darling(
         gsample, stats.gumbel_r.cdf(gsample, bg_mu[:, None], bg_sigma[:, None])
     )
-    cdf_gev = stats.genextreme.cdf(x, -xi, mu, sigma)
+    cdf_gev = gev_cdf(x, mu, sigma, xi)
     cdf_gum = stats.gumbel_r.cdf(x, g_mu, g_sigma)
     ad, ad_g = float(anderson_darling(x, cdf_gev)), float(anderson_darling(x, cdf_gum))
     return ExtremeFit(

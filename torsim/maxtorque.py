@@ -34,7 +34,7 @@ import numpy as np
 import pandas as pd
 
 from torsim.errors import TorsimInputError
-from torsim.extremes import TooFewMaxima, convergence, fit_extremes
+from torsim.extremes import TooFewMaxima, convergence, fit_extremes, gev_cdf
 
 QUANTITIES = {"total": "peak_total_nm", "dynamic": "peak_dynamic_nm"}
 ALL = "all"  # the group of every speed level (a mixture: see the fit's check)
@@ -223,8 +223,6 @@ def study(
 def _measured(programme, store, name: str, models: dict) -> list[dict]:
     """Each measured ride's largest |M_t| against every model's fitted GEV of its speed level:
     the probability F that a programme ride stays below it, and its return period 1/(1 − F)."""
-    from scipy import stats
-
     if not store.has_campaign(name):
         raise TorsimInputError(f"campaign '{name}' is not in the database", source="--measured")
     runs = store.runs(name)
@@ -247,11 +245,8 @@ def _measured(programme, store, name: str, models: dict) -> list[dict]:
             gev = data["groups"].get(f"{lv:g}", {}).get("total", {}).get("gev")
             if gev is None:
                 continue
-            f = float(
-                stats.genextreme.cdf(
-                    peak, -gev["xi"]["estimate"], gev["mu"]["estimate"], gev["sigma"]["estimate"]
-                )
-            )
+            mu, sigma, xi = (gev[k]["estimate"] for k in ("mu", "sigma", "xi"))
+            f = float(gev_cdf(peak, mu, sigma, xi))
             per_model[model] = {
                 "non_exceedance": f,
                 "return_period_rides": 1.0 / (1.0 - f) if f < 1.0 else math.inf,
