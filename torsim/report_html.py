@@ -40,12 +40,20 @@ def _f(x, fmt="{:.3g}") -> str:
     return fmt.format(x)
 
 
+def _interval_cell(rl, bold: bool = False) -> str:
+    """A return level [kNm] with its interval in brackets; "—" where there is none."""
+    if not rl:
+        return "—"
+    estimate = f"<b>{_k(rl['estimate'])}</b>" if bold else _k(rl["estimate"])
+    return f"{estimate} [{_k(rl['low'])}, {_k(rl['high'])}]"
+
+
 def _level_cell(rl, largest) -> str:
     """A return level with its interval, flagged where even its upper end is below the
     largest simulated ride (a fitted upper bound below the data: the fit misses that tail)."""
     if not rl:
         return "—"
-    text = f"<b>{_k(rl['estimate'])}</b> [{_k(rl['low'])}, {_k(rl['high'])}]"
+    text = _interval_cell(rl, bold=True)
     if largest is not None and rl["high"] < largest:
         text += " <span class='warn'>below the largest ride</span>"
     return text
@@ -390,7 +398,7 @@ def render(numbers: dict) -> str:
                     _k(t.get("gumbel", {}).get("return_level", {}).get("estimate")),
                     _k(t.get("largest")),
                     _k(g["reference"]["total_nm"]),
-                    f"{_k(drl['estimate'])} [{_k(drl['low'])}, {_k(drl['high'])}]" if drl else "—",
+                    _interval_cell(drl),
                     _k(d.get("largest")),
                     _k(g["reference"]["dynamic_nm"]),
                     _k(g["largest_vogel_nm"]),
@@ -512,7 +520,7 @@ def _models_side_by_side(numbers: dict) -> str:
         for m in models:
             g = _group(numbers, m, group)
             rl = g["total"].get("gev", {}).get("return_level")
-            cells.append(f"{_k(rl['estimate'])} [{_k(rl['low'])}, {_k(rl['high'])}]" if rl else "—")
+            cells.append(_interval_cell(rl))
             cells.append(_k(g["total"].get("largest")))
         rows.append(cells)
     header = ["speed level"]
