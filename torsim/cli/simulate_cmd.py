@@ -118,19 +118,15 @@ def write_outputs(result, out: Path, csv: bool = False, events=None) -> None:
     out.mkdir(parents=True, exist_ok=True)
     written: list[str] = []
 
-    def parquet(path: Path) -> Path:
+    def saved(path: Path, write: Callable[[Path], object]) -> Path:
         with atomic_path(path) as tmp:
-            result.data.to_parquet(tmp)
+            write(tmp)
         return path
 
-    def table(path: Path) -> Path:
-        with atomic_path(path) as tmp:
-            result.data.to_csv(tmp, index=False)
-        return path
-
-    steps: list[Callable[[], Path]] = [lambda: parquet(out / "timeseries.parquet")]
+    data = result.data
+    steps: list[Callable[[], Path]] = [partial(saved, out / "timeseries.parquet", data.to_parquet)]
     if csv:
-        steps.append(lambda: table(out / "timeseries.csv"))
+        steps.append(partial(saved, out / "timeseries.csv", partial(data.to_csv, index=False)))
     changes = bool(result.scenario.all_steps() or result.scenario.all_sections())
     if changes and events is None:
         events = torsional_events(result)
