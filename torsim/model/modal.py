@@ -224,29 +224,23 @@ def vehicle_modes(vehicle, cluster_tol: float = 1e-6) -> list[VehicleMode]:
 
     Identical drive trains give N-fold eigenfrequencies, and an eigen solver returns any basis
     of such an eigenspace — mixtures of the wheelsets. Each cluster of frequencies within
-    ``cluster_tol`` (relative) is therefore localised (``vehicle_modes.localise``: per wheelset
-    the vector of the span with the largest kinetic share there); a mode belongs to the
-    wheelset with the largest kinetic share (``label_mode``), and the torsion mode of each
-    wheelset is the assignment of one mode per wheelset with the largest axle strain-energy
-    shares (``wheelset_torsion_modes``: the single drive train's criterion,
-    :func:`wheelset_mode`, per wheelset)."""
+    ``cluster_tol`` (relative) is therefore localised (``vehicle_modes.levitating_modes``: per
+    wheelset the vector of the span with the largest kinetic share there) and reported at the
+    cluster's mean frequency; a mode belongs to the wheelset with the largest kinetic share
+    (``label_mode``), and the torsion mode of each wheelset is the assignment of one mode per
+    wheelset with the largest axle strain-energy shares (``wheelset_torsion_modes``: the single
+    drive train's criterion, :func:`wheelset_mode`, per wheelset)."""
     from torsim.model import vehicle_modes as vm
 
-    coords, mass, stiff, _ = vm.vehicle_chain_matrices(vehicle)
-    omega2, vectors = scipy.linalg.eigh(stiff, mass)
+    coords = vm.vehicle_coordinates(vehicle)
+    omega2, vectors = vm.levitating_modes(vehicle, cluster_tol)
     freq = np.sqrt(np.clip(omega2, 0.0, None)) / (2.0 * np.pi)
     freq[freq < 1e-3 * max(freq.max(), 1.0)] = 0.0  # rigid-body modes
-    shapes, freqs, start = [], [], 0
-    while start < len(freq):
-        end = start + 1
-        while end < len(freq) and abs(freq[end] - freq[start]) <= cluster_tol * max(
-            freq[start], 1e-9
-        ):
-            end += 1
-        local = vm.localise(vehicle, vectors[:, start:end])
-        shapes += [local[:, k] for k in range(local.shape[1])]
-        freqs += [float(freq[start:end].mean())] * (end - start)
-        start = end
+    shapes = [vectors[:, k] for k in range(vectors.shape[1])]
+    freqs = [0.0] * len(freq)
+    for group in vm.clusters(freq, cluster_tol):  # the clusters levitating_modes localised
+        for k in group:
+            freqs[k] = float(freq[group].mean())
     elastic = [k for k, f in enumerate(freqs) if f > 0.0]
     torsion = vm.wheelset_torsion_modes(vehicle, np.column_stack([shapes[k] for k in elastic]))
     torsion_modes = {elastic[c] for c in torsion}
