@@ -659,20 +659,7 @@ def exudyn_eigenvalues(
             damping[j, 2 + j] = r * dF_dxi
             damping[2 + j, j] = -scale * r
             damping[2 + j, 2 + j] = scale * v_reg
-    n = len(wheels)
-    mbs.AddObject(
-        eii.ObjectGenericODE2(
-            nodeNumbers=wheels,
-            massMatrix=mass,
-            stiffnessMatrix=np.zeros((n, n)),
-            dampingMatrix=damping,
-        )
-    )
-    mbs.Assemble()
-    lam, _ = exu.solver.ComputeODE2Eigenvalues(
-        mbs, computeComplexEigenvalues=True, useAbsoluteValues=False
-    )
-    return np.asarray(lam)
+    return _contact_eigenvalues(mbs, wheels, mass, damping)
 
 
 def exudyn_vehicle_eigenvalues(
@@ -726,11 +713,22 @@ def exudyn_vehicle_eigenvalues(
         for k in range(v):
             damping[k, v] = r * (f_v[k] - f_w[k])
             damping[v, k] = -r * f_w[k]
+    return _contact_eigenvalues(mbs, wheels, mass, damping)
+
+
+def _contact_eigenvalues(mbs, wheels: list, mass: np.ndarray, damping: np.ndarray) -> np.ndarray:
+    """Complex eigenvalues [1/s] of ``mbs`` (drive trains already added) with the linearised
+    contacts as one ``ObjectGenericODE2`` over the nodes ``wheels``: ``mass`` and the
+    (non-symmetric) ``damping`` matrix, generalised force = −damping · q_t, no stiffness."""
+    import exudyn as exu
+    import exudyn.itemInterface as eii
+
+    n = len(wheels)
     mbs.AddObject(
         eii.ObjectGenericODE2(
             nodeNumbers=wheels,
             massMatrix=mass,
-            stiffnessMatrix=np.zeros((size, size)),
+            stiffnessMatrix=np.zeros((n, n)),
             dampingMatrix=damping,
         )
     )
