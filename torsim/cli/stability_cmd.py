@@ -40,6 +40,18 @@ def parse_range(text: str):
     return np.linspace(a, b, n)
 
 
+def _peaked(slip: float) -> bool:
+    """Whether an adhesion maximum at slip velocity ``slip`` [m/s] is one: a law without a
+    falling branch (Kalker's linear law, FASTSIM) has its "maximum" at the end of the searched
+    range (5 m/s, ``adhesion_maximum``'s ``w_max``): there is no adhesion maximum to report."""
+    return slip < 0.999 * 5.0
+
+
+def _critical_png(plot: Path) -> Path:
+    """The critical-slip figure next to ``plot``: <stem>_critical.png."""
+    return Path(plot).with_name(Path(plot).stem + "_critical.png")
+
+
 @clean_errors
 def stability(
     vehicle: str = typer.Option("br120", "--vehicle", help=VEHICLE_HELP),
@@ -75,16 +87,12 @@ def stability(
     mode = wheelset_mode(frame)
     crit = critical_slip(frame, mode)
     maxima = {v: adhesion_maximum(veh, v, condition) for v in kmh}
-    # a law without a falling branch (Kalker's linear law, FASTSIM) has its "maximum" at the
-    # end of the searched range (5 m/s): there is no adhesion maximum to report
-    peaked = {v: maxima[v][0] < 0.999 * 5.0 for v in kmh}
+    peaked = {v: _peaked(maxima[v][0]) for v in kmh}
     if plot is not None:
         from torsim import plots
 
         plots.plot_stability(frame, maxima, crit, mode, plot)
-        plots.plot_critical_slip(
-            crit, maxima, Path(plot).with_name(Path(plot).stem + "_critical.png")
-        )
+        plots.plot_critical_slip(crit, maxima, _critical_png(plot))
     if as_json:
         print_json(
             {
@@ -135,7 +143,7 @@ def _report_wheelsets(veh, frame, kmh, condition, hold_speed, plot, as_json) -> 
     crit = {w: critical_slip(frame, m) for w, m in modes.items()}
     per_speed = {v: wheelset_adhesion_maxima(veh, v, condition, hold_speed) for v in kmh}
     maxima = {w: {v: per_speed[v][j] for v in kmh} for j, w in enumerate(names)}
-    peaked = {w: {v: maxima[w][v][0] < 0.999 * 5.0 for v in kmh} for w in names}
+    peaked = {w: {v: _peaked(maxima[w][v][0]) for v in kmh} for w in names}
     loads = {
         w: {v: wheel_load_at(frame, m, v, crit[w].get(v)) for v in kmh} for w, m in modes.items()
     }
@@ -143,9 +151,7 @@ def _report_wheelsets(veh, frame, kmh, condition, hold_speed, plot, as_json) -> 
         from torsim import stability_plots
 
         stability_plots.plot_wheelset_stability(frame, modes, maxima, crit, plot)
-        stability_plots.plot_wheelset_critical_slip(
-            crit, maxima, Path(plot).with_name(Path(plot).stem + "_critical.png")
-        )
+        stability_plots.plot_wheelset_critical_slip(crit, maxima, _critical_png(plot))
     if as_json:
         print_json(
             {
