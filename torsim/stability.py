@@ -176,6 +176,7 @@ class OperatingPoint:
     loads: np.ndarray  # Q of each wheel, per wheelset [N]
     factors: np.ndarray  # λ = Q / Q0 per contact [-] (Q0: the law's patch load)
     forces: np.ndarray  # F per contact [N]
+    slopes: np.ndarray  # ∂F/∂w per contact at its load [N s/m] (laws.contact_forces)
     acceleration: float  # of the vehicle [m/s²] (0 with a held speed)
 
 
@@ -236,8 +237,8 @@ def operating_point(
         if converged:
             break
     factors = np.repeat(loads / q0, 2)
-    forces = contact_forces(law, w, speed, 1.0, factors)[0]
-    return OperatingPoint(speed, float(slip), loads, factors, forces, float(accel))
+    forces, slopes, _ = contact_forces(law, w, speed, 1.0, factors)
+    return OperatingPoint(speed, float(slip), loads, factors, forces, slopes, float(accel))
 
 
 def state_matrix(
@@ -433,9 +434,7 @@ def stability_map(
             if single:  # the law at the static load (one wheelset, no load transfer)
                 mu, slope = law.force(w, speed) / patch.load, law.fast_slopes(w, speed, 1.0)[0]
             else:
-                mu = point.forces / np.repeat(point.loads, 2)
-                slope = contact_forces(law, np.full(2 * ws.count, w), speed, 1.0, point.factors)
-                slope = slope[1]
+                mu, slope = point.forces / np.repeat(point.loads, 2), point.slopes
             for m, (lam_e, shape, mac) in tracked.items():
                 mag = abs(lam_e)
                 row = {
