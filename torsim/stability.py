@@ -387,7 +387,7 @@ def stability_map(
     coords = vm.vehicle_coordinates(vehicle)
     n = len(coords)
     w2, vecs = vm.levitating_modes(vehicle)
-    rigid = np.sqrt(np.clip(w2, 0.0, None)) < 1e-3 * max(math.sqrt(max(w2.max(), 0.0)), 1.0)
+    rigid = vm.rigid_body(w2)
     elastic = [k for k in range(len(w2)) if not rigid[k]]
     ref_shapes = [vecs[:, k] for k in elastic]  # lowest first
     mode_names = [f"mode {k + 1}" for k in elastic]  # the numbering of `torsim modal`

@@ -235,7 +235,7 @@ def vehicle_modes(vehicle, cluster_tol: float = 1e-6) -> list[VehicleMode]:
     coords = vm.vehicle_coordinates(vehicle)
     omega2, vectors = vm.levitating_modes(vehicle, cluster_tol)
     freq = np.sqrt(np.clip(omega2, 0.0, None)) / (2.0 * np.pi)
-    freq[freq < 1e-3 * max(freq.max(), 1.0)] = 0.0  # rigid-body modes
+    freq[vm.rigid_body(omega2)] = 0.0
     shapes = [vectors[:, k] for k in range(vectors.shape[1])]
     freqs = [0.0] * len(freq)
     for group in vm.clusters(freq, cluster_tol):  # the clusters levitating_modes localised

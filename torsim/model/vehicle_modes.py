@@ -228,8 +228,15 @@ def levitating_modes(vehicle: Vehicle, cluster_tol: float = 1e-6):
     _, mass, stiff, _ = vehicle_chain_matrices(vehicle)
     omega2, vectors = scipy.linalg.eigh(stiff, mass)
     freq = np.sqrt(np.clip(omega2, 0.0, None))
-    freq[freq < 1e-3 * max(freq.max(), 1.0)] = 0.0  # rigid-body modes: one cluster
+    freq[rigid_body(omega2)] = 0.0  # rigid-body modes: one cluster
     return omega2, localise_clusters(vehicle, freq, vectors, cluster_tol)
+
+
+def rigid_body(omega2: np.ndarray) -> np.ndarray:
+    """Which of the eigenvalues ``omega2`` [1/s²] are rigid-body motions (a mask): ω below
+    1e-3 of the largest ω (at least 1 rad/s) — round-off of a zero eigenvalue."""
+    omega = np.sqrt(np.clip(omega2, 0.0, None))
+    return omega < 1e-3 * max(omega.max(), 1.0)
 
 
 def localise_eigenpairs(vehicle: Vehicle, values: np.ndarray, shapes: np.ndarray, matrices=None):
