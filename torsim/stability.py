@@ -209,6 +209,26 @@ def _loads_under(vehicle, wheelsets, transfer, traction, speed, hold_speed):
     return static + a_mat @ traction + b_vec * z + c_vec * accel, accel
 
 
+def _fixed_point_loads(vehicle, wheelsets, loads, traction, speed, hold_speed, rtol, lifted=None):
+    """(Q, a): the loads per wheelset [N] (rows; columns: points) with Q = Q(F(Q)) — from
+    ``loads`` (the static ones), ``traction(Q)`` the tangential force per wheelset [N] at
+    loads Q, iterated (:func:`_loads_under`) until Q moves by ≤ ``rtol`` of its largest
+    value (at most 60 steps); the static loads and a = 0 without load transfer. ``lifted``:
+    the message of the ValueError raised when a load drops to ≤ 0 (None: no check)."""
+    transfer, accel = _transfer(vehicle, wheelsets), 0.0
+    if transfer is None:
+        return loads, accel
+    for _ in range(60):
+        new, accel = _loads_under(vehicle, wheelsets, transfer, traction(loads), speed, hold_speed)
+        if lifted is not None and not (new > 0).all():
+            raise ValueError(lifted)
+        converged = np.max(np.abs(new - loads)) <= rtol * np.max(loads)
+        loads = new
+        if converged:
+            break
+    return loads, accel
+
+
 def operating_point(
     vehicle: Vehicle, law: ContactLaw, speed: float, slip: float, hold_speed: bool = False
 ) -> OperatingPoint:
@@ -217,25 +237,16 @@ def operating_point(
     load moves by ≲ 20 % of a force's share, so each step shrinks the error ~5-fold)."""
     ws = vehicle_wheelsets(vehicle)
     q0 = law.patch.load
-    loads = np.asarray(ws.loads, dtype=float)
-    transfer = _transfer(vehicle, ws)
     w = np.full(2 * ws.count, float(slip))
-    accel = 0.0
-    for _ in range(60):
+
+    def traction(loads):
         forces = contact_forces(law, w, speed, 1.0, np.repeat(loads / q0, 2))[0]
-        if transfer is None:
-            break
-        new, accel = _loads_under(
-            vehicle, ws, transfer, forces[0::2] + forces[1::2], speed, hold_speed
-        )
-        if not (new > 0).all():
-            raise ValueError(
-                f"at w0 = {slip:g} m/s the traction lifts a wheelset off the rail (load transfer)"
-            )
-        converged = np.max(np.abs(new - loads)) <= 1e-13 * np.max(loads)
-        loads = new
-        if converged:
-            break
+        return forces[0::2] + forces[1::2]
+
+    lifted = f"at w0 = {slip:g} m/s the traction lifts a wheelset off the rail (load transfer)"
+    loads, accel = _fixed_point_loads(
+        vehicle, ws, np.asarray(ws.loads, dtype=float), traction, speed, hold_speed, 1e-13, lifted
+    )
     factors = np.repeat(loads / q0, 2)
     forces, slopes, _ = contact_forces(law, w, speed, 1.0, factors)
     return OperatingPoint(speed, float(slip), loads, factors, forces, slopes, float(accel))
@@ -589,19 +600,15 @@ def wheelset_adhesion_maxima(
     ws = vehicle_wheelsets(vehicle)
     speed = speed_kmh / 3.6
     w = np.linspace(0.0, w_max, 20001)
-    q0, transfer = law.patch.load, _transfer(vehicle, ws)
-    loads = np.repeat(np.asarray(ws.loads, dtype=float)[:, None], w.size, axis=1)
+    q0 = law.patch.load
+    static = np.repeat(np.asarray(ws.loads, dtype=float)[:, None], w.size, axis=1)
     v_reg = regularised_speed(speed, law.v_min)
-    for _ in range(60):
+
+    def traction(loads):  # both wheels of a wheelset: one slip, one load
         lam = loads / q0
-        wheel = lam * law.creep_force_array(lam ** (-1.0 / 3.0) * (w / v_reg), w, 1.0)
-        if transfer is None:
-            break
-        new, _ = _loads_under(vehicle, ws, transfer, 2.0 * wheel, speed, hold_speed)
-        done = np.max(np.abs(new - loads)) <= 1e-12 * np.max(loads)
-        loads = new
-        if done:
-            break
+        return 2.0 * lam * law.creep_force_array(lam ** (-1.0 / 3.0) * (w / v_reg), w, 1.0)
+
+    loads, _ = _fixed_point_loads(vehicle, ws, static, traction, speed, hold_speed, 1e-12)
     lam = loads / q0
     wheel = lam * law.creep_force_array(lam ** (-1.0 / 3.0) * (w / v_reg), w, 1.0)
     best = np.argmax(wheel, axis=1)
