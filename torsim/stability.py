@@ -176,6 +176,7 @@ class OperatingPoint:
     loads: np.ndarray  # Q of each wheel, per wheelset [N]
     factors: np.ndarray  # λ = Q / Q0 per contact [-] (Q0: the law's patch load)
     forces: np.ndarray  # F per contact [N]
+    slopes: np.ndarray  # ∂F/∂w per contact at its load [N s/m] (laws.contact_forces)
     acceleration: float  # of the vehicle [m/s²] (0 with a held speed)
 
 
@@ -208,6 +209,26 @@ def _loads_under(vehicle, wheelsets, transfer, traction, speed, hold_speed):
     return static + a_mat @ traction + b_vec * z + c_vec * accel, accel
 
 
+def _fixed_point_loads(vehicle, wheelsets, loads, traction, speed, hold_speed, rtol, lifted=None):
+    """(Q, a): the loads per wheelset [N] (rows; columns: points) with Q = Q(F(Q)) — from
+    ``loads`` (the static ones), ``traction(Q)`` the tangential force per wheelset [N] at
+    loads Q, iterated (:func:`_loads_under`) until Q moves by ≤ ``rtol`` of its largest
+    value (at most 60 steps); the static loads and a = 0 without load transfer. ``lifted``:
+    the message of the ValueError raised when a load drops to ≤ 0 (None: no check)."""
+    transfer, accel = _transfer(vehicle, wheelsets), 0.0
+    if transfer is None:
+        return loads, accel
+    for _ in range(60):
+        new, accel = _loads_under(vehicle, wheelsets, transfer, traction(loads), speed, hold_speed)
+        if lifted is not None and not (new > 0).all():
+            raise ValueError(lifted)
+        converged = np.max(np.abs(new - loads)) <= rtol * np.max(loads)
+        loads = new
+        if converged:
+            break
+    return loads, accel
+
+
 def operating_point(
     vehicle: Vehicle, law: ContactLaw, speed: float, slip: float, hold_speed: bool = False
 ) -> OperatingPoint:
@@ -216,28 +237,19 @@ def operating_point(
     load moves by ≲ 20 % of a force's share, so each step shrinks the error ~5-fold)."""
     ws = vehicle_wheelsets(vehicle)
     q0 = law.patch.load
-    loads = np.asarray(ws.loads, dtype=float)
-    transfer = _transfer(vehicle, ws)
     w = np.full(2 * ws.count, float(slip))
-    accel = 0.0
-    for _ in range(60):
+
+    def traction(loads):
         forces = contact_forces(law, w, speed, 1.0, np.repeat(loads / q0, 2))[0]
-        if transfer is None:
-            break
-        new, accel = _loads_under(
-            vehicle, ws, transfer, forces[0::2] + forces[1::2], speed, hold_speed
-        )
-        if not (new > 0).all():
-            raise ValueError(
-                f"at w0 = {slip:g} m/s the traction lifts a wheelset off the rail (load transfer)"
-            )
-        converged = np.max(np.abs(new - loads)) <= 1e-13 * np.max(loads)
-        loads = new
-        if converged:
-            break
+        return forces[0::2] + forces[1::2]
+
+    lifted = f"at w0 = {slip:g} m/s the traction lifts a wheelset off the rail (load transfer)"
+    loads, accel = _fixed_point_loads(
+        vehicle, ws, np.asarray(ws.loads, dtype=float), traction, speed, hold_speed, 1e-13, lifted
+    )
     factors = np.repeat(loads / q0, 2)
-    forces = contact_forces(law, w, speed, 1.0, factors)[0]
-    return OperatingPoint(speed, float(slip), loads, factors, forces, float(accel))
+    forces, slopes, _ = contact_forces(law, w, speed, 1.0, factors)
+    return OperatingPoint(speed, float(slip), loads, factors, forces, slopes, float(accel))
 
 
 def state_matrix(
@@ -386,7 +398,7 @@ def stability_map(
     coords = vm.vehicle_coordinates(vehicle)
     n = len(coords)
     w2, vecs = vm.levitating_modes(vehicle)
-    rigid = np.sqrt(np.clip(w2, 0.0, None)) < 1e-3 * max(math.sqrt(max(w2.max(), 0.0)), 1.0)
+    rigid = vm.rigid_body(w2)
     elastic = [k for k in range(len(w2)) if not rigid[k]]
     ref_shapes = [vecs[:, k] for k in elastic]  # lowest first
     mode_names = [f"mode {k + 1}" for k in elastic]  # the numbering of `torsim modal`
@@ -433,9 +445,7 @@ def stability_map(
             if single:  # the law at the static load (one wheelset, no load transfer)
                 mu, slope = law.force(w, speed) / patch.load, law.fast_slopes(w, speed, 1.0)[0]
             else:
-                mu = point.forces / np.repeat(point.loads, 2)
-                slope = contact_forces(law, np.full(2 * ws.count, w), speed, 1.0, point.factors)
-                slope = slope[1]
+                mu, slope = point.forces / np.repeat(point.loads, 2), point.slopes
             for m, (lam_e, shape, mac) in tracked.items():
                 mag = abs(lam_e)
                 row = {
@@ -590,19 +600,15 @@ def wheelset_adhesion_maxima(
     ws = vehicle_wheelsets(vehicle)
     speed = speed_kmh / 3.6
     w = np.linspace(0.0, w_max, 20001)
-    q0, transfer = law.patch.load, _transfer(vehicle, ws)
-    loads = np.repeat(np.asarray(ws.loads, dtype=float)[:, None], w.size, axis=1)
+    q0 = law.patch.load
+    static = np.repeat(np.asarray(ws.loads, dtype=float)[:, None], w.size, axis=1)
     v_reg = regularised_speed(speed, law.v_min)
-    for _ in range(60):
+
+    def traction(loads):  # both wheels of a wheelset: one slip, one load
         lam = loads / q0
-        wheel = lam * law.creep_force_array(lam ** (-1.0 / 3.0) * (w / v_reg), w, 1.0)
-        if transfer is None:
-            break
-        new, _ = _loads_under(vehicle, ws, transfer, 2.0 * wheel, speed, hold_speed)
-        done = np.max(np.abs(new - loads)) <= 1e-12 * np.max(loads)
-        loads = new
-        if done:
-            break
+        return 2.0 * lam * law.creep_force_array(lam ** (-1.0 / 3.0) * (w / v_reg), w, 1.0)
+
+    loads, _ = _fixed_point_loads(vehicle, ws, static, traction, speed, hold_speed, 1e-12)
     lam = loads / q0
     wheel = lam * law.creep_force_array(lam ** (-1.0 / 3.0) * (w / v_reg), w, 1.0)
     best = np.argmax(wheel, axis=1)
@@ -659,20 +665,7 @@ def exudyn_eigenvalues(
             damping[j, 2 + j] = r * dF_dxi
             damping[2 + j, j] = -scale * r
             damping[2 + j, 2 + j] = scale * v_reg
-    n = len(wheels)
-    mbs.AddObject(
-        eii.ObjectGenericODE2(
-            nodeNumbers=wheels,
-            massMatrix=mass,
-            stiffnessMatrix=np.zeros((n, n)),
-            dampingMatrix=damping,
-        )
-    )
-    mbs.Assemble()
-    lam, _ = exu.solver.ComputeODE2Eigenvalues(
-        mbs, computeComplexEigenvalues=True, useAbsoluteValues=False
-    )
-    return np.asarray(lam)
+    return _contact_eigenvalues(mbs, wheels, mass, damping)
 
 
 def exudyn_vehicle_eigenvalues(
@@ -726,11 +719,22 @@ def exudyn_vehicle_eigenvalues(
         for k in range(v):
             damping[k, v] = r * (f_v[k] - f_w[k])
             damping[v, k] = -r * f_w[k]
+    return _contact_eigenvalues(mbs, wheels, mass, damping)
+
+
+def _contact_eigenvalues(mbs, wheels: list, mass: np.ndarray, damping: np.ndarray) -> np.ndarray:
+    """Complex eigenvalues [1/s] of ``mbs`` (drive trains already added) with the linearised
+    contacts as one ``ObjectGenericODE2`` over the nodes ``wheels``: ``mass`` and the
+    (non-symmetric) ``damping`` matrix, generalised force = −damping · q_t, no stiffness."""
+    import exudyn as exu
+    import exudyn.itemInterface as eii
+
+    n = len(wheels)
     mbs.AddObject(
         eii.ObjectGenericODE2(
             nodeNumbers=wheels,
             massMatrix=mass,
-            stiffnessMatrix=np.zeros((size, size)),
+            stiffnessMatrix=np.zeros((n, n)),
             dampingMatrix=damping,
         )
     )
