@@ -9,7 +9,6 @@ environment is left as it was."""
 from __future__ import annotations
 
 import json
-import math
 import site
 import subprocess
 import sys
@@ -204,16 +203,14 @@ def test_plugin_law_reaches_pool_workers_and_dask_workers(plugin_python, tmp_pat
     assert stored["set"]["vehicle.contact.law"] == PLUGIN_LAW
 
 
-class ScriptTanh(CreepageLaw):
-    def __init__(self, patch, condition, contact):
-        self.mu_q, self.stiffness = condition.mu0 * patch.load, patch.kalker_stiffness
-        super().__init__(patch, contact.v_min)
+def _script_law() -> type[CreepageLaw]:
+    """The plug-in's law, defined in this process from the same source (not an entry point)."""
+    namespace: dict = {}
+    exec(LAW_SOURCE, namespace)  # the source the plug-in package is built from
+    return namespace["TanhLaw"]
 
-    def creep_force(self, s, w, c1=1.0):
-        return self.mu_q * c1 * math.tanh(self.stiffness * s / (self.mu_q * c1))
 
-    def mu(self, w, c1=1.0):
-        return self.mu_q * c1 / self.patch.load
+ScriptTanh = _script_law()
 
 
 def test_law_registered_in_a_script_is_refused_for_two_workers(tmp_path):
