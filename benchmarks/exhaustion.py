@@ -22,12 +22,13 @@ from __future__ import annotations
 
 import os
 import signal
-import sqlite3
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from benchmarks.reliability import NUMBERS, count_runs, live_processes, rows
 
 NOTE: list[str] = []  # what the last trial saw (printed with its outcome)
 
@@ -53,14 +54,6 @@ def _one_line(proc, *needles: str) -> str | None:
         return f"{len(lines)} error lines: {proc.stderr.strip()[-300:]}"
     missing = [n for n in needles if n not in lines[0]]
     return f"line lacks {missing}: {lines[0]}" if missing else None
-
-
-def _sqlite(db: Path, sql: str) -> list[tuple]:
-    con = sqlite3.connect(db, timeout=30)
-    try:
-        return con.execute(sql).fetchall()
-    finally:
-        con.close()
 
 
 # ----------------------------------------------------------------------------- R3
@@ -116,7 +109,7 @@ def full_disk_trial(k: int, folder: Path, spec: Path, figures_db: Path, rng) -> 
         proc = subprocess.run(_cli("campaign", "run", str(spec), "--db", str(db), "--workers",
                                    "2"), capture_output=True, text=True)  # fmt: skip
         filler.unlink()  # also for reading: SQLite must create the WAL's shared memory file
-        stored = _sqlite(db, "select count(*) from runs")[0][0]
+        stored = rows(db, "select count(*) from runs")[0][0]
         NOTE.append(f"exit {proc.returncode}, {stored} stored")
         if proc.returncode == 1:  # at the first write, or already at the open (no room for -shm)
             at_open = "nothing in it changed: no case stored by this run" in proc.stderr
@@ -130,10 +123,10 @@ def full_disk_trial(k: int, folder: Path, spec: Path, figures_db: Path, rng) -> 
                                capture_output=True, text=True)  # fmt: skip
         if again.returncode != 0:
             return f"resume exit {again.returncode}: {again.stderr.strip()[-200:]}"
-        hashes = sorted(h for (h,) in _sqlite(db, "select param_hash from runs"))
+        hashes = sorted(h for (h,) in rows(db, "select param_hash from runs"))
         if hashes != sorted(c.param_hash for c in cases):
             return f"{len(hashes)} runs after the resume, expected each case once"
-        check = _sqlite(db, "pragma integrity_check")[0][0]
+        check = rows(db, "pragma integrity_check")[0][0]
         return None if check == "ok" else f"integrity_check: {check}"
 
 
@@ -152,24 +145,10 @@ def lost_server_trial(server, k: int, spec: Path, reference: list[tuple]) -> str
     admin.dispose()
     url = base.set(database=name).render_as_string(hide_password=False)
 
-    def rows(sql: str) -> list[tuple]:
-        engine = create_engine(url)
-        try:
-            with engine.connect() as conn:
-                return [tuple(r) for r in conn.execute(text(sql))]
-        finally:
-            engine.dispose()
-
-    def count() -> int:
-        try:
-            return rows("select count(*) from runs")[0][0]
-        except Exception:  # noqa: BLE001 — no schema yet
-            return 0
-
     proc = subprocess.Popen(_cli("campaign", "run", str(spec), "--db", url, "--workers", "2"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
     deadline = time.monotonic() + 300
-    while count() < 1 and proc.poll() is None and time.monotonic() < deadline:
+    while count_runs(url) < 1 and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.02)
     if proc.poll() is not None:
         return "the campaign finished before the server could be stopped"
@@ -177,7 +156,7 @@ def lost_server_trial(server, k: int, spec: Path, reference: list[tuple]) -> str
     time.sleep(10.0)  # the outage
     server.start()
     _, err = proc.communicate(timeout=600)
-    stored = count()
+    stored = count_runs(url)
     lines = _error_lines(err)
     NOTE.append(f"exit {proc.returncode}" + (f": {lines[0][15:]}" if lines else ""))
     if proc.returncode == 1:
@@ -193,34 +172,17 @@ def lost_server_trial(server, k: int, spec: Path, reference: list[tuple]) -> str
                            capture_output=True, text=True)  # fmt: skip
     if again.returncode != 0:
         return f"resume exit {again.returncode}: {again.stderr.strip()[-200:]}"
-    from benchmarks.reliability import NUMBERS
-
-    numbers = rows(NUMBERS)
+    numbers = rows(url, NUMBERS)
     return None if numbers == reference else "numbers differ from the uninterrupted run"
 
 
 # ----------------------------------------------------------------------------- R5, R6
 
 
-def _children(pid: int) -> list[int]:
-    kids = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == pid and fields[0] != "Z":
-            kids.append(int(stat.parent.name))
-    return kids
-
-
 def _count(db: Path) -> int:
     if not db.exists():  # sqlite3.connect would create it
         return 0
-    try:
-        return _sqlite(db, "select count(*) from runs")[0][0]
-    except sqlite3.Error:  # no schema yet
-        return 0
+    return count_runs(str(db))
 
 
 def killed_worker_trial(folder: Path, k: int, spec: Path, reference, span_s: float, rng):
@@ -235,7 +197,7 @@ def killed_worker_trial(folder: Path, k: int, spec: Path, reference, span_s: flo
     while _count(db) < stored and proc.poll() is None:
         time.sleep(0.005)
     time.sleep(rng.uniform(0.0, span_s / 20))
-    workers = _children(proc.pid)
+    workers = live_processes(1, proc.pid)  # its children
     if not workers or proc.poll() is not None:
         proc.communicate()
         return "no worker to kill (finished early)"
@@ -243,11 +205,9 @@ def killed_worker_trial(folder: Path, k: int, spec: Path, reference, span_s: flo
     _, err = proc.communicate(timeout=600)
     if proc.returncode != 0:
         return f"exit {proc.returncode}: {err.strip()[-200:]}"
-    from benchmarks.reliability import NUMBERS
-
-    if _sqlite(db, "select count(*) from runs where status <> 'done'")[0][0]:
+    if rows(db, "select count(*) from runs where status <> 'done'")[0][0]:
         return "a case stored as failed"
-    return None if _sqlite(db, NUMBERS) == reference else "numbers differ"
+    return None if rows(db, NUMBERS) == reference else "numbers differ"
 
 
 def dying_case_trial(folder: Path, k: int, spec: Path, fault: str) -> str | None:
@@ -259,8 +219,8 @@ def dying_case_trial(folder: Path, k: int, spec: Path, fault: str) -> str | None
         capture_output=True, text=True)  # fmt: skip
     if proc.returncode != 0 or "Traceback" in proc.stderr:
         return f"exit {proc.returncode}: {proc.stderr.strip()[-300:]}"
-    rows = _sqlite(db, "select adhesion_drop, status, error from runs order by case_index")
-    failed = [(d, e) for d, s, e in rows if s != "done"]
+    stored = rows(db, "select adhesion_drop, status, error from runs order by case_index")
+    failed = [(d, e) for d, s, e in stored if s != "done"]
     want = "killed by SIGKILL" if fault == "sigkill" else "MemoryError: the case needs more"
     if len(failed) != 1 or failed[0][0] != 0.4 or want not in failed[0][1]:
         return f"failed cases: {failed}"
@@ -269,7 +229,7 @@ def dying_case_trial(folder: Path, k: int, spec: Path, fault: str) -> str | None
 
 def run_probes(args, folder: Path, rng, summary: dict) -> int:
     """R3–R6, ``args.repeat`` trials each; returns the number of failed trials."""
-    from benchmarks.reliability import NUMBERS, write_campaign
+    from benchmarks.reliability import write_campaign
 
     failed = 0
     spec = write_campaign(folder, "probe_full", [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8], 0.3)
@@ -322,7 +282,7 @@ def run_probes(args, folder: Path, rng, summary: dict) -> int:
                 ref_db = folder / "r4-ref.db"
                 subprocess.run(_cli("campaign", "run", str(lost), "--db", str(ref_db)),
                                check=True, capture_output=True)  # fmt: skip
-                reference = _sqlite(ref_db, NUMBERS)
+                reference = rows(ref_db, NUMBERS)
                 record("R4_lost_server", [
                     trial("R4 lost server", k, lost_server_trial(server, k, lost, reference))
                     for k in range(args.repeat)
@@ -336,7 +296,7 @@ def run_probes(args, folder: Path, rng, summary: dict) -> int:
         subprocess.run(_cli("campaign", "run", str(lost), "--db", str(ref_db), "--workers", "2"),
                        check=True, capture_output=True)  # fmt: skip
         span_s = time.monotonic() - t0
-        reference = _sqlite(ref_db, NUMBERS)
+        reference = rows(ref_db, NUMBERS)
         record("R5_worker_killed_from_outside", [
             trial("R5 worker SIGKILLed", k,
                   killed_worker_trial(folder, k, lost, reference, span_s, rng))

@@ -72,8 +72,9 @@ def expected_hashes(spec: Path) -> list[str]:
     return sorted(c.param_hash for c in expand_cases(load_campaign(str(spec))))
 
 
-def rows(db: str, sql: str) -> list[tuple]:
+def rows(db: str | Path, sql: str) -> list[tuple]:
     """Rows of ``sql`` on a SQLite path or a SQLAlchemy URL."""
+    db = str(db)
     if "://" not in db:
         con = sqlite3.connect(db, timeout=30)
         try:
@@ -90,17 +91,23 @@ def rows(db: str, sql: str) -> list[tuple]:
         engine.dispose()
 
 
-def session_alive(sid: int) -> list[int]:
-    """Live (non-zombie) processes of session ``sid`` (Linux /proc)."""
+def live_processes(field: int, value: int) -> list[int]:
+    """Live (non-zombie) processes whose /proc stat ``field`` (after the name: 0 state, 1 ppid,
+    2 pgrp, 3 session) is ``value`` (Linux /proc)."""
     found = []
     for stat in Path("/proc").glob("[0-9]*/stat"):
         try:
             fields = stat.read_text().rsplit(")", 1)[1].split()
         except OSError:
             continue
-        if int(fields[3]) == sid and fields[0] != "Z":  # fields: state ppid pgrp session
+        if int(fields[field]) == value and fields[0] != "Z":
             found.append(int(stat.parent.name))
     return found
+
+
+def session_alive(sid: int) -> list[int]:
+    """Live (non-zombie) processes of session ``sid`` (Linux /proc)."""
+    return live_processes(3, sid)
 
 
 # ----------------------------------------------------------------------------- R1
