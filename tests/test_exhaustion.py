@@ -15,6 +15,9 @@ import matplotlib.image
 import pandas as pd
 import pytest
 
+from benchmarks.reliability import NUMBERS
+from benchmarks.reliability import count_runs as pg_count
+from benchmarks.reliability import rows as pg_rows
 from torsim.campaigns.runner import run_campaign
 from torsim.campaigns.spec import expand_cases, load_campaign
 from torsim.db.store import Store
@@ -328,31 +331,6 @@ def own_postgres(tmp_path_factory):
         server.close()
     finally:
         shutil.rmtree(folder, ignore_errors=True)
-
-
-def pg_rows(url: str, sql: str) -> list[tuple]:
-    from sqlalchemy import create_engine, text
-
-    engine = create_engine(url)
-    try:
-        with engine.connect() as conn:
-            return [tuple(r) for r in conn.execute(text(sql))]
-    finally:
-        engine.dispose()
-
-
-def pg_count(url: str) -> int:
-    try:
-        return pg_rows(url, "select count(*) from runs")[0][0]
-    except Exception:  # noqa: BLE001 — no schema yet, or the server is down
-        return 0
-
-
-NUMBERS = (
-    "select r.param_hash, r.status, r.axle_torque_peak_nm, e.wheel, e.time_s, e.d_mu, e.d_vs,"
-    " e.dt_max, e.mt_first_max, e.mt_abs_max, e.frequency_hz, e.vogel_mt, e.stress_mpa"
-    " from runs r left join events e on e.run_id = r.id order by r.param_hash, e.wheel, e.time_s"
-)
 
 
 @linux
