@@ -108,7 +108,8 @@ def fit_adhesion(
         raise TorsimInputError(f"--to ({hi} s) must be after --from ({lo} s)", source="--to")
     if rail not in (None, "dry", "wet", "all"):
         raise TorsimInputError(f"expected dry, wet or all, got '{rail}'", source="--rail")
-    window = (d["time"] >= lo) & (d["time"] <= hi)
+    in_sweep = (d["time"] >= lo) & (d["time"] <= hi)
+    window = in_sweep
     spraying = cmap.channels.spraying  # the column is there only where this channel is mapped
     if spraying is not None and "spraying" in d:  # fit one rail condition, not wet and dry
         from torsim.rides.measured import wet_under_wheel
@@ -116,10 +117,10 @@ def fit_adhesion(
         rail = rail or "dry"
         wet = wet_under_wheel(d, spraying.lead)
         if rail != "all":
-            window &= wet if rail == "wet" else ~wet
+            window = in_sweep & (wet if rail == "wet" else ~wet)
         what = (
             f"spraying channel: fitted the {rail} rail ({int(window.sum())} of "
-            f"{int(((d['time'] >= lo) & (d['time'] <= hi)).sum())} samples; --rail dry|wet|all)"
+            f"{int(in_sweep.sum())} samples; --rail dry|wet|all)"
         )
     else:
         if rail in ("dry", "wet"):
