@@ -328,12 +328,11 @@ def _run_local(
 
 @dataclass
 class LocalPool:
-    """Local worker processes, forked and importing what a case needs: the executor, the
-    shared array of the case index each worker runs (``IDLE`` between cases) and its size."""
+    """Local worker processes, forked and importing what a case needs: the executor and the
+    shared array of the case index each worker runs (``IDLE`` between cases)."""
 
     executor: ProcessPoolExecutor
     slots: Any
-    size: int
 
 
 def start_pool(workers: int, memory: int | None = None) -> LocalPool:
@@ -351,7 +350,7 @@ def start_pool(workers: int, memory: int | None = None) -> LocalPool:
     )
     with frozen_for_fork():  # the first submit forks the workers (all of them, with fork)
         executor.submit(int)  # a no-op task: its only purpose is that fork
-    return LocalPool(executor, slots, workers)
+    return LocalPool(executor, slots)
 
 
 @contextlib.contextmanager
