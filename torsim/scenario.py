@@ -175,9 +175,9 @@ class Spraying(_Strict):
 
     @model_serializer(mode="wrap")
     def _dump(self, handler, info):
-        # nozzle_ahead at its default is left out of the JSON dump (the one hashed), so a
-        # scenario written before the key existed keeps its hash (campaigns resume by it);
-        # the Python dump keeps it, so that --set finds the key
+        # nozzle_ahead and rolled_over_recovery at their default (0) are left out of the JSON
+        # dump (the one hashed), so a scenario written before the keys existed keeps its hash
+        # (campaigns resume by it); the Python dump keeps them, so that --set finds the keys
         data = handler(self)
         if info.mode == "json" and isinstance(data, dict):
             for key in ("nozzle_ahead", "rolled_over_recovery"):
