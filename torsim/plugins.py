@@ -125,9 +125,9 @@ def check_reach_workers(
     """Refuse a campaign on more than one process (``workers`` > 1, default the number of
     cores, or a Dask ``scheduler``) whose vehicles name a law or controller registered only in
     this script: the workers would not know it. One line: what, where, and how to fix it."""
-    import os
+    from torsim.campaigns import worker_count
 
-    if scheduler is None and (workers or os.cpu_count() or 1) <= 1:
+    if scheduler is None and worker_count(workers) <= 1:
         return
     for vehicle in vehicles:
         for what, name, key in script_only(vehicle):
@@ -135,7 +135,7 @@ def check_reach_workers(
             where = (
                 "the workers of the Dask cluster"
                 if scheduler
-                else f"the campaign's {workers or os.cpu_count()} worker processes"
+                else f"the campaign's {worker_count(workers)} worker processes"
             )
             raise TorsimInputError(
                 f"the {what} '{name}' is registered only in this script; {where} do not know "

@@ -9,6 +9,14 @@ from torsim.errors import TorsimInputError
 MIN_WORKER_MEMORY = 256 << 20
 
 
+def worker_count(workers: int | None) -> int:
+    """The local worker processes a campaign runs on: ``workers``, default the number of
+    cores."""
+    import os
+
+    return workers or os.cpu_count() or 1
+
+
 def check_worker_options(
     workers: int | None, worker_memory: int | None, scheduler: str | None, shown: str = ""
 ) -> None:

@@ -44,7 +44,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any
 
-from torsim.campaigns import check_worker_options
+from torsim.campaigns import check_worker_options, worker_count
 from torsim.campaigns.spec import CampaignSpec, Case, expand_cases
 from torsim.errors import ResourceExhausted, SimulationFailed, TorsimInputError
 from torsim.plugins import check_reach_workers
@@ -240,7 +240,7 @@ def run_campaign(
             if client is not None:
                 _run_dask(payloads, client, keep)
             elif payloads:
-                n = workers or os.cpu_count() or 1
+                n = worker_count(workers)
                 _run_local(payloads, n, keep, worker_memory, store.release_connections, pool)
         except ResourceExhausted as exc:  # the workers are stopped: say what is stored
             if todo is None:  # before any case: nothing stored by this run
@@ -366,7 +366,7 @@ def local_workers(
     module for the analysis, ~0.3 s each) then run while this process imports SQLAlchemy
     and opens the database, instead of after it.
     """
-    n = min(workers or os.cpu_count() or 1, cases)
+    n = min(worker_count(workers), cases)
     if scheduler or n < 1 or (n == 1 and memory is None):
         yield None
         return
