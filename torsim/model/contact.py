@@ -575,6 +575,15 @@ def default_slip_grid(max_slip: float = 5.0, n: int = 400) -> np.ndarray:
 ADHESION_SEARCH_END = 5.0  # [m/s] the default search for the adhesion maximum ends here
 
 
+def _summed_force(laws, w: np.ndarray, speed: float) -> np.ndarray:
+    """Sum [N] of the pairs' (law, C1) forces over the slip grid ``w`` [m/s] at ``speed`` [m/s].
+
+    Started from an array of zeros (not the int 0 of a bare ``sum``): the result is always an
+    array, and 0.0 + F is F, so the values are those of the plain sum.
+    """
+    return sum((law.force_array(w, speed, c1) for law, c1 in laws), np.zeros_like(w))
+
+
 def adhesion_maximum(laws, speed: float, slips=None, refine: bool = False) -> tuple[float, float]:
     """(slip velocity [m/s], total force [N]) where the summed force of ``laws`` — pairs
     (law, C1), one per wheel at one common slip (a statically twisted axle) — is largest at
@@ -587,11 +596,11 @@ def adhesion_maximum(laws, speed: float, slips=None, refine: bool = False) -> tu
     the plateau: the largest force the search saw.
     """
     w = np.linspace(0.0, ADHESION_SEARCH_END, 5001) if slips is None else np.asarray(slips, float)
-    total = sum(law.force_array(w, speed, c1) for law, c1 in laws)
+    total = _summed_force(laws, w, speed)
     k = int(np.argmax(total))
     if refine and 0 < k < len(w) - 1 and total[k + 1] < total[k]:
         ww = np.linspace(w[k - 1], w[k + 1], 401)
-        fine = sum(law.force_array(ww, speed, c1) for law, c1 in laws)
+        fine = _summed_force(laws, ww, speed)
         j = int(np.argmax(fine))
         return float(ww[j]), float(fine[j])
     return float(w[k]), float(total[k])
