@@ -1,8 +1,8 @@
-"""The optional compiled coupling (torsim/native/_coupling.cpp), built by the ordinary install.
+"""The optional compiled coupling (torsim/run/native/_coupling.cpp), built by the ordinary install.
 
 Everything else is declared in pyproject.toml. The extension is optional: where it cannot be
 built (no C++ compiler, no Python headers), the install warns and goes on, and torsim runs its
-Python coupling (torsim/native/__init__.py says so once per process). pybind11 (>= 2.10, < 3:
+Python coupling (torsim/run/native/__init__.py says so once per process). pybind11 (>= 2.10, < 3:
 the versions that hand Exudyn the compiled function itself, see docs/performance.md) is a build
 requirement in pyproject.toml's [build-system].
 """
@@ -54,8 +54,8 @@ ext_modules = []
 if Pybind11Extension is not None:
     ext_modules.append(
         Pybind11Extension(
-            "torsim.native._coupling",
-            ["torsim/native/_coupling.cpp"],
+            "torsim.run.native._coupling",
+            ["torsim/run/native/_coupling.cpp"],
             cxx_std=17,
             # the Python coupling's floating-point operations exactly: no fused multiply-add,
             # no value-changing optimisation (bit-identical results, tests/test_native.py)

@@ -11,9 +11,9 @@ import sys
 import time
 
 import torsim
-from torsim.model.parameters import load_vehicle
-from torsim.scenario import load_scenario
-from torsim.simulation import Simulation
+from torsim.config.parameters import load_vehicle
+from torsim.config.scenario import load_scenario
+from torsim.run.simulation import Simulation
 
 
 def main() -> None:

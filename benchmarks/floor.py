@@ -28,11 +28,11 @@ import exudyn as exu
 import exudyn.itemInterface as eii
 import numpy as np
 
-from torsim.analysis import torsional_events
-from torsim.model.contact import PolachLaw, contact_patch, resolve_condition
-from torsim.model.parameters import load_vehicle
-from torsim.scenario import load_scenario
-from torsim.simulation import Simulation, solver_settings
+from torsim.analysis.events import torsional_events
+from torsim.config.parameters import load_vehicle
+from torsim.config.scenario import load_scenario
+from torsim.model.contact.patch import PolachLaw, contact_patch, resolve_condition
+from torsim.run.simulation import Simulation, solver_settings
 
 
 def _median(fn, repeats: int) -> float:
@@ -139,7 +139,7 @@ def f1_f2(veh, repeats: int) -> dict:
 
 
 def f3(veh, repeats: int) -> dict:
-    import torsim.simulation as simulation
+    import torsim.run.simulation as simulation
 
     counts = {"forces": 0, "jacobian": 0}
     original = simulation.coupling_functions

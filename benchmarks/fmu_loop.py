@@ -22,9 +22,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from torsim.model.parameters import load_vehicle
-from torsim.scenario import load_scenario
-from torsim.simulation import Simulation
+from torsim.config.parameters import load_vehicle
+from torsim.config.scenario import load_scenario
+from torsim.run.simulation import Simulation
 
 CONSTANT_TORQUE = 30e3  # [Nm, wheel side] under the adhesion limit from halt: no run-away
 

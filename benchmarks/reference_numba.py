@@ -18,7 +18,7 @@ import time
 import numpy as np
 from numba import njit
 
-from torsim.model.contact import contact_patch, resolve_condition
+from torsim.model.contact.patch import contact_patch, resolve_condition
 from torsim.model.drivetrain import chain_matrices
 
 GAMMA = 1.0 - 1.0 / math.sqrt(2.0)
@@ -278,7 +278,7 @@ def simulate(y0, m0, t_end, h, ts, model, sigma, wd, ctrl, out_every, axle_k, ax
 def reference_inputs(vehicle, scenario) -> dict:
     """The reference's numbers for a torsim Vehicle/Scenario (constant adhesion, vehicle free):
     parameter values only, taken from torsim's parameter set; the equations are this module's."""
-    from torsim.simulation import Simulation  # only for the steady initial state's numbers
+    from torsim.run.simulation import Simulation  # only for the steady initial state's numbers
 
     if scenario.hold_speed or scenario.all_sections() or scenario.all_steps():
         raise ValueError("the reference covers the acceleration-type scenarios only")

@@ -61,10 +61,10 @@ import torsim
 from benchmarks import fmu_loop
 from benchmarks.trees import AccelerationRunner, Tree, baseline_tree, current_tree
 from torsim.campaigns.spec import load_campaign
-from torsim.model.contact import PolachLaw, contact_patch, load_condition
-from torsim.model.parameters import load_vehicle
-from torsim.scenario import load_scenario
-from torsim.simulation import Simulation
+from torsim.config.parameters import load_vehicle
+from torsim.config.scenario import load_scenario
+from torsim.model.contact.patch import PolachLaw, contact_patch, load_condition
+from torsim.run.simulation import Simulation
 
 RESULTS = Path(__file__).parent / "results"
 ALL = ("B1", "B2", "B3", "B4", "B5", "B6", "B7", "B9")
@@ -377,7 +377,7 @@ def b3(repeats: int = 3) -> dict:
     m1, m2 = statistics.median(one), statistics.median(two)
     c1, c2 = statistics.median(cli1), statistics.median(cli2)
     _, local_db = _campaign_wall("adhesion_drop", 2, tree)
-    warm = ("torsim.campaigns.runner", "torsim.simulation", "torsim.analysis")
+    warm = ("torsim.campaigns.runner", "torsim.run.simulation", "torsim.analysis.events")
     runner: dict[int, list[float]] = {1: [], 2: []}
     cli: dict[int, list[float]] = {1: [], 2: []}
     dbs: dict[int, list[Path]] = {1: [], 2: []}

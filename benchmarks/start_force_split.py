@@ -14,10 +14,10 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 
-from torsim.model.contact import contact_patch, resolve_condition
-from torsim.model.parameters import load_vehicle
-from torsim.scenario import load_scenario
-from torsim.simulation import Simulation
+from torsim.config.parameters import load_vehicle
+from torsim.config.scenario import load_scenario
+from torsim.model.contact.patch import contact_patch, resolve_condition
+from torsim.run.simulation import Simulation
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402

@@ -41,7 +41,7 @@ def _measure(payload: dict) -> dict:
 
 def longest_case() -> tuple[str, int]:
     from torsim.campaigns.spec import builtin_campaigns, expand_cases, load_campaign
-    from torsim.scenario import Scenario
+    from torsim.config.scenario import Scenario
 
     best = max(
         (Scenario.model_validate(c.scenario).end_time / Scenario.model_validate(c.scenario)

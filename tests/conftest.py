@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from torsim.model.parameters import DATA_DIR, load_vehicle
+from torsim.config.parameters import DATA_DIR, load_vehicle
 
 BR120_TEXT = (DATA_DIR / "br120.toml").read_text()
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from torsim.simulation import Simulation
+from torsim.run.simulation import Simulation
 
 # ----------------------------------------------------------------------------- a full disk
 

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from torsim.analysis import (
+from torsim.analysis.events import (
     dominant_frequency,
     energy_balance_amplitude,
     first_relative_max,
@@ -19,9 +19,9 @@ from torsim.analysis import (
     torsional_events,
     vogel_torque,
 )
-from torsim.scenario import Scenario
-from torsim.simulation import Result
-from torsim.studies import adhesion_step_study
+from torsim.config.scenario import Scenario
+from torsim.run.simulation import Result
+from torsim.studies.article import adhesion_step_study
 
 from .conftest import run_cli
 from .inprocess import assert_clean_error, invoke
@@ -165,7 +165,7 @@ def _amplitude_one_by_one(laws, slips, speed, omega, damping, amplitudes, radius
 def test_energy_balance_grid_in_one_call_is_bit_identical(br120, slip):
     """The amplitude grid evaluated in one call of each law (a 2-D array) gives exactly the
     amplitude of evaluating it amplitude by amplitude (campaign results must not change)."""
-    from torsim.model.contact import PolachLaw, contact_patch, load_condition
+    from torsim.model.contact.patch import PolachLaw, contact_patch, load_condition
 
     patch = contact_patch(br120.wheel)
     law = PolachLaw(patch, load_condition(br120.contact.condition), br120.contact.v_min)
@@ -230,7 +230,7 @@ def test_cli_bad_drop():
 @pytest.fixture
 def figures(monkeypatch):
     """The figures the plots draw, kept open instead of saved."""
-    from torsim import plots
+    from torsim.analysis import plots
 
     drawn = []
     monkeypatch.setattr(plots, "_save", lambda fig, path: drawn.append(fig) or path)
@@ -277,8 +277,8 @@ def law_events() -> pd.DataFrame:
 def test_campaign_figures_draw_the_report_fits(figures, tmp_path):
     """Figs. 14 and 15 draw the fits of analysis.group_report — the numbers `campaign report`
     prints — computed once by the caller, or here through analysis if not given."""
-    from torsim import plots
-    from torsim.analysis import GROUP_KEYS, group_report
+    from torsim.analysis import plots
+    from torsim.analysis.events import GROUP_KEYS, group_report
 
     events = law_events()
     plots.plot_dmu_over_dvs(events, tmp_path / "a.png")
@@ -300,7 +300,7 @@ def test_campaign_figures_draw_the_report_fits(figures, tmp_path):
 
 def test_adhesion_step_figure_draws_the_given_events(figures, br120, tmp_path):
     """Fig. 13 draws the events the caller found; it finds none itself."""
-    from torsim import plots
+    from torsim.analysis import plots
 
     result = synthetic_result(br120)
     events = torsional_events(result)

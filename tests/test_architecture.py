@@ -147,9 +147,9 @@ def test_graph_finds_a_module_level_cycle_and_not_a_function_level_one(tmp_path)
 
 def test_graph_of_torsim_holds_its_known_edges():
     top, local = import_graph()
-    assert "torsim.errors" in top["torsim.simulation"]
+    assert "torsim.errors" in top["torsim.run.simulation"]
     assert "torsim.control.base" in top["torsim.control.slip"]
-    assert {"torsim.control", "torsim.control.base"} <= top["torsim.simulation"]
+    assert {"torsim.control", "torsim.control.base"} <= top["torsim.run.simulation"]
     assert "torsim.campaigns.runner" in local["torsim.cli.campaign_cmd"]
 
 
@@ -176,7 +176,7 @@ def _long_functions(source: str, limit: int) -> list[tuple[str, int]]:
 def test_simulation_is_build_solve_collect_in_short_functions():
     """Issue 15: no function over ~80 lines in simulation.py; run() is the three stages."""
     assert _long_functions("def f():\n" + "    x = 1\n" * 90, 80) == [("f", 91)]  # the check bites
-    source = (PACKAGE_DIR / "simulation.py").read_text()
+    source = (PACKAGE_DIR / "run" / "simulation.py").read_text()
     assert _long_functions(source, 80) == []
     run = next(
         n for n in ast.walk(ast.parse(source)) if isinstance(n, ast.FunctionDef) and n.name == "run"
@@ -193,10 +193,10 @@ def test_analysis_and_plots_only_analyse_and_draw():
     """Layers: analysis works on results and never runs a simulation; plots draw what they
     are given (no event detection in a figure); studies run and collect."""
     top, local = import_graph()
-    for module in ("torsim.analysis", "torsim.plots"):
+    for module in ("torsim.analysis.events", "torsim.analysis.plots"):
         reach = closure({m: top[m] | local[m] for m in top}, module)
-        assert "torsim.simulation" not in reach, module
-    tree = ast.parse((PACKAGE_DIR / "plots.py").read_text())
+        assert "torsim.run.simulation" not in reach, module
+    tree = ast.parse((PACKAGE_DIR / "analysis" / "plots.py").read_text())
     used = {getattr(n, "attr", None) or getattr(n, "id", None) for n in ast.walk(tree)}
     used |= {a.name for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) for a in n.names}
     assert "torsional_events" not in used  # events come from the caller
@@ -218,18 +218,18 @@ def _calls(name: str) -> list[str]:
 def test_one_override_path():
     """dump → set dotted keys → validate is written once (parameters.with_overrides); every
     other override goes through it."""
-    assert _calls("set_dotted") == ["torsim.model.parameters.with_overrides"]
+    assert _calls("set_dotted") == ["torsim.config.parameters.with_overrides"]
     users = set(_calls("with_overrides"))
     assert {
-        "torsim.model.parameters.load_vehicle",
-        "torsim.scenario.load_scenario",
+        "torsim.config.parameters.load_vehicle",
+        "torsim.config.scenario.load_scenario",
         "torsim.campaigns.spec.expand_cases",
     } <= users
 
 
 def test_override_helper_validates_the_whole_tree_and_leaves_the_original(br120):
+    from torsim.config.parameters import with_overrides
     from torsim.errors import TorsimInputError
-    from torsim.model.parameters import with_overrides
 
     stiff = with_overrides(br120, [("drivetrain.springs.wheelset_axle.stiffness", 8e6)])
     assert stiff.drivetrain.springs["wheelset_axle"].stiffness == 8e6
@@ -246,12 +246,12 @@ def test_override_helper_validates_the_whole_tree_and_leaves_the_original(br120)
 def test_simulation_failed_is_one_class_matched_by_class(monkeypatch):
     """A run that fails for physical reasons is stored with its message alone; any other
     exception — even one that happens to be called SimulationFailed — with its traceback."""
-    import torsim.simulation
+    import torsim.run.simulation
     from torsim.campaigns.runner import run_case
     from torsim.campaigns.spec import CampaignSpec, expand_cases
     from torsim.errors import SimulationFailed
 
-    assert torsim.simulation.SimulationFailed is SimulationFailed  # the old import still works
+    assert torsim.run.simulation.SimulationFailed is SimulationFailed  # the old import still works
     spec = CampaignSpec.model_validate(
         {"name": "x", "scenario": "adhesion_step", "cases": [{"scenario.duration": 0.01}]}
     )
@@ -283,10 +283,12 @@ def test_simulation_failed_is_one_class_matched_by_class(monkeypatch):
 
         return Failing
 
-    monkeypatch.setattr(torsim.simulation, "Simulation", failing(RanAway("left wheel ran away")))
+    monkeypatch.setattr(
+        torsim.run.simulation, "Simulation", failing(RanAway("left wheel ran away"))
+    )
     out = run_case(payload)
     assert out["status"] == "failed" and out["error"] == "RanAway: left wheel ran away"
-    monkeypatch.setattr(torsim.simulation, "Simulation", failing(Impostor("a bug")))
+    monkeypatch.setattr(torsim.run.simulation, "Simulation", failing(Impostor("a bug")))
     out = run_case(payload)
     assert out["status"] == "failed" and "Traceback" in out["error"]
 

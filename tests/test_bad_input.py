@@ -10,9 +10,9 @@ import subprocess
 import pytest
 
 from torsim.campaigns.spec import MAX_CASES, CampaignSpec, expand_cases
+from torsim.config.parameters import DATA_DIR, load_vehicle
+from torsim.config.scenario import MAX_STEPS, SCENARIO_DIR
 from torsim.errors import TorsimInputError
-from torsim.model.parameters import DATA_DIR, load_vehicle
-from torsim.scenario import MAX_STEPS, SCENARIO_DIR
 
 from .conftest import installed_script
 from .inprocess import assert_clean_error, db_digest, invoke, tree
@@ -154,7 +154,7 @@ def test_bad_value_by_set(case):
 
 def test_flat_tread_stays_meaningful(br120):
     """br120's own transverse radius is inf (a flat tread); inf and none mean the same."""
-    from torsim.model.contact import contact_patch
+    from torsim.model.contact.patch import contact_patch
 
     assert br120.wheel.transverse_radius == float("inf")
     flat = contact_patch(br120.wheel)

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from torsim.errors import TorsimInputError
-from torsim.model.contact import (
+from torsim.model.contact.laws import make_contact_law
+from torsim.model.contact.patch import (
     AdhesionCondition,
     PolachLaw,
     adhesion_curve,
@@ -21,7 +22,6 @@ from torsim.model.contact import (
     kalker_coefficients,
     load_condition,
 )
-from torsim.model.laws import make_contact_law
 
 from .conftest import run_cli
 from .inprocess import assert_clean_error, invoke

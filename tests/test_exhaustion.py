@@ -23,7 +23,7 @@ from torsim.campaigns.spec import expand_cases, load_campaign
 from torsim.db.store import Store
 from torsim.errors import ResourceExhausted
 from torsim.files import DiskFull, atomic_path
-from torsim.simulation import Simulation
+from torsim.run.simulation import Simulation
 
 from .conftest import run_cli
 from .faults import FAULTY_CLI, OwnPostgres, dying_run, fill, tiny_filesystem, wait_for
@@ -260,8 +260,8 @@ def test_every_case_accounted_for_when_the_store_fails(tmp_path, monkeypatch):
 
 
 def test_ride_example_checks_the_rate_before_simulating(tmp_path, monkeypatch):
+    from torsim.config.scenario import load_scenario
     from torsim.rides.synthetic import output_rate_hz
-    from torsim.scenario import load_scenario
 
     assert output_rate_hz(load_scenario("acceleration")) == 1000  # its output_step: 1 ms
 

@@ -1,4 +1,4 @@
-"""The extreme-value statistics on synthetic maxima from a known GEV (torsim/extremes.py).
+"""The extreme-value statistics on synthetic maxima from a known GEV (torsim/studies/extremes.py).
 
 Why these counts suffice: 200 synthetic experiments estimate a coverage with a binomial standard
 error of √(0.9 · 0.1 / 200) = 0.021, so a correct 90 % interval lands at 0.85 or below with a
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from torsim.extremes import (
+from torsim.studies.extremes import (
     TooFewMaxima,
     anderson_darling,
     convergence,

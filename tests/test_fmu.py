@@ -14,10 +14,10 @@ import json
 import numpy as np
 import pytest
 
+from torsim.config.parameters import load_vehicle
+from torsim.config.scenario import Scenario, load_scenario
 from torsim.errors import SimulationFailed, TorsimInputError
-from torsim.model.parameters import load_vehicle
-from torsim.scenario import Scenario, load_scenario
-from torsim.simulation import Simulation
+from torsim.run.simulation import Simulation
 
 from .fmus.build import (
     RAMP_INPUTS,

@@ -6,7 +6,7 @@ Inputs are valid files edited the way a user might break them — one value repl
 the wrong type, a non-finite or out-of-range number; an unknown key; a line of broken TOML; bytes
 that are not UTF-8 — so that every generated input is certainly invalid (a value that happens to
 be valid is never drawn: every number of these files has a finite physical range on both sides,
-see torsim/model/parameters.py). Runs the CLI in process; derandomized, so every run draws the
+see torsim/config/parameters.py). Runs the CLI in process; derandomized, so every run draws the
 same examples (reproducible), and bounded by ``max_examples``.
 """
 
@@ -19,7 +19,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from torsim.model.parameters import DATA_DIR
+from torsim.config.parameters import DATA_DIR
 
 from .inprocess import assert_clean_error, db_digest, invoke
 
@@ -234,8 +234,8 @@ def flat(tree: dict, prefix: str = "") -> list[tuple[str, object]]:
 
 
 def set_keys():
-    from torsim.model.parameters import load_vehicle
-    from torsim.scenario import Scenario
+    from torsim.config.parameters import load_vehicle
+    from torsim.config.scenario import Scenario
 
     vehicle = flat(load_vehicle("br120").model_dump(mode="python"))
     scenario = flat(Scenario.model_validate(tomllib.loads(SCENARIO)).model_dump(mode="python"))

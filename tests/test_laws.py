@@ -10,14 +10,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from torsim.config.parameters import load_vehicle
+from torsim.config.scenario import Scenario
 from torsim.errors import TorsimInputError
-from torsim.model import laws
-from torsim.model.contact import PolachLaw, contact_patch, fastsim_force, load_condition
-from torsim.model.creep_laws import CreepageLaw, FastsimLaw, KalkerLinearLaw
-from torsim.model.laws import STEADY_PARTS, make_contact_law
-from torsim.model.parameters import load_vehicle
-from torsim.scenario import Scenario
-from torsim.simulation import Simulation
+from torsim.model.contact import laws
+from torsim.model.contact.creep_laws import CreepageLaw, FastsimLaw, KalkerLinearLaw
+from torsim.model.contact.laws import STEADY_PARTS, make_contact_law
+from torsim.model.contact.patch import PolachLaw, contact_patch, fastsim_force, load_condition
+from torsim.run.simulation import Simulation
 
 from .conftest import rigid_constant_torque_vehicle
 from .inprocess import assert_clean_error, invoke

@@ -1,4 +1,4 @@
-"""The whole-vehicle layout (torsim/model/layout.py): the shipped class 120, the N = 1 layout,
+"""The whole-vehicle layout (torsim/config/layout.py): the shipped class 120, the N = 1 layout,
 and bad layouts refused with one line naming the file and the key (exit 2) through the CLI."""
 
 from __future__ import annotations
@@ -6,9 +6,9 @@ from __future__ import annotations
 import pytest
 from hypothesis import given
 
-from torsim.model import layout as layout_module
-from torsim.model.layout import Layout
-from torsim.model.parameters import DATA_DIR, _Strict, load_vehicle
+from torsim.config import layout as layout_module
+from torsim.config.layout import Layout
+from torsim.config.parameters import DATA_DIR, _Strict, load_vehicle
 
 from .inprocess import assert_clean_error, invoke
 from .test_fuzz import FUZZ, broken_file

@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from torsim.model.layout import GRAVITY, Layout
+from torsim.config.layout import GRAVITY, Layout
+from torsim.config.parameters import load_vehicle
 from torsim.model.load_transfer import drawbar_pull, transfer_matrix, wheel_loads
-from torsim.model.parameters import load_vehicle
 from torsim.model.resistance import G
 
 

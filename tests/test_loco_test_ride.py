@@ -1,5 +1,5 @@
 """The whole-vehicle test ride of loco_wet_intervals (issue 22): one wheelset under test per
-run, held at its adhesion limit by the traction demand (torsim/traction_demand.py), meets the
+run, held at its adhesion limit by the traction demand (studies/traction_demand.py), meets the
 water sprayed ahead of wheelset 1 at rest at its limit — also the rear bogie's trailing
 wheelset, whose water arrives after the three ahead of it have lost traction in it."""
 
@@ -10,12 +10,12 @@ import dataclasses
 import pandas as pd
 import pytest
 
-from torsim.analysis import EventSelection, torsional_events
+from torsim.analysis.events import EventSelection, torsional_events
 from torsim.campaigns.spec import expand_cases, load_campaign
-from torsim.model.parameters import Vehicle, validate
-from torsim.scenario import Scenario
-from torsim.simulation import Simulation
-from torsim.traction_demand import traction_demand_at_limit
+from torsim.config.parameters import Vehicle, validate
+from torsim.config.scenario import Scenario
+from torsim.run.simulation import Simulation
+from torsim.studies.traction_demand import traction_demand_at_limit
 
 
 @pytest.fixture(scope="module")

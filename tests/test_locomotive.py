@@ -12,17 +12,17 @@ import pandas as pd
 import pytest
 
 from tests.conftest import run_cli
-from torsim.analysis import Event, torsional_events
+from torsim.analysis.events import Event, torsional_events
+from torsim.analysis.wheelset_report import peak_by_speed
 from torsim.campaigns.spec import expand_cases, load_campaign
+from torsim.config.parameters import load_vehicle
+from torsim.config.scenario import load_scenario, wetness_factor
 from torsim.control.base import Measurement
-from torsim.coupling import coupling_functions, coupling_layout
 from torsim.db.store import Store
 from torsim.model.modal import modal_analysis, vehicle_modes, wheelset_mode
-from torsim.model.parameters import load_vehicle
-from torsim.scenario import load_scenario, wetness_factor
-from torsim.simulation import Simulation, group_measurement
-from torsim.wheelset_report import peak_by_speed
-from torsim.wheelsets import Wheelsets
+from torsim.model.wheelsets import Wheelsets
+from torsim.run.coupling import coupling_functions, coupling_layout
+from torsim.run.simulation import Simulation, group_measurement
 
 # the class 120's wheelset positions relative to wheelset 1 [m]: bogie wheelbase 2.9 m,
 # pivot distance 10.3 m (docs/locomotive.md); here only distances that differ matter

@@ -1,5 +1,5 @@
 """``torsim study max-torque``: the programme, the study's numbers, resume, bad input, and the
-contact model as an axis (torsim/programme.py, torsim/maxtorque.py, docs/max_torque.md).
+contact model as an axis (studies/programme.py, torsim/studies/maxtorque.py, docs/max_torque.md).
 
 The programme here is small and fast: 16 rides per contact model at 60 km/h, one short wet
 section each (≈ 1 s simulated per ride), no reference campaign.
@@ -18,7 +18,7 @@ import pytest
 
 from tests.inprocess import assert_clean_error, invoke
 
-BR120 = Path(__file__).resolve().parents[1] / "torsim" / "model" / "data" / "br120.toml"
+BR120 = Path(__file__).resolve().parents[1] / "torsim" / "config" / "data" / "br120.toml"
 
 PROGRAMME = """
 name = "tiny"
@@ -143,7 +143,7 @@ def test_same_seed_same_numbers_and_a_killed_study_resumes_to_them(first_study, 
 
 def test_another_seed_draws_other_rides(first_study, tmp_path):
     prog, _, numbers, _ = first_study
-    from torsim.programme import load_programme, with_seed
+    from torsim.studies.programme import load_programme, with_seed
 
     p = load_programme(str(prog))
     assert with_seed(p, 6).ride_draws(0) != p.ride_draws(0)
@@ -193,10 +193,10 @@ def test_transient_creep_lowers_the_peak_after_a_70_percent_drop_not_the_first_m
     run's peak — set by the self-excited swing-up — differs by a factor of more than 3 between
     the steady law and transient creep, while the first maximum and dt_max agree (the first
     swing is set by the step, the swing-up by the patch's relaxation; docs/max_torque.md)."""
-    from torsim.analysis import torsional_events
-    from torsim.model.parameters import load_vehicle
-    from torsim.scenario import load_scenario
-    from torsim.simulation import Simulation
+    from torsim.analysis.events import torsional_events
+    from torsim.config.parameters import load_vehicle
+    from torsim.config.scenario import load_scenario
+    from torsim.run.simulation import Simulation
 
     out = {}
     for transient in (False, True):

@@ -9,9 +9,9 @@ import exudyn as exu
 import numpy as np
 import pytest
 
+from torsim.config.parameters import DriveTrain
 from torsim.model.drivetrain import build_levitating, chain_matrices
 from torsim.model.modal import frequencies_scipy, identify_inertias, modal_analysis
-from torsim.model.parameters import DriveTrain
 
 from .conftest import run_cli
 

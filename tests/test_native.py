@@ -15,24 +15,24 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from torsim import native
+from torsim.config.parameters import load_vehicle
+from torsim.config.scenario import Scenario, load_scenario
 from torsim.control.motor import PT2Motor
-from torsim.coupling import coupling_layout
 from torsim.errors import SimulationFailed
-from torsim.model.contact import PolachLaw, contact_patch, resolve_condition
-from torsim.model.laws import make_contact_law
-from torsim.model.parameters import load_vehicle
-from torsim.native.coupling import NativeCoupling, law_spec
-from torsim.scenario import Scenario, load_scenario
-from torsim.simulation import Simulation
+from torsim.model.contact.laws import make_contact_law
+from torsim.model.contact.patch import PolachLaw, contact_patch, resolve_condition
+from torsim.run import native
+from torsim.run.coupling import coupling_layout
+from torsim.run.native.coupling import NativeCoupling, law_spec
+from torsim.run.simulation import Simulation
 
-ext = pytest.importorskip("torsim.native._coupling", reason="the extension was not built")
+ext = pytest.importorskip("torsim.run.native._coupling", reason="the extension was not built")
 
 
 def test_exudyn_calls_the_compiled_function_itself():
     """Called from Python, the slot functions refuse (MainSystem is no registered type), so a
     solve that succeeds with them has not gone through Python; the probe's solve matches the
-    same system with a Python function (torsim.native.status does exactly this)."""
+    same system with a Python function (torsim.run.native.status does exactly this)."""
     with pytest.raises(TypeError):
         ext.coupling_forces(None, 0.0, 0, [0.0] * 4, [0.0] * 4)
     with pytest.raises(TypeError):

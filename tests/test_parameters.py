@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
+from torsim.config.parameters import load_vehicle, parse_value
 from torsim.errors import TorsimInputError
-from torsim.model.parameters import load_vehicle, parse_value
 
 from .conftest import BR120_TEXT
 from .inprocess import assert_clean_error, invoke
@@ -94,7 +94,7 @@ def test_overrides_copy_the_values_they_insert():
     """A table given as a value and then changed by a later dotted key stays the caller's as
     it was: a campaign's [set] table is shared by all its cases (found by the max-torque
     programme, whose rides leaked one ride's wetness into the next)."""
-    from torsim.model.parameters import load_vehicle, with_overrides
+    from torsim.config.parameters import load_vehicle, with_overrides
 
     rotor = {"inertia": 400.0}
     veh = with_overrides(

@@ -1,6 +1,6 @@
 """Plug-ins reach every process: a contact law from an installed package's entry point is found
 by a campaign's pool workers and by the workers of a Dask cluster; the same law registered only
-in a script is refused for a campaign on two workers, in one line (torsim/plugins.py).
+in a script is refused for a campaign on two workers, in one line (torsim/plugins/__init__.py).
 
 The package is built here, in a temporary folder, and installed into a virtual environment of
 its own over this suite's (its packages visible through a ``.pth`` file), so that the suite's
@@ -22,8 +22,8 @@ from torsim.campaigns.runner import run_campaign
 from torsim.campaigns.spec import CampaignSpec, expand_cases, load_campaign
 from torsim.db.store import Store
 from torsim.errors import TorsimInputError
-from torsim.model.creep_laws import CreepageLaw
-from torsim.model.laws import _REGISTRY, register_contact_law
+from torsim.model.contact.creep_laws import CreepageLaw
+from torsim.model.contact.laws import _REGISTRY, register_contact_law
 
 PLUGIN_LAW = "tanh_plugin"
 
@@ -153,7 +153,7 @@ def test_plugin_law_is_unknown_here_and_found_in_the_plugin_venv(plugin_python, 
     code = textwrap.dedent(
         f"""
         import json, sys
-        from torsim.model import laws
+        from torsim.model.contact import laws
         before = 'torsim_tanh_law' in sys.modules
         names = laws.contact_law_names()
         law = laws.check_law_name({PLUGIN_LAW!r})

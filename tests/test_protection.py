@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 from pydantic import BaseModel, Field
 
-from torsim.analysis import band_envelope, torsional_events
+from torsim.analysis.events import band_envelope, torsional_events
+from torsim.config.parameters import load_vehicle
+from torsim.config.scenario import Scenario, load_scenario
 from torsim.control import Measurement, ProtectionParams, base, register_controller
 from torsim.control.protection import VibrationProtection
 from torsim.control.slip import ConstantTorque
 from torsim.errors import TorsimInputError
-from torsim.model.parameters import load_vehicle
-from torsim.scenario import Scenario, load_scenario
-from torsim.simulation import Simulation
+from torsim.run.simulation import Simulation
 
 PROTECTED = ("control.kind", "vibration_protection")
 KEY = "control.params.vibration_protection"
@@ -271,7 +271,7 @@ def test_protection_campaign_and_study(tmp_path):
     from torsim.campaigns.spec import CampaignSpec, expand_cases, load_campaign
     from torsim.cli.main import app
     from torsim.db.store import Store
-    from torsim.studies import protection_setting, protection_table
+    from torsim.studies.article import protection_setting, protection_table
 
     cases = expand_cases(load_campaign("protection"))
     labels = [protection_setting(c.params) for c in cases]

@@ -8,8 +8,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from torsim.scenario import load_scenario
-from torsim.simulation import Simulation
+from torsim.config.scenario import load_scenario
+from torsim.run.simulation import Simulation
 
 pytest.importorskip("numba")
 from benchmarks.reference_dopri import dopri_run  # noqa: E402

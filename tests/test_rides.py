@@ -34,11 +34,12 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
-from torsim.analysis import torsional_events
+from torsim.analysis.events import torsional_events
 from torsim.cli.main import app
+from torsim.config.parameters import load_vehicle
+from torsim.config.scenario import load_scenario
 from torsim.db.store import Store
-from torsim.model.contact import PolachLaw, contact_patch, load_condition, resolve_condition
-from torsim.model.parameters import load_vehicle
+from torsim.model.contact.patch import PolachLaw, contact_patch, load_condition, resolve_condition
 from torsim.rides.fit import fit_polach
 from torsim.rides.importer import analyse_ride, import_ride
 from torsim.rides.synthetic import (
@@ -50,8 +51,7 @@ from torsim.rides.synthetic import (
     synthetic_ride,
     write_ride,
 )
-from torsim.scenario import load_scenario
-from torsim.simulation import Simulation
+from torsim.run.simulation import Simulation
 
 from .conftest import assert_clean_error, run_cli
 

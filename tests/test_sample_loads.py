@@ -6,10 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from torsim.axle_loads import axle_loads
-from torsim.model.parameters import load_vehicle
-from torsim.scenario import load_scenario
-from torsim.wheelsets import vehicle_wheelsets
+from torsim.config.parameters import load_vehicle
+from torsim.config.scenario import load_scenario
+from torsim.model.axle_loads import axle_loads
+from torsim.model.wheelsets import vehicle_wheelsets
 
 
 def test_sample_loads_are_the_array_loads_bit_for_bit():

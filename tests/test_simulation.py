@@ -12,14 +12,14 @@ import pandas as pd
 import pytest
 from scipy import signal
 
-from torsim.analysis import torsional_events
+from torsim.analysis.events import torsional_events
+from torsim.config.parameters import load_vehicle
+from torsim.config.scenario import Scenario, load_scenario
 from torsim.control.base import Measurement
 from torsim.control.motor import PT2Motor, damping_ratio, natural_frequency
 from torsim.control.slip import ConstantTorque, OpenLoop, SchwartzSlipControl
-from torsim.model.parameters import load_vehicle
 from torsim.model.resistance import G, resistance_coefficients
-from torsim.scenario import Scenario, load_scenario
-from torsim.simulation import Simulation
+from torsim.run.simulation import Simulation
 
 from .conftest import installed_script, rigid_constant_torque_vehicle, run_cli
 from .inprocess import assert_clean_error, invoke

@@ -9,13 +9,8 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from torsim.analysis import oscillation_growth_rate
-from torsim.model.contact import PolachLaw, contact_patch, resolve_condition
-from torsim.model.modal import modal_analysis
-from torsim.model.parameters import load_vehicle
-from torsim.scenario import Scenario, Step
-from torsim.simulation import Simulation
-from torsim.stability import (
+from torsim.analysis.events import oscillation_growth_rate
+from torsim.analysis.stability import (
     adhesion_maximum,
     critical_slip,
     exudyn_eigenvalues,
@@ -23,6 +18,11 @@ from torsim.stability import (
     state_matrix,
     wheelset_mode,
 )
+from torsim.config.parameters import load_vehicle
+from torsim.config.scenario import Scenario, Step
+from torsim.model.contact.patch import PolachLaw, contact_patch, resolve_condition
+from torsim.model.modal import modal_analysis
+from torsim.run.simulation import Simulation
 
 from .conftest import run_cli
 from .inprocess import assert_clean_error, invoke

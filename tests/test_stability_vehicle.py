@@ -1,4 +1,4 @@
-"""The stability map of a whole vehicle (N wheelsets, torsim/stability.py): one path with the
+"""The stability map of a whole vehicle (N wheelsets, analysis/stability.py): one path with the
 single wheelset, the consistency case, Exudyn's linearisation, the operating point's loads and
 the most unloaded wheelset."""
 
@@ -11,12 +11,7 @@ import pytest
 import scipy.linalg
 from scipy.optimize import linear_sum_assignment
 
-from torsim.coupling import ScaledLaw
-from torsim.model.laws import contact_creep_forces, contact_forces
-from torsim.model.load_transfer import drawbar_pull, wheel_loads
-from torsim.model.parameters import load_vehicle
-from torsim.model.resistance import resistance_coefficients, resistance_force
-from torsim.stability import (
+from torsim.analysis.stability import (
     critical_slip,
     exudyn_vehicle_eigenvalues,
     operating_point,
@@ -27,6 +22,11 @@ from torsim.stability import (
     wheelset_adhesion_maxima,
     wheelset_modes,
 )
+from torsim.config.parameters import load_vehicle
+from torsim.model.contact.laws import contact_creep_forces, contact_forces
+from torsim.model.load_transfer import drawbar_pull, wheel_loads
+from torsim.model.resistance import resistance_coefficients, resistance_force
+from torsim.run.coupling import ScaledLaw
 
 from .conftest import run_cli
 

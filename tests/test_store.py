@@ -12,7 +12,7 @@ import sqlite3
 import pytest
 from sqlalchemy import create_engine
 
-from torsim.analysis import Event
+from torsim.analysis.events import Event
 from torsim.db import metrics, readonly
 from torsim.db.engine import json_dumps, json_loads
 from torsim.db.metrics import UndeclaredMetric
@@ -295,7 +295,7 @@ def test_a_declared_metric_lands_in_the_database(tmp_path, registry, monkeypatch
     """A new per-event metric — the swing of the axle torque over its value before the change —
     is declared once and computed by the analysis; a campaign stores it in event_metrics, and
     `db query` and Store.events read it back equal to the same difference of its core columns."""
-    from torsim.analysis import Event as EventClass
+    from torsim.analysis.events import Event as EventClass
     from torsim.campaigns.runner import run_campaign
     from torsim.campaigns.spec import load_campaign
 

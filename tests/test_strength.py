@@ -1,4 +1,4 @@
-"""Axle stress and press-fit formulas (torsim/strength.py) against closed forms.
+"""Axle stress and press-fit formulas (torsim/model/strength.py) against closed forms.
 
 No textbook's worked example could be read here, so the numeric checks are built from the
 closed forms with numbers chosen to give exact results by hand (stated in each test): the
@@ -12,7 +12,7 @@ import math
 
 import pytest
 
-from torsim.strength import (
+from torsim.model.strength import (
     AxleStrength,
     PressFit,
     combined_stress,
@@ -108,7 +108,7 @@ def test_verification_reports_no_limit_without_one_and_safety_with_interval():
 
 
 def test_br120_strength_section_loads_without_changing_the_case_hash():
-    from torsim.model.parameters import load_vehicle
+    from torsim.config.parameters import load_vehicle
 
     vehicle = load_vehicle("br120")
     assert vehicle.strength is not None and vehicle.strength.press_fit.friction > 0

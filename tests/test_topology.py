@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from torsim.analysis import torsional_events
+from torsim.analysis.events import torsional_events
+from torsim.config.parameters import DATA_DIR, load_vehicle
+from torsim.config.scenario import load_scenario
 from torsim.model.modal import modal_analysis, wheelset_mode
-from torsim.model.parameters import DATA_DIR, load_vehicle
-from torsim.scenario import load_scenario
-from torsim.simulation import Simulation
+from torsim.run.simulation import Simulation
 
 from .conftest import run_cli
 from .inprocess import assert_clean_error, invoke

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from torsim.config.parameters import DATA_DIR, load_vehicle
 from torsim.model.drivetrain import chain_matrices
 from torsim.model.modal import frequencies_scipy
-from torsim.model.parameters import DATA_DIR, load_vehicle
 from torsim.model.vehicle_modes import (
     kinetic_shares,
     label_mode,

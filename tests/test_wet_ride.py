@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from tests.conftest import run_cli
-from torsim.analysis import (
+from torsim.analysis.events import (
     EventSelection,
     group_report,
     mu_column,
@@ -20,10 +20,10 @@ from torsim.analysis import (
     torsional_events,
 )
 from torsim.campaigns.spec import expand_cases, load_campaign
+from torsim.config.parameters import DATA_DIR
+from torsim.config.scenario import Spraying, load_scenario, wetness_factor
 from torsim.errors import TorsimInputError
-from torsim.model.parameters import DATA_DIR
-from torsim.scenario import Spraying, load_scenario, wetness_factor
-from torsim.simulation import Simulation
+from torsim.run.simulation import Simulation
 
 
 def test_wetness_interpolates_polach_mu0_between_dry_and_wet():

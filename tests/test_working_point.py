@@ -1,5 +1,5 @@
 """The first open question: the working point on the adhesion characteristic and the swing-up,
-against the stability map (torsim/stability.py); scenario.initial_working_point; the study
+against the stability map (torsim/analysis/stability.py); scenario.initial_working_point; the study
 from the database and its CLI."""
 
 from __future__ import annotations
@@ -10,17 +10,17 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from torsim.analysis import torsional_events
+from torsim.analysis.events import torsional_events
+from torsim.analysis.stability import adhesion_maximum, critical_slip, stability_map
 from torsim.campaigns.runner import run_campaign
 from torsim.campaigns.spec import CampaignSpec
 from torsim.cli.main import app
+from torsim.config.parameters import load_vehicle
+from torsim.config.scenario import Scenario, Step
 from torsim.db.store import Store
 from torsim.errors import TorsimInputError
-from torsim.model.parameters import load_vehicle
-from torsim.scenario import Scenario, Step
-from torsim.simulation import Simulation
-from torsim.stability import adhesion_maximum, critical_slip, stability_map
-from torsim.studies import working_point_table
+from torsim.run.simulation import Simulation
+from torsim.studies.article import working_point_table
 
 HOLD = [("control.kind", "speed_hold")]
 
@@ -42,7 +42,7 @@ def test_initial_working_point_is_relative_to_the_adhesion_maximum():
     slip = sim._steady_state(sim.initial_torque())[1] * veh.wheel.radius - 40.0 / 3.6
     assert slip == pytest.approx(1.5 * w_max, abs=1.5 * 1e-3)
     with pytest.raises(TorsimInputError, match="not both"):
-        from torsim.model.parameters import validate
+        from torsim.config.parameters import validate
 
         validate(
             Scenario,

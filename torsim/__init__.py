@@ -23,18 +23,18 @@ from typing import TYPE_CHECKING, Any
 # public name → the module that defines it
 _PUBLIC = {
     # parameters: the vehicle and the scenario
-    "Vehicle": "torsim.model.parameters",
-    "load_vehicle": "torsim.model.parameters",
-    "with_overrides": "torsim.model.parameters",
-    "Scenario": "torsim.scenario",
-    "load_scenario": "torsim.scenario",
+    "Vehicle": "torsim.config.parameters",
+    "load_vehicle": "torsim.config.parameters",
+    "with_overrides": "torsim.config.parameters",
+    "Scenario": "torsim.config.scenario",
+    "load_scenario": "torsim.config.scenario",
     # one run
-    "Simulation": "torsim.simulation",
-    "Result": "torsim.simulation",
+    "Simulation": "torsim.run.simulation",
+    "Result": "torsim.run.simulation",
     # analysis of a result (simulated or measured)
-    "torsional_events": "torsim.analysis",
-    "Event": "torsim.analysis",
-    "stability_map": "torsim.stability",
+    "torsional_events": "torsim.analysis.events",
+    "Event": "torsim.analysis.events",
+    "stability_map": "torsim.analysis.stability",
     # campaigns and the database
     "CampaignSpec": "torsim.campaigns.spec",
     "load_campaign": "torsim.campaigns.spec",
@@ -44,9 +44,9 @@ _PUBLIC = {
     # measured rides
     "import_ride": "torsim.rides.importer",
     # plug-ins: contact laws and controllers
-    "ContactLaw": "torsim.model.laws",
-    "CreepageLaw": "torsim.model.creep_laws",
-    "register_contact_law": "torsim.model.laws",
+    "ContactLaw": "torsim.model.contact.laws",
+    "CreepageLaw": "torsim.model.contact.creep_laws",
+    "register_contact_law": "torsim.model.contact.laws",
     "Controller": "torsim.control.base",
     "Measurement": "torsim.control.base",
     "register_controller": "torsim.control.base",
@@ -84,19 +84,19 @@ __all__ = [  # the same names as _PUBLIC (tests/test_api.py checks)
 ]
 
 if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerly
-    from torsim.analysis import Event, torsional_events
+    from torsim.analysis.events import Event, torsional_events
+    from torsim.analysis.stability import stability_map
     from torsim.campaigns.runner import CampaignReport, run_campaign
     from torsim.campaigns.spec import CampaignSpec, load_campaign
+    from torsim.config.parameters import Vehicle, load_vehicle, with_overrides
+    from torsim.config.scenario import Scenario, load_scenario
     from torsim.control.base import Controller, Measurement, register_controller
     from torsim.db.store import Store
     from torsim.errors import SimulationFailed, TorsimInputError
-    from torsim.model.creep_laws import CreepageLaw
-    from torsim.model.laws import ContactLaw, register_contact_law
-    from torsim.model.parameters import Vehicle, load_vehicle, with_overrides
+    from torsim.model.contact.creep_laws import CreepageLaw
+    from torsim.model.contact.laws import ContactLaw, register_contact_law
     from torsim.rides.importer import import_ride
-    from torsim.scenario import Scenario, load_scenario
-    from torsim.simulation import Result, Simulation
-    from torsim.stability import stability_map
+    from torsim.run.simulation import Result, Simulation
 
     __version__: str
 

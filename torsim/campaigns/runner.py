@@ -80,10 +80,10 @@ def run_case(payload: dict) -> dict:
     import exudyn
 
     import torsim
-    from torsim.analysis import torsional_events
-    from torsim.model.parameters import Vehicle
-    from torsim.scenario import Scenario
-    from torsim.simulation import Simulation
+    from torsim.analysis.events import torsional_events
+    from torsim.config.parameters import Vehicle
+    from torsim.config.scenario import Scenario
+    from torsim.run.simulation import Simulation
 
     start = time.perf_counter()
     out = {k: payload[k] for k in ("case_index", "param_hash", "params")}
@@ -212,7 +212,9 @@ def run_campaign(
     check_worker_options(workers, worker_memory, scheduler)
     if cases is None:
         cases = expand_cases(spec)  # validates every case before anything is stored
-    check_reach_workers([c.vehicle for c in cases], workers, scheduler)  # torsim/plugins.py
+    check_reach_workers(
+        [c.vehicle for c in cases], workers, scheduler
+    )  # torsim/plugins/__init__.py
     t0 = time.perf_counter()
     client = _dask_client(scheduler) if scheduler else None  # a bad address: nothing stored
     quiet = _quiet_dask_logs() if client is not None else contextlib.nullcontext()
@@ -273,7 +275,7 @@ def _longest_first(payload: dict) -> tuple[float, int]:
     longest cases start first, so that no long case starts last while the other workers
     idle (longest-processing-time-first scheduling; at 10 km/h a test ride of the same track
     lasts six times longer than at 60 km/h). The order of storing does not change results."""
-    from torsim.scenario import Scenario
+    from torsim.config.scenario import Scenario
 
     scenario = Scenario.model_validate(payload["scenario"])
     return -scenario.end_time / scenario.step_size, payload["case_index"]
@@ -306,7 +308,7 @@ def _run_local(
                 f"{result['case_index']}: {result['worker_died']}); campaign stopped"
             )
 
-    from torsim import native
+    from torsim.run import native
 
     native.use_compiled(True)  # checked (and said, if unusable) once here: the forks inherit it
     queue, idle_breaks = payloads, 0
@@ -384,7 +386,7 @@ def _warm_up() -> None:
     with contextlib.suppress(Exception):
         import scipy.signal  # noqa: F401
 
-        import torsim.analysis  # noqa: F401
+        import torsim.analysis.events  # noqa: F401
 
 
 def _run_pool(
@@ -533,8 +535,8 @@ def _died(payload: dict, deaths: int, reason: str, wall_time_s: float) -> dict:
     out = {k: payload[k] for k in ("case_index", "param_hash", "params")}
     out.update(torsim_version=torsim.__version__, exudyn_version=exudyn.config.Version())
     with contextlib.suppress(Exception):  # the query columns, as run_case fills them
-        from torsim.model.parameters import Vehicle
-        from torsim.scenario import Scenario
+        from torsim.config.parameters import Vehicle
+        from torsim.config.scenario import Scenario
 
         vehicle = Vehicle.model_validate(payload["vehicle"])
         scenario = Scenario.model_validate(payload["scenario"])

@@ -37,9 +37,7 @@ from typing import Annotated, Any
 
 from pydantic import Discriminator, Field, PrivateAttr, Tag, field_validator, model_validator
 
-from torsim.control.base import files_relative_to
-from torsim.errors import TorsimInputError
-from torsim.model.parameters import (
+from torsim.config.parameters import (
     _Strict,
     load_vehicle,
     named_toml,
@@ -49,6 +47,8 @@ from torsim.model.parameters import (
     validate,
     with_overrides,
 )
+from torsim.control.base import files_relative_to
+from torsim.errors import TorsimInputError
 
 BUILTIN_DIR = Path(__file__).parent / "builtin"
 METRICS = ("summary", "events")
@@ -218,10 +218,10 @@ def expand_cases(spec: CampaignSpec, check_runnable: bool = True) -> list[Case]:
     that cannot start — an unknown condition or controller, a step that does not divide the
     controller's sample time, overlapping sections — refuses the campaign before anything is
     stored (~2 ms per case)."""
-    from torsim.scenario import load_scenario  # here: numpy only where cases are built
+    from torsim.config.scenario import load_scenario  # here: numpy only where cases are built
 
     if check_runnable:
-        from torsim.simulation import Simulation  # here: Exudyn and scipy only when needed
+        from torsim.run.simulation import Simulation  # here: Exudyn and scipy only when needed
     base_vehicle = load_vehicle(spec.vehicle)
     base_scenario = load_scenario(spec.scenario)
     cases = []

@@ -188,7 +188,7 @@ def status(
 ) -> None:
     """Runs stored for a campaign, by status, against the campaign's number of cases."""
     from torsim.campaigns.spec import CampaignSpec, expand_cases
-    from torsim.model.parameters import validate
+    from torsim.config.parameters import validate
 
     store = _open(db, name)
     counts = store.status(name)
@@ -215,7 +215,7 @@ MU_HELP = (
 
 
 def _mu_column(events, mu: str) -> str:
-    from torsim.analysis import mu_column
+    from torsim.analysis.events import mu_column
 
     try:
         return mu_column(events, mu)
@@ -250,8 +250,8 @@ def report(
     from rich.markup import escape
     from rich.table import Table
 
-    from torsim.analysis import GROUP_KEYS, EventSelection, drop_summary, group_report
-    from torsim.wheelset_report import arrival_delays, has_wheelsets, peak_by_speed
+    from torsim.analysis.events import GROUP_KEYS, EventSelection, drop_summary, group_report
+    from torsim.analysis.wheelset_report import arrival_delays, has_wheelsets, peak_by_speed
 
     events = _events(db, names)
     column = _mu_column(events, mu)
@@ -363,10 +363,10 @@ def plot(
 ) -> None:
     """Figures 14 and 15 by group (and peak torque over speed) from the database alone;
     several campaigns are overlaid in one figure each."""
-    from torsim import plots
-    from torsim.analysis import GROUP_KEYS, EventSelection, group_report
+    from torsim.analysis import plots
+    from torsim.analysis.events import GROUP_KEYS, EventSelection, group_report
+    from torsim.analysis.wheelset_report import has_wheelsets, wheelset_names
     from torsim.files import DiskFull
-    from torsim.wheelset_report import has_wheelsets, wheelset_names
 
     out = output_dir(out, "--out")  # before any figure is drawn
     events = _events(db, names)

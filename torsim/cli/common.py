@@ -234,7 +234,7 @@ def check_number(value: float, what: str, low: float, high: float, unit: str = "
 
 def parse_sets(items: list[str] | None) -> list[tuple[str, Any]]:
     """``--set KEY=VALUE`` items → [(dotted key, value)]."""
-    from torsim.model.parameters import split_override
+    from torsim.config.parameters import split_override
 
     return [split_override(i) for i in (items or [])]
 

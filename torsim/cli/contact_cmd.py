@@ -41,9 +41,9 @@ def curves(
     from rich.console import Console
     from rich.table import Table
 
-    from torsim.model.contact import adhesion_curve, contact_patch, resolve_condition
-    from torsim.model.laws import contact_law_names, make_contact_law
-    from torsim.model.parameters import load_vehicle
+    from torsim.config.parameters import load_vehicle
+    from torsim.model.contact.laws import contact_law_names, make_contact_law
+    from torsim.model.contact.patch import adhesion_curve, contact_patch, resolve_condition
 
     plot, csv = image_file(plot, "--plot"), output_file(csv, "--csv")
     kmh = parse_floats(speeds, "--speeds", 0.0, 600.0, "km/h")
@@ -63,7 +63,7 @@ def curves(
     built = {name: make_contact_law(name, patch, cond, veh.contact) for name in laws}
     result = [adhesion_curve(built[name], name, v, grid) for name in laws for v in kmh]
     if plot is not None:
-        from torsim.plots import plot_adhesion_curves
+        from torsim.analysis.plots import plot_adhesion_curves
 
         plot_adhesion_curves(result, plot, title=f"condition '{cond.name}'")
     if csv is not None:

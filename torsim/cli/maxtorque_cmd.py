@@ -41,7 +41,7 @@ def max_torque(
     programme: GEV/Gumbel return level with bootstrap interval per speed level and contact
     model, against the reference campaign, Vogel, and the axle's and press fit's capacity."""
     from torsim.errors import TorsimInputError
-    from torsim.programme import check_rides
+    from torsim.studies.programme import check_rides
 
     check_rides(rides)
     if seed is not None and seed < 0:
@@ -56,10 +56,10 @@ def max_torque(
 
     from rich.console import Console
 
+    from torsim.config.parameters import load_vehicle
     from torsim.db.store import Store
-    from torsim.maxtorque import reference_spec, study, to_json
-    from torsim.model.parameters import load_vehicle
-    from torsim.programme import load_programme, programme_blocks, with_seed
+    from torsim.studies.maxtorque import reference_spec, study, to_json
+    from torsim.studies.programme import load_programme, programme_blocks, with_seed
 
     prog = load_programme(programme)
     if seed is not None:
@@ -97,7 +97,7 @@ def max_torque(
     numbers = study(prog, store, vehicle, rides, return_rides, 0.9, bootstrap, measured)
     text = to_json(numbers)
     if out is not None:
-        from torsim.report_html import render
+        from torsim.studies.report_html import render
 
         out.mkdir(exist_ok=True)
         (out / "max_torque.json").write_text(text, encoding="utf-8")

@@ -37,7 +37,7 @@ def modal(
     from rich.console import Console
     from rich.table import Table
 
-    from torsim.model.parameters import load_vehicle
+    from torsim.config.parameters import load_vehicle
 
     plot = image_file(plot, "--plot")
     veh = load_vehicle(vehicle, parse_sets(sets))
@@ -49,7 +49,7 @@ def modal(
         return
     result = modal_analysis(veh.drivetrain)
     if plot is not None:
-        from torsim.plots import plot_mode_shapes
+        from torsim.analysis.plots import plot_mode_shapes
 
         plot_mode_shapes(result, plot)
     if as_json:
@@ -95,7 +95,7 @@ def _vehicle_modal(veh, as_json: bool) -> None:
     from rich.table import Table
 
     from torsim.model.modal import vehicle_modes
-    from torsim.wheelsets import vehicle_wheelsets
+    from torsim.model.wheelsets import vehicle_wheelsets
 
     ws = vehicle_wheelsets(veh)
     modes = vehicle_modes(veh)
@@ -132,7 +132,7 @@ def identify(
     from rich.console import Console
     from rich.table import Table
 
-    from torsim.model.parameters import load_vehicle
+    from torsim.config.parameters import load_vehicle
 
     target_hz = parse_floats(targets, "--targets", 0.0, 1e5, "Hz", low_open=True)
     check_number(starts, "--starts", 1, 10_000)

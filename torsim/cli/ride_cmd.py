@@ -28,7 +28,7 @@ def import_(
     The same event analysis as simulated runs; a file already stored is not stored again."""
     from rich.console import Console
 
-    from torsim.model.parameters import load_vehicle
+    from torsim.config.parameters import load_vehicle
     from torsim.rides.importer import import_ride
 
     veh = load_vehicle(vehicle)
@@ -88,8 +88,8 @@ def fit_adhesion(
     The left wheel's force; --out writes a condition TOML usable as contact.condition."""
     from rich.console import Console
 
-    from torsim.model.contact import contact_patch
-    from torsim.model.parameters import load_vehicle
+    from torsim.config.parameters import load_vehicle
+    from torsim.model.contact.patch import contact_patch
     from torsim.rides.channels import load_channel_map
     from torsim.rides.fit import fit_polach, write_condition
     from torsim.rides.measured import derived_frame
@@ -183,9 +183,10 @@ def example(
     from rich.console import Console
 
     from torsim.cli.simulate_cmd import run_with_progress, split_sets
+    from torsim.config.parameters import load_vehicle
+    from torsim.config.scenario import load_scenario
     from torsim.errors import SimulationFailed
     from torsim.files import write_text
-    from torsim.model.parameters import load_vehicle
     from torsim.rides.synthetic import (
         DEFAULT_RATE_HZ,
         channel_map_text,
@@ -194,8 +195,7 @@ def example(
         synthetic_ride,
         write_ride,
     )
-    from torsim.scenario import load_scenario
-    from torsim.simulation import Simulation
+    from torsim.run.simulation import Simulation
 
     if fmt not in ("mf4", "csv", "parquet"):
         raise TorsimInputError(f"expected mf4, csv or parquet, got '{fmt}'", source="--format")

@@ -59,17 +59,17 @@ def simulate(
     """Simulate one scenario in the time domain (drive train + contact + motor + control)."""
     from rich.console import Console
 
+    from torsim.config.parameters import load_vehicle
+    from torsim.config.scenario import load_scenario
     from torsim.errors import SimulationFailed
-    from torsim.model.parameters import load_vehicle
-    from torsim.scenario import load_scenario
 
     out = output_dir(out, "--out")
     vehicle_sets, scenario_sets = split_sets(sets)
     veh = load_vehicle(vehicle, vehicle_sets)
     scen = load_scenario(scenario, scenario_sets)
     # Exudyn, SciPy and pandas once the input is known to be good: bad input is reported fast
-    from torsim.analysis import torsional_events
-    from torsim.simulation import Simulation
+    from torsim.analysis.events import torsional_events
+    from torsim.run.simulation import Simulation
 
     sim = Simulation(veh, scen)
     try:
@@ -110,8 +110,8 @@ def write_outputs(result, out: Path, csv: bool = False, events=None) -> None:
 
     Each file is written whole or not at all (:func:`torsim.files.atomic_path`); a full disk
     stops with :class:`~torsim.files.DiskFull` saying which files were written before."""
-    from torsim import plots
-    from torsim.analysis import torsional_events
+    from torsim.analysis import plots
+    from torsim.analysis.events import torsional_events
     from torsim.files import DiskFull, atomic_path
 
     out = Path(out)

@@ -70,7 +70,7 @@ def stability(
     from rich.console import Console
     from rich.table import Table
 
-    from torsim.model.parameters import load_vehicle
+    from torsim.config.parameters import load_vehicle
 
     plot = image_file(plot, "--plot")
     # > 0: the contact is linearised at V
@@ -78,7 +78,12 @@ def stability(
     slips = parse_range(slip_range)
     veh = load_vehicle(vehicle, parse_sets(sets))
     # SciPy and pandas once the input is known to be good
-    from torsim.stability import adhesion_maximum, critical_slip, stability_map, wheelset_mode
+    from torsim.analysis.stability import (
+        adhesion_maximum,
+        critical_slip,
+        stability_map,
+        wheelset_mode,
+    )
 
     frame = stability_map(veh, kmh, slips, condition, control=not no_control, hold_speed=hold_speed)
     if veh.layout is not None and len(veh.layout.wheelsets) > 1:
@@ -89,7 +94,7 @@ def stability(
     maxima = {v: adhesion_maximum(veh, v, condition) for v in kmh}
     peaked = {v: _peaked(maxima[v][0]) for v in kmh}
     if plot is not None:
-        from torsim import plots
+        from torsim.analysis import plots
 
         plots.plot_stability(frame, maxima, crit, mode, plot)
         plots.plot_critical_slip(crit, maxima, _critical_png(plot))
@@ -130,7 +135,7 @@ def _report_wheelsets(veh, frame, kmh, condition, hold_speed, plot, as_json) -> 
     from rich.console import Console
     from rich.table import Table
 
-    from torsim.stability import (
+    from torsim.analysis.stability import (
         OPERATING_POINT,
         critical_slip,
         wheel_load_at,
@@ -148,7 +153,7 @@ def _report_wheelsets(veh, frame, kmh, condition, hold_speed, plot, as_json) -> 
         w: {v: wheel_load_at(frame, m, v, crit[w].get(v)) for v in kmh} for w, m in modes.items()
     }
     if plot is not None:
-        from torsim import stability_plots
+        from torsim.analysis import stability_plots
 
         stability_plots.plot_wheelset_stability(frame, modes, maxima, crit, plot)
         stability_plots.plot_wheelset_critical_slip(crit, maxima, _critical_png(plot))

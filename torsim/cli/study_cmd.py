@@ -91,7 +91,7 @@ def working_point(
 ) -> None:
     """Does the working point decide the swing-up? Growth rate and peak torque against the
     stability map, per speed (campaign working_point)."""
-    from torsim.studies import working_point_table
+    from torsim.studies.article import working_point_table
 
     store = _run("working_point", db, workers, run)
     table, curves, per_speed = working_point_table(store)
@@ -106,7 +106,7 @@ def working_point(
             }
         )
     if out is not None:
-        from torsim.plots import plot_working_point
+        from torsim.analysis.plots import plot_working_point
 
         plot_working_point(table, curves, per_speed, Path(out) / "working_point.png")
     if json_out:
@@ -147,12 +147,12 @@ def protection(
 ) -> None:
     """Can the drive control prevent the swing-up? Peak dynamic torque, its reduction and the
     traction lost per speed and protection setting (campaign protection)."""
-    from torsim.studies import protection_table
+    from torsim.studies.article import protection_table
 
     store = _run("protection", db, workers, run)
     table = protection_table(store)
     if out is not None:
-        from torsim.plots import plot_protection
+        from torsim.analysis.plots import plot_protection
 
         plot_protection(table, Path(out) / "protection.png")
     if json_out:

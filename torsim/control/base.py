@@ -230,7 +230,7 @@ def controller_params(blocks: dict[str, dict[str, Any]]) -> dict[str, dict[str, 
         try:
             out[kind] = entry.params.model_validate(blocks[kind]).model_dump(mode="json")
         except ValidationError as exc:
-            from torsim.model.parameters import describe_validation_error
+            from torsim.config.parameters import describe_validation_error
 
             detail = describe_validation_error(exc).replace("; ", f"; {kind}.")
             raise PydanticCustomError(PARAMS_ERROR, f"{kind}.{detail}") from None
@@ -252,7 +252,7 @@ def build_controller(kind: str, vehicle, scenario) -> Controller:
     try:
         params = entry.params.model_validate(block)
     except ValidationError as exc:
-        from torsim.model.parameters import describe_validation_error
+        from torsim.config.parameters import describe_validation_error
 
         raise TorsimInputError(
             describe_validation_error(exc), key=f"control.params.{kind}"

@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from torsim.model.parameters import Motor
+from torsim.config.parameters import Motor
 
 
 class PT2Motor:

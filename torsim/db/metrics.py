@@ -1,7 +1,7 @@
 """The metrics torsim stores: every per-run and per-event value, declared once with its unit.
 
 A metric is a number (or a short text) that a case or an imported ride produces — a key of
-``Simulation.summary()`` for a run, a field of :class:`torsim.analysis.Event` for an event —
+``Simulation.summary()`` for a run, a field of :class:`torsim.analysis.events.Event` for an event —
 and that the store writes into the database. Each is declared here, once, with its unit and
 a one-line meaning; the store refuses a key that is not declared (:class:`UndeclaredMetric`),
 so nothing a simulation computes is dropped on the way into the database without notice.
@@ -195,7 +195,7 @@ declare(
     "run",
     "step_reductions",
     "-",
-    "times the solver halved its step where Newton failed (torsim/simulation.py)",
+    "times the solver halved its step where Newton failed (torsim/run/simulation.py)",
 )
 
 declare(
@@ -207,7 +207,7 @@ declare(
 )
 
 # -------------------------------------------------------------------------- event metrics
-# the fields of torsim.analysis.Event (docs/analysis.md defines each)
+# the fields of torsim.analysis.events.Event (docs/analysis.md defines each)
 
 for _name, _unit, _meaning in [
     ("wheel", "text", "the wheel whose rail changed"),
@@ -268,5 +268,5 @@ declare(
     "run",
     "axle_torque_rainflow",
     "-",
-    "rainflow cycle counts of the axle torque per range bin (torsim/loadspectrum.py)",
+    "rainflow cycle counts of the axle torque per range bin (torsim/analysis/loadspectrum.py)",
 )

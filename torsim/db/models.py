@@ -18,7 +18,7 @@ Tables and their column names are the public interface users' SQL relies on:
   change arrives ``amplitude_before_nm`` [Nm], ``working_point`` and ``utilisation`` [-], the
   swing's ``growth_rate`` [1/s], a vibration protection's ``trip_delay_s`` [s], the mean
   tangential force of the axle over the event's window ``traction_mean_n`` [N] and its length
-  ``window_s`` [s], and the further metrics of :class:`torsim.analysis.Event`.
+  ``window_s`` [s], and the further metrics of :class:`torsim.analysis.events.Event`.
 * ``run_metrics`` / ``event_metrics``: every further metric (one declared in
   :mod:`torsim.db.metrics` without a column of its own) as (run_id | event_id, name, value,
   text, unit) — a new metric needs no schema change.

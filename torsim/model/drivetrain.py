@@ -18,7 +18,7 @@ import exudyn as exu
 import exudyn.itemInterface as eii
 import numpy as np
 
-from torsim.model.parameters import DriveTrain
+from torsim.config.parameters import DriveTrain
 
 
 @dataclass

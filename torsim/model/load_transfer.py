@@ -53,7 +53,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from torsim.model.layout import Layout
+from torsim.config.layout import Layout
 
 
 def pivot_load_changes(

@@ -18,8 +18,8 @@ import numpy as np
 import scipy.linalg
 from scipy.optimize import least_squares
 
+from torsim.config.parameters import DriveTrain
 from torsim.model.drivetrain import build_levitating, chain_matrices
-from torsim.model.parameters import DriveTrain
 
 
 @dataclass

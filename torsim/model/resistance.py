@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 
-from torsim.model.parameters import Train
+from torsim.config.parameters import Train
 
 G = 9.81  # gravitational acceleration [m/s^2]
 K_AIR = {"passenger": 0.33e-6, "cargo": 0.25e-6}  # [(km/h)^-2], article eq. 7

@@ -29,9 +29,9 @@ import numpy as np
 import scipy.linalg
 from scipy.optimize import linear_sum_assignment
 
+from torsim.config.layout import DEFAULT_DRIVETRAIN
+from torsim.config.parameters import DriveTrain, Vehicle
 from torsim.model.drivetrain import chain_matrices
-from torsim.model.layout import DEFAULT_DRIVETRAIN
-from torsim.model.parameters import DriveTrain, Vehicle
 
 
 @dataclass(frozen=True)
@@ -164,7 +164,7 @@ def localise(vehicle: Vehicle, shapes: np.ndarray, matrices=None) -> np.ndarray:
     wheelset k; the span is then reduced by it (M-orthogonally) and the next wheelset taken.
     ``matrices``: :func:`localisation_matrices` of the vehicle, if the caller has them.
     Returns as many columns as ``shapes`` has, each scaled to max |entry| = 1. Complex shapes
-    (eigenvectors of a damped system, torsim/stability.py) use the Hermitian forms Φᴴ M_k Φ."""
+    (eigenvectors of a damped system, analysis/stability.py) use the Hermitian forms Φᴴ M_k Φ."""
     mass, blocks = matrices if matrices is not None else localisation_matrices(vehicle)
     phi = np.asarray(shapes)
     phi = phi if np.iscomplexobj(phi) else phi.astype(float)  # complex: a damped system's

@@ -35,7 +35,7 @@ from typing import Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from torsim.model.parameters import _Strict, read_toml, validate
+from torsim.config.parameters import _Strict, read_toml, validate
 
 # unit → factor to SI, per kind of quantity. "circumferential" wheel speeds (v = ω r) are
 # divided by the wheel radius when read.

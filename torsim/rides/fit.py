@@ -1,6 +1,6 @@
 """Polach's five parameters fitted to measured creep force over slip (slow slip sweeps).
 
-The model is torsim's own :class:`~torsim.model.contact.PolachLaw` for the vehicle's contact
+The model is torsim's own :class:`~torsim.model.contact.patch.PolachLaw` for the vehicle's contact
 patch (Hertz and Kalker from ``wheel``), evaluated at each sample's slip velocity w and vehicle
 speed V (its creepage s = w / V_reg). Residual: (F_model − F_measured) / Q, in units of μ.
 
@@ -32,7 +32,7 @@ from scipy import stats
 from scipy.optimize import least_squares
 
 from torsim.errors import TorsimInputError
-from torsim.model.contact import AdhesionCondition, ContactPatch, PolachLaw
+from torsim.model.contact.patch import AdhesionCondition, ContactPatch, PolachLaw
 
 NAMES = ("mu0", "k_a", "k_s", "polach_a", "polach_b")
 LOWER = np.array([1e-3, 1e-3, 1e-3, 1e-3, 0.0])  # μ0, k_A, ρ, A, B

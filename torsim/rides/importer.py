@@ -13,8 +13,8 @@ import time
 from pathlib import Path
 
 import torsim
+from torsim.config.parameters import Vehicle, stable_hash
 from torsim.db.store import Store
-from torsim.model.parameters import Vehicle, stable_hash
 from torsim.rides.channels import load_channel_map
 from torsim.rides.measured import measured_events, measured_result
 from torsim.rides.reader import read_ride

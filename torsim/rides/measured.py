@@ -1,4 +1,4 @@
-"""A measured ride as a :class:`torsim.simulation.Result`: the same event analysis, the same table.
+"""A measured ride as a :class:`torsim.Result`: the same event analysis, the same table.
 
 What a measurement has, and what follows from it (wheel side, SI; J from the vehicle file):
 
@@ -20,7 +20,7 @@ What a measurement has, and what follows from it (wheel side, SI; J from the veh
   characteristic as the wheel feels it, computed by ``torsional_events`` for simulated runs
   too, so that the two compare like with like. NaN where μ of that wheel is not measured.
   ``d_mu`` (the step of the rail's available μ, the simulation's Fig. 14 quantity) is NaN.
-* dv_s, dt_max, M_t, frequency, Vogel and the stress are ``torsim.analysis.torsional_events``'s
+* dv_s, dt_max, M_t, frequency, Vogel and the stress are ``torsim.torsional_events``'s
   unchanged. The energy estimate needs the contact law and is 0 for measured rides.
 
 **Adhesion changes** (the events' times), documented criteria:
@@ -54,8 +54,8 @@ from scipy import signal
 from scipy.integrate import cumulative_trapezoid
 from scipy.ndimage import label
 
-from torsim.analysis import BEFORE, Event, torsional_events
-from torsim.model.parameters import Vehicle
+from torsim.analysis.events import BEFORE, Event, torsional_events
+from torsim.config.parameters import Vehicle
 from torsim.rides.reader import MeasuredSeries
 
 SLIP_RATE = 1.0  # [m/s²] slip-change rate that marks an adhesion change (see docstring)
@@ -168,10 +168,10 @@ def _onset(t: np.ndarray, accel: np.ndarray, t_detect: float) -> float:
 def measured_result(
     series: MeasuredSeries, vehicle: Vehicle, lead: float = 0.0, rails: str = "both"
 ):
-    """A :class:`~torsim.simulation.Result` of the measured ride (no scenario, no contact law)
+    """A :class:`~torsim.run.simulation.Result` of the measured ride (no scenario, no contact law)
     and the criterion its adhesion changes were found by ('spraying' or 'slip'). ``lead`` [m]
     and ``rails`` are the spraying channel's."""
-    from torsim.simulation import Result
+    from torsim.run.simulation import Result
 
     frame = derived_frame(series, vehicle)
     if "spraying" in frame:

@@ -49,7 +49,7 @@ class RawChannel:
 
 @dataclass
 class MeasuredSeries:
-    """A ride on one uniform time base, SI units (columns as in ``torsim.simulation.Result``)."""
+    """A ride on one uniform time base, SI units (columns as in ``torsim.Result``)."""
 
     data: pd.DataFrame  # time [s], axle_torque [Nm], wheel_speed_* [rad/s], vehicle_speed [m/s],
     # motor_torque [Nm, wheel side] and spraying [0/1] where mapped
