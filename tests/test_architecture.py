@@ -158,9 +158,89 @@ def test_graph_of_torsim_holds_its_known_edges():
 
 def test_no_circle_of_imports():
     """A module-level cycle makes the import order decide which names exist (the issue's
-    control/base.py ↔ slip.py was one). Function-level imports are looked up at call time."""
+    control/base.py ↔ slip.py was one)."""
     top, _ = import_graph()
     assert find_cycle(top) is None, " → ".join(find_cycle(top))
+
+
+def test_no_circle_counting_imports_inside_functions():
+    """Issue 31: an import inside a function is an import too — it runs on the first call and
+    ties the two modules as much as one at the top (model/parameters ↔ laws ↔ plugins ↔
+    control/base was a circle of them). Every import that runs, at the top or in a function."""
+    top, local = import_graph()
+    every = {m: top[m] | local[m] for m in top}
+    cycle = find_cycle(every)
+    assert cycle is None, " → ".join(cycle)
+
+
+# the layers, lowest first (docs/internals.md): a module imports its own layer and those below
+LAYERS = [
+    {"torsim.errors", "torsim.files"},
+    {"torsim.plugins"},
+    {"torsim.config"},
+    {"torsim.model"},
+    {"torsim.control"},
+    {"torsim.run"},
+    {"torsim.analysis", "torsim.db"},
+    {"torsim.campaigns", "torsim.rides"},
+    {"torsim.studies"},
+    {"torsim.cli"},
+]
+
+
+def layer(module: str) -> int:
+    """The layer of ``module`` (the package torsim itself: above all, it names the API)."""
+    if module == "torsim":
+        return len(LAYERS)
+    for i, names in enumerate(LAYERS):
+        if any(module == n or module.startswith(n + ".") for n in names):
+            return i
+    raise AssertionError(f"{module} is in no layer: add it to LAYERS and docs/internals.md")
+
+
+def test_the_top_level_holds_only_the_api_the_errors_and_the_files():
+    top_level = sorted(p.name for p in PACKAGE_DIR.glob("*.py"))
+    assert top_level == ["__init__.py", "errors.py", "files.py"]
+
+
+def test_imports_point_down_the_layers():
+    """Every import that runs — at the top of a module or inside a function — goes to the
+    importer's layer or one below it; no layer reaches up."""
+    assert layer("torsim.run.native.coupling") == layer("torsim.run") > layer("torsim.config")
+    top, local = import_graph()
+    upward = sorted(f"{m} → {t}" for m in top for t in top[m] | local[m] if layer(t) > layer(m))
+    assert upward == []
+
+
+def test_importing_torsim_enters_no_module_half_initialised():
+    """``import torsim`` and the modules of every public name import no module over a circle:
+    no import statement reaches a torsim module that is still executing (Python would hand
+    back the half-initialised module). A fresh interpreter; every import recorded."""
+    code = (
+        "import builtins, importlib.util, json, sys\n"
+        "half, original = [], builtins.__import__\n"
+        "def record(name, globals=None, locals=None, fromlist=(), level=0):\n"
+        "    importer = (globals or {}).get('__name__', '')\n"
+        "    package = (globals or {}).get('__package__') or ''\n"
+        "    full = importlib.util.resolve_name('.' * level + name, package) if level else name\n"
+        "    for target in [full] + [f'{full}.{x}' for x in fromlist or ()]:\n"
+        "        mod = sys.modules.get(target)\n"
+        "        busy = getattr(getattr(mod, '__spec__', None), '_initializing', False)\n"
+        "        mine = importer == target or importer.startswith(target + '.')\n"
+        "        if target.startswith('torsim') and busy and not mine:\n"
+        "            half.append(f'{importer} → {target}')\n"
+        "    return original(name, globals, locals, fromlist, level)\n"
+        "builtins.__import__ = record\n"
+        "import torsim\n"
+        "for name in torsim.__all__:\n"
+        "    getattr(torsim, name)\n"
+        "print(json.dumps([half, sorted(m for m in sys.modules if m.startswith('torsim'))]))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    half, loaded = json.loads(proc.stdout)
+    assert "torsim.run.simulation" in loaded  # the public names were imported
+    assert half == []
 
 
 def _long_functions(source: str, limit: int) -> list[tuple[str, int]]:

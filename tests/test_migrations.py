@@ -127,7 +127,7 @@ def test_writing_open_upgrades_and_stores_on(release_db, tmp_path):
     # the summary's further metrics, dropped by the release, now land in run_metrics
     names = {r[2] for r in after["rows"]["run_metrics"]}
     expected = {"step_reductions", "slip_velocity_end_ms.right", "slip_velocity_end_ms.left"}
-    assert expected <= names  # and the load spectrum's bins (torsim/analysis/loadspectrum.py)
+    assert expected <= names  # and the load spectrum's bins (torsim/model/loadspectrum.py)
     assert all(n.startswith("axle_torque_rainflow.") for n in names - expected), names
 
 

@@ -83,7 +83,8 @@ class _Recorder:
 
 
 def test_a_new_controller_owns_its_parameters_and_measures_the_axle(monkeypatch):
-    monkeypatch.setattr(base, "_REGISTRY", dict(base._REGISTRY))  # undone after the test
+    registry = base.CONTROLLER_REGISTRY
+    monkeypatch.setattr(registry, "objects", dict(registry.objects))  # undone after the test
     register_controller(
         "recorder",
         lambda veh, sc, p: _Recorder(p.torque_nm, veh.control.sample_time),

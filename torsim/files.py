@@ -18,6 +18,7 @@ import os
 import secrets
 import shutil
 from collections.abc import Iterator
+from contextvars import ContextVar
 from pathlib import Path
 
 from torsim.errors import ResourceExhausted
@@ -135,3 +136,26 @@ def write_text(path: Path | str, text: str) -> Path:
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return path
+
+
+# ---------------------------------------------------------------- files named in input files
+# the folder a relative file name in an input file is read from (an FMU file in a controller's
+# block): the folder of the vehicle or campaign file being read; None = the working directory
+# (--set, the API)
+_PATH_BASE: ContextVar[Path | None] = ContextVar("torsim_path_base", default=None)
+
+
+@contextlib.contextmanager
+def files_relative_to(folder: Path | str) -> Iterator[None]:
+    """Within the block, relative file names in controller parameter blocks are read from
+    ``folder`` (the folder of the TOML file that gives them)."""
+    token = _PATH_BASE.set(Path(folder).resolve())
+    try:
+        yield
+    finally:
+        _PATH_BASE.reset(token)
+
+
+def path_base() -> Path:
+    """The folder relative file names are read from now (see :func:`files_relative_to`)."""
+    return _PATH_BASE.get() or Path.cwd()

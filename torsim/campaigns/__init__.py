@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 from torsim.errors import TorsimInputError
+from torsim.plugins import CONTACT_LAWS, CONTROLLERS
+from torsim.plugins.registry import script_only
 
 # the smallest --worker-memory: a forked worker starts at ~0.6 GiB of address space (the
 # parent's imports), so less than this fails every case at once
@@ -38,3 +42,29 @@ def check_worker_options(
             f"must be at least {MIN_WORKER_MEMORY >> 20} MiB, got {got}",
             source="--worker-memory",
         )
+
+
+def check_reach_workers(
+    vehicles: Iterable[dict], workers: int | None, scheduler: str | None
+) -> None:
+    """Refuse a campaign on more than one process (``workers`` > 1, default the number of
+    cores, or a Dask ``scheduler``) whose vehicles name a law or controller registered only in
+    this script: the workers would not know it. One line: what, where, and how to fix it."""
+    if scheduler is None and worker_count(workers) <= 1:
+        return
+    for vehicle in vehicles:
+        for what, name, key in script_only(vehicle):
+            group = CONTACT_LAWS if what == "contact law" else CONTROLLERS
+            where = (
+                "the workers of the Dask cluster"
+                if scheduler
+                else f"the campaign's {worker_count(workers)} worker processes"
+            )
+            raise TorsimInputError(
+                f"the {what} '{name}' is registered only in this script; {where} do not know "
+                f"it: make it a plug-in (an entry point "
+                f'[project.entry-points."{group}"] {name} = "module:object" in an installed '
+                "package) or run with --workers 1",
+                source="campaign",
+                key=key,
+            )

@@ -44,10 +44,9 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any
 
-from torsim.campaigns import check_worker_options, worker_count
+from torsim.campaigns import check_reach_workers, check_worker_options, worker_count
 from torsim.campaigns.spec import CampaignSpec, Case, expand_cases
 from torsim.errors import ResourceExhausted, SimulationFailed, TorsimInputError
-from torsim.plugins import check_reach_workers
 
 if TYPE_CHECKING:  # the store is the caller's: SQLAlchemy is imported where it is opened
     from torsim.db.store import Store

@@ -47,8 +47,8 @@ from torsim.config.parameters import (
     validate,
     with_overrides,
 )
-from torsim.control.base import files_relative_to
 from torsim.errors import TorsimInputError
+from torsim.files import files_relative_to
 
 BUILTIN_DIR = Path(__file__).parent / "builtin"
 METRICS = ("summary", "events")

@@ -25,7 +25,9 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
+
+from torsim.config.strict import Strict as _Strict
 
 if TYPE_CHECKING:
     import numpy as np
@@ -36,15 +38,6 @@ GRAVITY = 9.81  # [m/s^2], the value torsim.model.resistance uses (a test keeps 
 WEIGHT_TOLERANCE = 0.005  # relative: sum of 2 Q over the wheelsets vs. mass * g
 DEFAULT_DRIVETRAIN = "default"  # a wheelset's name for the vehicle's top-level [drivetrain]
 MIN_WHEEL_RADIUS = 0.1  # [m], the lower bound of wheel.radius: wheels closer than 2 r overlap
-
-
-class _Strict(BaseModel):
-    """parameters._Strict's rules (unknown keys refused, strict types, finite numbers only),
-    repeated here because parameters imports this module (a test keeps the two equal)."""
-
-    model_config = ConfigDict(
-        extra="forbid", validate_assignment=True, strict=True, allow_inf_nan=False
-    )
 
 
 class Carbody(_Strict):

@@ -7,7 +7,7 @@ springs between inertias that do not exist, ...) and any failure becomes a singl
 :class:`~torsim.errors.TorsimInputError` that names the file, the key and what was expected
 (with the field's description and unit).
 
-One rule for every number (:class:`_Strict`, the base of every model here, in scenarios and in
+One rule for every number (``config/strict.py``, the base of every model here, in scenarios and in
 campaigns): pydantic's strict mode — a number must be a number (``true`` or ``"3"`` is not
 read as 1 or 3, ``"yes"`` is not a boolean, ``3.0`` is not an integer), and it must be finite
 (no ``inf``/``nan``). The one exception is ``wheel.transverse_radius``, where ``inf`` means a
@@ -48,29 +48,24 @@ from pydantic import (
     AfterValidator,
     BaseModel,
     BeforeValidator,
-    ConfigDict,
     Field,
     ValidationError,
     field_validator,
     model_validator,
 )
+from pydantic_core import PydanticCustomError
 
 from torsim.config.layout import Layout, check_drivetrain_names
+from torsim.config.strength import AxleStrength
+from torsim.config.strict import Strict as _Strict
 from torsim.errors import TorsimInputError
-from torsim.model.strength import AxleStrength
+from torsim.files import files_relative_to
+from torsim.plugins.registry import CONTACT_LAW_REGISTRY, CONTROLLER_REGISTRY
 
 DATA_DIR = Path(str(files("torsim.config") / "data"))
 M = TypeVar("M", bound=BaseModel)
 
 Side = Annotated[str, Field(min_length=1, max_length=64)]  # "wheel", "motor" or a stage name
-
-
-class _Strict(BaseModel):
-    """Base of every input model: unknown keys refused, strict types, finite numbers only."""
-
-    model_config = ConfigDict(
-        extra="forbid", validate_assignment=True, strict=True, allow_inf_nan=False
-    )
 
 
 def _as_tuple(value: Any) -> Any:
@@ -277,9 +272,7 @@ class Contact(_Strict):
     @field_validator("law")
     @classmethod
     def _known_law(cls, value: str) -> str:
-        from torsim.model.contact.laws import check_law_name  # the registry (imports no law module)
-
-        return check_law_name(value)
+        return CONTACT_LAW_REGISTRY.check(value)
 
 
 class ConditionFile(_Strict):
@@ -316,6 +309,59 @@ class Motor(_Strict):
                 "motor is underdamped"
             )
         return self
+
+
+PARAMS_ERROR = "controller_params"  # pydantic error type of a bad [control.params.<kind>] block
+
+
+def _params_model(kind: str) -> type[BaseModel] | None:
+    """The parameter model of the controller ``kind`` (None: it owns no block, or unknown)."""
+    obj = CONTROLLER_REGISTRY.lookup(kind)
+    return obj[1] if isinstance(obj, tuple) else None
+
+
+def open_block(kind: str) -> bool:
+    """Whether the block ``[control.params.<kind>]`` has required keys (the FMU's file): such a
+    block is not filled with defaults, so ``--set`` and a campaign may build it key by key
+    (:func:`set_dotted`); other blocks' keys exist and are overridden."""
+    params = _params_model(kind)
+    return params is not None and any(f.is_required() for f in params.model_fields.values())
+
+
+def controller_params(blocks: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Every known kind's parameter block, validated, and with its defaults filled in where it
+    is not given and has defaults for every key (``control.params``). A bad block raises a
+    pydantic error naming ``<kind>.<key>``."""
+    for kind in blocks:  # a plug-in's block names it: load it to validate the block
+        CONTROLLER_REGISTRY.lookup(kind)
+    models = {k: _params_model(k) for k in CONTROLLER_REGISTRY.loaded()}
+    unknown = sorted(k for k in blocks if models.get(k) is None)
+    if unknown:
+        owners = sorted(k for k, m in models.items() if m is not None)
+        raise PydanticCustomError(
+            PARAMS_ERROR, f"no controller owns the block(s) {unknown}; expected one of {owners}"
+        )
+    out = {}
+    for kind, model in sorted(models.items()):
+        if model is None:
+            continue
+        if kind not in blocks:  # filled with its defaults, if it has them all
+            # not a plug-in's: whether it has been loaded in this process (a run looked it up)
+            # must not change a vehicle's tree and so its parameter hash; its defaults apply
+            # when the controller is built
+            if kind in CONTROLLER_REGISTRY.from_plugin:
+                continue
+            try:
+                out[kind] = model().model_dump(mode="json")
+            except ValidationError:
+                pass  # a block with required keys: checked when the controller is built
+            continue
+        try:
+            out[kind] = model.model_validate(blocks[kind]).model_dump(mode="json")
+        except ValidationError as exc:
+            detail = describe_validation_error(exc).replace("; ", f"; {kind}.")
+            raise PydanticCustomError(PARAMS_ERROR, f"{kind}.{detail}") from None
+    return out
 
 
 class Control(_Strict):
@@ -357,8 +403,6 @@ class Control(_Strict):
     @field_validator("params")
     @classmethod
     def _controller_params(cls, value: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
-        from torsim.control.base import controller_params  # the registry (no import cycle)
-
         return controller_params(value)
 
 
@@ -491,6 +535,11 @@ def read_toml(path: Path) -> dict:
         raise TorsimInputError(f"not valid TOML ({exc})", source=str(path)) from None
 
 
+def builtin_conditions() -> dict[str, dict]:
+    """The shipped named conditions (article, dry, wet) as raw dicts (data/conditions.toml)."""
+    return read_toml(DATA_DIR / "conditions.toml")
+
+
 def parse_value(text: str) -> Any:
     """A ``--set`` value: a TOML literal (number, bool, array, quoted string) or a bare string."""
     try:
@@ -527,8 +576,6 @@ def set_dotted(data: dict, path: str, value: Any, source: str = "--set") -> None
 def _in_open_block(keys: list[str]) -> bool:
     """``keys`` lie in ``control.params.<kind>`` (of a vehicle tree, or ``vehicle.…``) of a
     controller whose block has required keys."""
-    from torsim.control.base import open_block
-
     tail = keys[1:] if keys[:1] == ["vehicle"] else keys
     return len(tail) >= 3 and tail[:2] == ["control", "params"] and open_block(tail[2])
 
@@ -680,8 +727,6 @@ def load_vehicle(name_or_path: str = "br120", overrides: Iterable[tuple[str, Any
     TorsimInputError
         Naming the file and the key on a missing file, an unknown key or a bad value.
     """
-    from torsim.control.base import files_relative_to
-
     path = vehicle_path(name_or_path)
     with files_relative_to(path.parent):  # e.g. an FMU file named in the vehicle file
         vehicle = validate(Vehicle, read_toml(path), source=str(path))

@@ -41,8 +41,10 @@ from pydantic import Field, field_validator, model_serializer, model_validator
 
 from torsim.config.parameters import (
     DATA_DIR,
+    ConditionFile,
     ConditionName,
     _Strict,
+    builtin_conditions,
     named_toml,
     names_in,
     read_toml,
@@ -119,9 +121,12 @@ def wetness_factor(wetness: float) -> float:
 @functools.cache
 def _wet_dry_mu0_ratio() -> float:
     """μ0 of Polach's wet set over that of his dry set (conditions.toml) [-]."""
-    from torsim.model.contact.patch import load_condition
-
-    return load_condition("wet").mu0 / load_condition("dry").mu0
+    conditions = builtin_conditions()
+    wet, dry = (
+        validate(ConditionFile, conditions[name], source="conditions.toml").mu0
+        for name in ("wet", "dry")
+    )
+    return wet / dry
 
 
 class Spraying(_Strict):

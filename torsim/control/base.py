@@ -34,17 +34,14 @@ A stage around a controller includes the inner one's description.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
-from contextvars import ContextVar
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 from pydantic import BaseModel, ValidationError
-from pydantic_core import PydanticCustomError
 
 from torsim.errors import TorsimInputError
+from torsim.plugins.registry import CONTROLLER_REGISTRY
 
 
 @dataclass(slots=True)
@@ -102,33 +99,6 @@ class _Entry:
     params: type[BaseModel] | None
 
 
-_REGISTRY: dict[str, _Entry] = {}
-# the folder a relative file name in a controller's block is read from (an FMU file): the folder
-# of the vehicle or campaign file being read; None = the working directory (--set, the API)
-_PATH_BASE: ContextVar[Path | None] = ContextVar("torsim_path_base", default=None)
-
-
-@contextmanager
-def files_relative_to(folder: Path | str) -> Iterator[None]:
-    """Within the block, relative file names in controller parameter blocks are read from
-    ``folder`` (the folder of the TOML file that gives them)."""
-    token = _PATH_BASE.set(Path(folder).resolve())
-    try:
-        yield
-    finally:
-        _PATH_BASE.reset(token)
-
-
-def path_base() -> Path:
-    """The folder relative file names are read from now (see :func:`files_relative_to`)."""
-    return _PATH_BASE.get() or Path.cwd()
-
-
-_BUILTIN: set[str] = set()  # filled by torsim/control/__init__.py after its registrations
-_FROM_PLUGIN: set[str] = set()  # kinds loaded from entry points
-PARAMS_ERROR = "controller_params"  # pydantic error type of a bad [control.params.<kind>] block
-
-
 def register_controller(
     kind: str, factory: Callable, params: type[BaseModel] | None = None
 ) -> None:
@@ -153,88 +123,43 @@ def register_controller(
     of the group ``torsim.controllers`` (the factory, or a tuple ``(factory, params)``) to
     have every process find it (:mod:`torsim.plugins`).
     """
-    _REGISTRY[kind] = _Entry(factory, params)
+    CONTROLLER_REGISTRY.register(kind, (factory, params))
 
 
 def open_block(kind: str) -> bool:
     """Whether the block ``[control.params.<kind>]`` has required keys (the FMU's file): such a
     block is not filled with defaults, so ``--set`` and a campaign may build it key by key
-    (model/parameters.py ``set_dotted``); other blocks' keys exist and are overridden."""
-    entry = _REGISTRY.get(kind)
+    (config/parameters.py ``set_dotted``); other blocks' keys exist and are overridden."""
+    entry = _lookup(kind)
     if entry is None or entry.params is None:
         return False
     return any(f.is_required() for f in entry.params.model_fields.values())
 
 
 def _entry(obj: Any) -> _Entry:
-    """A registry entry from what a controller entry point names: a factory or a tuple
-    (factory, parameter model)."""
+    """A registry entry from what a controller is registered or declared as: a factory or a
+    tuple (factory, parameter model)."""
     if isinstance(obj, tuple):
         return _Entry(*obj)
     return _Entry(obj, None)
 
 
 def _lookup(kind: str) -> _Entry | None:
-    """The entry registered as ``kind``, else the one an installed package's entry point
-    declares (loaded now, once), else None."""
-    if kind not in _REGISTRY:
-        from torsim import plugins
-
-        obj = plugins.load(plugins.CONTROLLERS, kind)
-        if obj is not None:
-            _REGISTRY[kind] = _entry(obj)
-            _FROM_PLUGIN.add(kind)
-    return _REGISTRY.get(kind)
+    """The entry registered as ``kind``, else the built-in or an installed package's entry
+    point (imported now, once), else None."""
+    obj = CONTROLLER_REGISTRY.lookup(kind)
+    return None if obj is None else _entry(obj)
 
 
 def registered_in_script(kind: str) -> bool:
     """Whether ``kind`` was registered by a call in this process — neither built in nor from
     an entry point — which other processes do not know."""
-    return kind in _REGISTRY and kind not in _BUILTIN and kind not in _FROM_PLUGIN
+    return CONTROLLER_REGISTRY.in_script(kind)
 
 
 def controller_kinds() -> list[str]:
-    """The known controller names: registered, and declared by installed plug-ins."""
-    from torsim import plugins
-
-    return sorted(set(_REGISTRY) | set(plugins.names(plugins.CONTROLLERS)))
-
-
-def controller_params(blocks: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
-    """Every registered kind's parameter block, validated, and with its defaults filled in
-    where it is not given and has defaults for every key (``control.params``). A bad block
-    raises a pydantic error naming ``<kind>.<key>``."""
-    for kind in blocks:  # a plug-in's block names it: load it to validate the block
-        _lookup(kind)
-    unknown = sorted(k for k in blocks if k not in _REGISTRY or _REGISTRY[k].params is None)
-    if unknown:
-        owners = sorted(k for k, e in _REGISTRY.items() if e.params is not None)
-        raise PydanticCustomError(
-            PARAMS_ERROR, f"no controller owns the block(s) {unknown}; expected one of {owners}"
-        )
-    out = {}
-    for kind, entry in sorted(_REGISTRY.items()):
-        if entry.params is None:
-            continue
-        if kind not in blocks:  # filled with its defaults, if it has them all
-            # not a plug-in's: whether it has been loaded in this process (a run looked it up)
-            # must not change a vehicle's tree and so its parameter hash; its defaults apply
-            # when the controller is built
-            if kind in _FROM_PLUGIN:
-                continue
-            try:
-                out[kind] = entry.params().model_dump(mode="json")
-            except ValidationError:
-                pass  # a block with required keys: checked when the controller is built
-            continue
-        try:
-            out[kind] = entry.params.model_validate(blocks[kind]).model_dump(mode="json")
-        except ValidationError as exc:
-            from torsim.config.parameters import describe_validation_error
-
-            detail = describe_validation_error(exc).replace("; ", f"; {kind}.")
-            raise PydanticCustomError(PARAMS_ERROR, f"{kind}.{detail}") from None
-    return out
+    """The known controller names: registered, built in, declared by installed plug-ins."""
+    return CONTROLLER_REGISTRY.names()
 
 
 def build_controller(kind: str, vehicle, scenario) -> Controller:
@@ -252,6 +177,7 @@ def build_controller(kind: str, vehicle, scenario) -> Controller:
     try:
         params = entry.params.model_validate(block)
     except ValidationError as exc:
+        # at call time: config.parameters builds its defaults at import, which imports this
         from torsim.config.parameters import describe_validation_error
 
         raise TorsimInputError(

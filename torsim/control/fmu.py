@@ -42,7 +42,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from torsim.control.base import Measurement, path_base
+from torsim.control.base import Measurement
 from torsim.control.fmu_file import (
     INTEGER_TYPES,
     KEY,
@@ -52,6 +52,7 @@ from torsim.control.fmu_file import (
     start_value,
 )
 from torsim.errors import SimulationFailed, TorsimInputError
+from torsim.files import path_base
 
 KIND = "fmu"
 

@@ -268,5 +268,5 @@ declare(
     "run",
     "axle_torque_rainflow",
     "-",
-    "rainflow cycle counts of the axle torque per range bin (torsim/analysis/loadspectrum.py)",
+    "rainflow cycle counts of the axle torque per range bin (torsim/model/loadspectrum.py)",
 )

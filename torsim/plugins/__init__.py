@@ -20,15 +20,14 @@ block ``[control.params.<kind>]`` is validated when given; its defaults are not 
 vehicles that do not give it (they apply when the controller is built), so that a vehicle's
 tree — and its parameter hash — does not depend on which plug-ins a process has loaded.
 
-:func:`check_reach_workers` refuses a campaign on more than one process whose vehicles name a
-law or controller registered in the script only, with one line saying how to make it a
-plug-in.
+``torsim.campaigns.check_reach_workers`` refuses a campaign on more than one process whose
+vehicles name a law or controller registered in the script only, with one line saying how to
+make it a plug-in (the registry itself: torsim/plugins/registry.py).
 """
 
 from __future__ import annotations
 
 import functools
-from collections.abc import Iterable, Iterator
 from importlib.metadata import EntryPoint, entry_points
 from typing import Any
 
@@ -86,62 +85,3 @@ def load_all(group: str) -> dict[str, Any]:
 def is_plugin(group: str, name: str, obj: Any) -> bool:
     """Whether ``obj`` registered as ``name`` came from an entry point of ``group``."""
     return name in _loaded[group] and _loaded[group][name] is obj
-
-
-def _named(tree: Any, path: tuple[str, ...] = ()) -> Iterator[tuple[str, str, str]]:
-    """(group, name, dotted key) of every contact law and controller a vehicle tree names:
-    the ``law`` of a ``contact`` block and the ``kind`` (or a wrapper's ``inner``) of a
-    ``control`` block, wherever they are in the tree (one wheelset or a whole locomotive)."""
-    if isinstance(tree, dict):
-        for key, value in tree.items():
-            here = (*path, str(key))
-            if isinstance(value, str):
-                if key == "law" and "contact" in path:
-                    yield CONTACT_LAWS, value, ".".join(here)
-                elif key in ("kind", "inner") and "control" in path:
-                    yield CONTROLLERS, value, ".".join(here)
-            else:
-                yield from _named(value, here)
-    elif isinstance(tree, list):
-        for i, value in enumerate(tree):
-            yield from _named(value, (*path, str(i)))
-
-
-def script_only(vehicle: dict) -> list[tuple[str, str, str]]:
-    """(what, name, key) of each law and controller the vehicle tree names that is registered
-    in this process only — neither built into torsim nor provided by an entry point."""
-    from torsim.control.base import registered_in_script as controller_in_script
-    from torsim.model.contact.laws import registered_in_script as law_in_script
-
-    in_script = {CONTACT_LAWS: law_in_script, CONTROLLERS: controller_in_script}
-    return [
-        (WHAT[group], name, key) for group, name, key in _named(vehicle) if in_script[group](name)
-    ]
-
-
-def check_reach_workers(
-    vehicles: Iterable[dict], workers: int | None, scheduler: str | None
-) -> None:
-    """Refuse a campaign on more than one process (``workers`` > 1, default the number of
-    cores, or a Dask ``scheduler``) whose vehicles name a law or controller registered only in
-    this script: the workers would not know it. One line: what, where, and how to fix it."""
-    from torsim.campaigns import worker_count
-
-    if scheduler is None and worker_count(workers) <= 1:
-        return
-    for vehicle in vehicles:
-        for what, name, key in script_only(vehicle):
-            group = CONTACT_LAWS if what == "contact law" else CONTROLLERS
-            where = (
-                "the workers of the Dask cluster"
-                if scheduler
-                else f"the campaign's {worker_count(workers)} worker processes"
-            )
-            raise TorsimInputError(
-                f"the {what} '{name}' is registered only in this script; {where} do not know "
-                f"it: make it a plug-in (an entry point "
-                f'[project.entry-points."{group}"] {name} = "module:object" in an installed '
-                "package) or run with --workers 1",
-                source="campaign",
-                key=key,
-            )

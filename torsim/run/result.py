@@ -12,9 +12,9 @@ from dataclasses import dataclass, field
 
 import pandas as pd
 
-from torsim.analysis.loadspectrum import rainflow_spectrum
 from torsim.config.parameters import Vehicle
 from torsim.config.scenario import AdhesionProfile, Scenario
+from torsim.model.loadspectrum import rainflow_spectrum
 from torsim.model.wheelsets import Wheelsets
 
 

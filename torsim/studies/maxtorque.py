@@ -179,7 +179,7 @@ def study(
                 "dynamic_nm": float(ref["dynamic_nm"].max()) if len(ref) else None,
             }
             groups["all" if lv == ALL else f"{lv:g}"] = entry
-        from torsim.analysis.loadspectrum import programme_spectrum
+        from torsim.model.loadspectrum import programme_spectrum
 
         spectra = [r for r in rows["rainflow"] if r]
         models[model] = {

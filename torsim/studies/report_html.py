@@ -286,7 +286,7 @@ def fig_strength(numbers: dict) -> str | None:
         for sec in ("wheel_seat", "body"):
             lim = v["sections"][sec]["limit"]
             if lim and lim["unit"] != "-":
-                from torsim.model.strength import STRESS_UNITS
+                from torsim.config.strength import STRESS_UNITS
 
                 ax1.axhline(
                     lim["value"] * STRESS_UNITS[lim["unit"]] / MPA, color="k", ls="--", lw=1
@@ -581,7 +581,7 @@ def _rainflow_section(numbers: dict) -> str:
     }
     if not models:
         return ""
-    from torsim.analysis.loadspectrum import bin_names
+    from torsim.model.loadspectrum import bin_names
 
     bins = bin_names()
     rows = [[html.escape(b), *(_f(models[m]["counts"][b], "{:.1f}") for m in models)] for b in bins]

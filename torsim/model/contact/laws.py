@@ -46,6 +46,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 from torsim.errors import TorsimInputError
+from torsim.plugins.registry import CONTACT_LAW_REGISTRY
 
 if TYPE_CHECKING:  # for the annotations only
     from torsim.config.parameters import Contact
@@ -99,7 +100,7 @@ class TransientContactLaw(ContactLaw, Protocol):
 
 ContactLawFactory = Callable[["ContactPatch", "AdhesionCondition", "Contact"], ContactLaw]
 
-_REGISTRY: dict[str, ContactLawFactory] = {}
+_REGISTRY = CONTACT_LAW_REGISTRY.objects  # name → factory (torsim/plugins/registry.py)
 
 
 def register_contact_law(name: str, factory: ContactLawFactory) -> None:
@@ -124,47 +125,30 @@ def register_contact_law(name: str, factory: ContactLawFactory) -> None:
     """
     if not isinstance(name, str) or not name:
         raise ValueError("a contact law's name must be a non-empty string")
-    _REGISTRY[name] = factory
+    CONTACT_LAW_REGISTRY.register(name, factory)
 
 
 def _lookup(name: str) -> ContactLawFactory | None:
-    """The factory registered as ``name``, else the one an installed package's entry point
-    declares (loaded now, once), else None."""
-    if name not in _REGISTRY:
-        from torsim import plugins
-
-        factory = plugins.load(plugins.CONTACT_LAWS, name)
-        if factory is not None:
-            _REGISTRY[name] = factory
-    return _REGISTRY.get(name)
+    """The factory registered as ``name``, else the built-in or an installed package's entry
+    point (imported now, once), else None."""
+    return CONTACT_LAW_REGISTRY.lookup(name)
 
 
 def registered_in_script(name: str) -> bool:
     """Whether ``name`` is a law registered by a call in this process — neither built in nor
     from an entry point — which other processes do not know."""
-    from torsim import plugins
-
-    factory = _REGISTRY.get(name)
-    return (
-        factory is not None
-        and name not in _BUILTIN
-        and not plugins.is_plugin(plugins.CONTACT_LAWS, name, factory)
-    )
+    return CONTACT_LAW_REGISTRY.in_script(name)
 
 
 def contact_law_names() -> list[str]:
-    """The known contact laws' names: registered, and declared by installed plug-ins."""
-    from torsim import plugins
-
-    return sorted(set(_REGISTRY) | set(plugins.names(plugins.CONTACT_LAWS)))
+    """The known contact laws' names: registered, built in, declared by installed plug-ins."""
+    return CONTACT_LAW_REGISTRY.names()
 
 
 def check_law_name(name: str) -> str:
     """``name`` if it is a known law, else a ValueError naming the known ones (the
     vehicle's validation reports it under ``contact.law``)."""
-    if _lookup(name) is None:
-        raise ValueError(f"unknown contact law '{name}'; expected one of {contact_law_names()}")
-    return name
+    return CONTACT_LAW_REGISTRY.check(name)
 
 
 def law_label(law: str | ContactLawFactory) -> str:
@@ -265,10 +249,7 @@ def _kalker(patch: ContactPatch, condition: AdhesionCondition, contact: Contact)
     return KalkerLinearLaw(patch, condition, contact.v_min)
 
 
-register_contact_law("polach", _polach)
-register_contact_law("fastsim", _fastsim)
-register_contact_law("kalker", _kalker)
-_BUILTIN = frozenset(_REGISTRY)  # the names above; any other is a script's or a plug-in's
+# declared by name in torsim/plugins/registry.py (imported from there on first use)
 
 
 # ----------------------------------------------------------------------------- the kernel

@@ -29,7 +29,15 @@ import numpy as np
 from scipy.optimize import brentq
 from scipy.special import ellipe, ellipk
 
-from torsim.config.parameters import DATA_DIR, ConditionFile, Contact, Wheel, read_toml, validate
+from torsim.config.parameters import (
+    DATA_DIR,
+    ConditionFile,
+    Contact,
+    Wheel,
+    builtin_conditions,
+    read_toml,
+    validate,
+)
 from torsim.errors import TorsimInputError
 
 # ----------------------------------------------------------------------------- Hertz
@@ -239,11 +247,6 @@ class AdhesionCondition:
             raise TorsimInputError(
                 f"A = mu_inf/mu0 must be <= 1, got {self.polach_a}", src, "polach_a"
             )
-
-
-def builtin_conditions() -> dict[str, dict]:
-    """The shipped named conditions (article, dry, wet) as raw dicts."""
-    return read_toml(DATA_DIR / "conditions.toml")
 
 
 def load_condition(name_or_path: str) -> AdhesionCondition:
