@@ -294,3 +294,34 @@ def test_simulate_out_writes_each_wheelsets_figures(tmp_path):
     assert proc.returncode == 0, proc.stderr
     for name in ("ws1", "ws4"):
         assert (tmp_path / f"{name}_fig13_adhesion_step.png").stat().st_size > 1000
+
+
+def test_events_of_wheelsets_on_different_drive_trains_report_each_ones_mode(tmp_path):
+    """Issue 31: each wheelset's events are analysed on its own drive train
+    ([drivetrains.<name>]): ws4 on a far stiffer axle swings at its own, higher wheelset
+    mode, and its events name that mode of its drive train, ws1's that of the default."""
+    from torsim.config.parameters import DATA_DIR
+
+    loco = (DATA_DIR / "br120_loco.toml").read_text()
+    br120 = (DATA_DIR / "br120.toml").read_text()
+    dt = br120[br120.index("[drivetrain]") : br120.index("[wheel]")]
+    stiff = dt.replace("[drivetrain", "[drivetrains.stiff_axle").replace(
+        "stiffness = 7.06e6", "stiffness = 60.0e6"
+    )
+    ws4 = 'position = -6.5           # [C] -5.1 - 1.4\nload = 103.0e3\ndrivetrain = "default"'
+    assert ws4 in loco and "stiffness = 7.06e6" in dt
+    path = tmp_path / "two_trains.toml"
+    path.write_text(loco.replace(ws4, ws4.replace('"default"', '"stiff_axle"')) + "\n" + stiff)
+    veh = load_vehicle(str(path), [("layout.load_transfer.model", "off")])
+    result = Simulation(veh, load_scenario("adhesion_step", [("duration", 0.5)])).run()
+    events = {e.wheelset: e for e in torsional_events(result)}
+    expected = {}
+    for name, train in (("ws1", veh.drivetrain), ("ws4", veh.drivetrains["stiff_axle"])):
+        modal = modal_analysis(train)
+        k = wheelset_mode(modal, train)
+        expected[name] = (k, float(modal.frequencies_hz[k]))
+    assert expected["ws4"][1] > 2.5 * expected["ws1"][1]  # two different wheelset modes
+    for name, (k, f) in expected.items():
+        event = events[name]
+        assert event.mode == k + 1, name  # the article's 1-based mode number
+        assert event.frequency_hz == pytest.approx(f, rel=0.05), name

@@ -62,6 +62,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pandas as pd
 
+from torsim.config.parameters import DriveTrain
 from torsim.model.drivetrain import chain_matrices
 from torsim.model.modal import modal_analysis, wheelset_mode
 
@@ -284,27 +285,33 @@ def torsional_events(result, axle_diameter: float | None = None) -> list[Event]:
     names = getattr(result, "wheelset_names", ("ws1",))
     if len(names) == 1:
         return _wheelset_events(result, axle_diameter)
+    trains = result.wheelsets.drivetrains  # each wheelset's own ([drivetrains.<name>])
     return [
         e for j, name in enumerate(names)
-        for e in _wheelset_events(result.wheelset(j), axle_diameter, name)
+        for e in _wheelset_events(result.wheelset(j), axle_diameter, name, trains[j])
     ]  # fmt: skip
 
 
 def _wheelset_events(
-    result, axle_diameter: float | None = None, wheelset: str | None = None
+    result,
+    axle_diameter: float | None = None,
+    wheelset: str | None = None,
+    drivetrain: DriveTrain | None = None,
 ) -> list[Event]:
-    """The events of a single-wheelset result (``wheelset``: its name on a vehicle)."""
+    """The events of a single-wheelset result (``wheelset``: its name on a vehicle, whose
+    ``drivetrain`` it has; default the vehicle's one drive train)."""
     veh = result.vehicle
-    diameter = axle_diameter or veh.drivetrain.axle_diameter
+    dtp = drivetrain if drivetrain is not None else veh.drivetrain
+    diameter = axle_diameter or dtp.axle_diameter
     d = result.data
     t = d["time"].to_numpy()
     torque = d["axle_torque"].to_numpy()
-    inertias = veh.drivetrain.reflected_inertias()
-    wheel_name = {"right": veh.drivetrain.right_wheel, "left": veh.drivetrain.left_wheel}
+    inertias = dtp.reflected_inertias()
+    wheel_name = {"right": dtp.right_wheel, "left": dtp.left_wheel}
     events = _event_list(result)
     if not events:
         return []
-    modal = modal_analysis(veh.drivetrain)
+    modal = modal_analysis(dtp)
     # the swing is in the elastic modes: slower content (the drive's and the slip control's
     # response) is kept out of the frequency search
     f_low = 0.5 * min(f for f in modal.frequencies_hz if f > 0.0)
@@ -343,7 +350,7 @@ def _wheelset_events(
             float(d["slip_velocity_right"][late].mean()),
             float(d["slip_velocity_left"][late].mean()),
         )
-        energy = _energy_estimate(result, wheel, te, slips, modal)
+        energy = _energy_estimate(result, dtp, wheel, te, slips, modal)
         mt_pre = torque[before]
         point = _working_point(result, wheel, before, slip_before)
         simultaneous = any(
@@ -374,7 +381,7 @@ def _wheelset_events(
                 amplitude_before_nm=0.5 * float(np.ptp(mt_pre)),
                 working_point=point[0],
                 utilisation=point[1],
-                growth_rate=event_growth_rate(tw, mw, _wheelset_frequency(modal, veh.drivetrain)),
+                growth_rate=event_growth_rate(tw, mw, _wheelset_frequency(modal, dtp)),
                 trip_delay_s=_trip_delay(d, win, te),
                 traction_mean_n=_traction(d, win),
                 window_s=float(t_end - te),
@@ -492,10 +499,12 @@ def _at_load(law, d: pd.DataFrame, i: int):
     return ScaledLaw(law, float(d["wheel_load"].iloc[i]) / law.patch.load)
 
 
-def _energy_estimate(result, wheel: str, te: float, slips: tuple[float, float], modal) -> float:
-    """Limit-cycle amplitude of the dynamic torque [Nm] after the event (energy balance)."""
+def _energy_estimate(
+    result, dtp: DriveTrain, wheel: str, te: float, slips: tuple[float, float], modal
+) -> float:
+    """Limit-cycle amplitude of the dynamic torque [Nm] after the event (energy balance) on
+    the wheelset's drive train ``dtp``."""
     veh = result.vehicle
-    dtp = veh.drivetrain
     names = modal.coordinates
     mode = wheelset_mode(modal, dtp)  # the wheelset torsion mode (article: mode 3)
     raw = dict(zip(names, modal.mode_shapes[mode], strict=True))
