@@ -494,9 +494,10 @@ def _at_load(law, d: pd.DataFrame, i: int):
     transfer: coupling.ScaledLaw, the law as the simulation used it), else ``law``."""
     if "wheel_load" not in d:
         return law
+    from torsim.model.contact.scaling import load_factor
     from torsim.run.coupling import ScaledLaw
 
-    return ScaledLaw(law, float(d["wheel_load"].iloc[i]) / law.patch.load)
+    return ScaledLaw(law, load_factor(float(d["wheel_load"].iloc[i]), law.patch.load))
 
 
 def _energy_estimate(

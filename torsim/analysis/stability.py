@@ -88,6 +88,7 @@ from torsim.model.contact.laws import (
 )
 from torsim.model.contact.patch import adhesion_maximum as search_adhesion_maximum
 from torsim.model.contact.patch import contact_patch, regularised_speed, resolve_condition
+from torsim.model.load_transfer import fixed_point
 from torsim.model.modal import axle_energy_share
 from torsim.model.resistance import resistance_coefficients, resistance_force
 from torsim.model.wheelsets import Wheelsets, vehicle_wheelsets
@@ -218,15 +219,19 @@ def _fixed_point_loads(vehicle, wheelsets, loads, traction, speed, hold_speed, r
     transfer, accel = _transfer(vehicle, wheelsets), 0.0
     if transfer is None:
         return loads, accel
-    for _ in range(60):
-        new, accel = _loads_under(vehicle, wheelsets, transfer, traction(loads), speed, hold_speed)
+
+    def step(state):  # (Q, a) → the next
+        new, accel = _loads_under(
+            vehicle, wheelsets, transfer, traction(state[0]), speed, hold_speed
+        )
         if lifted is not None and not (new > 0).all():
             raise ValueError(lifted)
-        converged = np.max(np.abs(new - loads)) <= rtol * np.max(loads)
-        loads = new
-        if converged:
-            break
-    return loads, accel
+        return new, accel
+
+    def converged(new, old):
+        return np.max(np.abs(new[0] - old[0])) <= rtol * np.max(old[0])
+
+    return fixed_point(step, (loads, accel), converged, 60)
 
 
 def operating_point(

@@ -188,3 +188,25 @@ def drawbar_pull(
         raise ValueError(f"train_mass {train_mass} kg is below the vehicle's {layout.mass} kg")
     share = layout.mass / train_mass
     return total_traction - layout.mass * acceleration - train_resistance * share
+
+
+def fixed_point(step, start, converged, steps: int):
+    """The load–adhesion fixed point: ``x = step(x)`` iterated from ``start`` until
+    ``converged(new, old)`` holds, at most ``steps`` times; the last ``new``.
+
+    With load transfer the wheel loads follow the tangential forces (the pitch balance above)
+    while the forces a wheel can carry follow its load (the law at λ = Q/Q0,
+    torsim/model/contact/scaling.py): the initial state (run/simulation.py), the traction
+    demand at a wheelset's limit (studies/traction_demand.py) and the stability map's
+    operating point (analysis/stability.py) each solve F = F(Q(F)) — in the force or in the
+    loads — by this iteration. The load moves by ≲ 20 % of a force's share, so each step
+    shrinks the error ~5-fold (docs/locomotive.md).
+    """
+    x = start
+    for _ in range(steps):
+        new = step(x)
+        done = converged(new, x)
+        x = new
+        if done:
+            break
+    return x

@@ -14,6 +14,7 @@ import exudyn as exu
 from torsim.control.base import Measurement
 from torsim.control.motor import PT2Motor
 from torsim.errors import SimulationFailed
+from torsim.model.contact.scaling import creepage_factor, load_factor
 from torsim.model.drivetrain import DriveTrainHandles
 from torsim.run.coupling import CouplingFunctions, WheelLoads
 
@@ -161,16 +162,15 @@ def _load_update(sim: Simulation, model: _Model, records: list):
     # λ = Q / Q_0 and κ = λ^(−1/3) once per wheelset (its two contacts share Q and Q_0: the
     # same values WheelLoads.set gives each), written into its lists in place
     factor, creep_factor = loads.factor, loads.creep_factor
-    third = -1.0 / 3.0
 
     def update(t_k: float, speed: float, accel: float) -> None:
         q = transfer.sample_loads(last, accel, speed)
         k = 0
         for q_j in q:
-            lam = q_j / q0
+            lam = load_factor(q_j, q0)
             if not lam > 0.0:  # a wheel off the rail: WheelLoads.set raises, naming it
                 loads.set(sim._per_contact(q), patch)
-            kappa = lam**third
+            kappa = creepage_factor(lam)
             factor[k] = factor[k + 1] = lam
             creep_factor[k] = creep_factor[k + 1] = kappa
             k += 2

@@ -82,7 +82,9 @@ from torsim.model.contact.patch import (
     regularised_speed,
     resolve_condition,
 )
+from torsim.model.contact.scaling import load_factor, load_scaling
 from torsim.model.drivetrain import add_drivetrain, chain_matrices
+from torsim.model.load_transfer import fixed_point
 from torsim.model.resistance import resistance_coefficients, resistance_force
 from torsim.model.wheelsets import Wheelsets, vehicle_wheelsets
 from torsim.run import native
@@ -300,18 +302,18 @@ class Simulation:
         step shrinks the error ~5-fold; 30 steps), at most ``limit`` [N] (the driver's set
         value per axle; a law without a maximum, Kalker's, gives that)."""
         v0, ws = self.scenario.initial_speed, self.wheelsets
-        force = min(self._adhesion_maximum()[1], limit)
-        for _ in range(30):
+
+        def step(force: float) -> float:
             loads = self._initial_loads(force * self.vehicle.wheel.radius)
             maxima = []
             for j in range(ws.count):
-                lam = loads[j] / self.patch.load
+                lam = load_factor(loads[j], self.patch.load)
                 laws = [(ScaledLaw(law, lam), c1) for law, c1 in self._initial_laws(j)]
                 maxima.append(adhesion_maximum(laws, v0)[1])
-            force, previous = min(*maxima, limit), force
-            if abs(force - previous) <= 1e-9 * force:
-                break
-        return force
+            return min(*maxima, limit)
+
+        start = min(self._adhesion_maximum()[1], limit)
+        return fixed_point(step, start, lambda new, old: abs(new - old) <= 1e-9 * new, 30)
 
     def _steady_state(self, torque: float, wheelset: int = 0):
         """Angles [rad], common speed [rad/s] and wheel forces [N] carrying ``torque`` steadily
@@ -324,7 +326,7 @@ class Simulation:
         dtp = self.wheelsets.drivetrains[wheelset]
         laws = self._initial_laws(wheelset)
         if self.scaled_loads:  # the wheelset's own load at t = 0 (coupling.WheelLoads)
-            factor = self._initial_loads(torque)[wheelset] / self.patch.load
+            factor = load_factor(self._initial_loads(torque)[wheelset], self.patch.load)
             laws = [(ScaledLaw(law, factor), c1) for law, c1 in laws]
 
         def residual(w):
@@ -684,8 +686,8 @@ class Simulation:
                 out[f"force_{side}{tail}"] = force
                 out[f"mu_{side}{tail}"] = force / self.patch.load
             else:  # λ F(κ s, w): coupling.WheelLoads
-                factor = load / self.patch.load
-                scaled = creepage * factor ** (-1.0 / 3.0)
+                factor, kappa = load_scaling(load, self.patch.load)
+                scaled = creepage * kappa
                 force = factor * self._forces_array(j, wheel, t_out, x, slide, scaled)
                 out[f"force_{side}{tail}"] = force
                 out[f"mu_{side}{tail}"] = force / load

@@ -37,6 +37,8 @@ import numpy as np
 from torsim.config.parameters import Vehicle
 from torsim.config.scenario import Scenario, wetness_factor
 from torsim.model.contact.patch import adhesion_maximum
+from torsim.model.contact.scaling import load_factor
+from torsim.model.load_transfer import fixed_point
 from torsim.run.coupling import ScaledLaw
 from torsim.run.simulation import Simulation
 
@@ -65,21 +67,22 @@ def traction_demand_at_limit(
             laws = sim._initial_laws(j)
             if wet[j]:
                 laws = [(law, c1 * sides[k]) for k, (law, c1) in enumerate(laws)]
-            scaled = [(ScaledLaw(law, loads[j] / patch.load), c1) for law, c1 in laws]
+            scaled = [(ScaledLaw(law, load_factor(loads[j], patch.load)), c1) for law, c1 in laws]
             out.append(adhesion_maximum(scaled, v0, refine=True)[1])
         return np.array(out)
 
     wet = np.arange(ws.count) < wheelset  # the wheelsets ahead are in the water
-    forces = np.full(ws.count, scenario.traction_force / vehicle.train.driven_axles)
-    demand = 0.0
-    for _ in range(50):
-        fmax = maxima(forces, wet)
+
+    def step(state: tuple[np.ndarray, float]) -> tuple[np.ndarray, float]:
+        fmax = maxima(state[0], wet)  # (forces, demand) → the next
         new = utilisation * fmax[wheelset]
-        forces = np.where(wet, fmax, np.minimum(fmax, new))
-        if abs(new - demand) <= 1e-6 * new:
-            break
-        demand = new
-    return float(new * vehicle.train.driven_axles)
+        return np.where(wet, fmax, np.minimum(fmax, new)), new
+
+    forces = np.full(ws.count, scenario.traction_force / vehicle.train.driven_axles)
+    _, demand = fixed_point(
+        step, (forces, 0.0), lambda new, old: abs(new[1] - old[1]) <= 1e-6 * new[1], 50
+    )
+    return float(demand * vehicle.train.driven_axles)
 
 
 def _first_interval_c1(scenario: Scenario) -> tuple[float, float]:
