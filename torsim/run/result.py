@@ -88,6 +88,58 @@ class Result:
         profile = self.profiles[j] if len(self.profiles) > 1 else self.profile
         return Result(data, meta, self.vehicle, self.scenario, self.adhesion_changes, profile)
 
+    def to_xarray(self):
+        """The time series as an :class:`xarray.Dataset` with dimensions ``time`` ×
+        ``wheelset`` × ``side`` (beside :attr:`data`, unchanged).
+
+        Per contact (``wheelset``, ``side``, ``time``): every column of a wheel —
+        ``slip_velocity`` [m/s], ``force`` [N], ``mu`` [-], … (``force_right.ws3`` is
+        ``force.sel(wheelset="ws3", side="right")``); per wheelset (``wheelset``, ``time``):
+        its other columns (``axle_torque`` [Nm], ``torque_<spring>``, ``m_set``, its own
+        ``position`` [m], …); the vehicle's (``time``): ``vehicle_speed``, ``resistance``.
+        Each variable's ``units`` attribute is the unit of :data:`COLUMNS_DOC`; the
+        dataset's attributes are the run's parameter hashes and versions.
+        """
+        import numpy as np
+        import xarray as xr
+
+        names = list(self.wheelset_names)
+        views = [self.wheelset(j).data for j in range(len(names))]
+        time = self.data["time"].to_numpy()
+        variables: dict = {}
+        sides = ("right", "left")  # the result's column naming (force_right, force_left)
+        first = views[0]
+        per_contact = sorted(
+            {c[: -len(s) - 1] for c in first.columns for s in sides if c.endswith("_" + s)}
+        )
+        per_contact = [b for b in per_contact if all(f"{b}_{s}" in first for s in sides)]
+        taken = {f"{b}_{s}" for b in per_contact for s in sides}
+        for base in per_contact:
+            values = np.stack(
+                [np.stack([v[f"{base}_{s}"].to_numpy() for s in sides]) for v in views]
+            )
+            variables[base] = (("wheelset", "side", "time"), values, _units(base))
+        vehicle = VEHICLE_COLUMNS - {"position"}  # each wheelset's position is its own
+        missing = np.full(time.size, np.nan)  # a column one wheelset's view lacks
+        columns = list(dict.fromkeys(c for v in views for c in v.columns))
+        for column in columns:
+            if column in taken or column in vehicle:
+                continue
+            values = np.stack([v[column].to_numpy() if column in v else missing for v in views])
+            variables[column] = (("wheelset", "time"), values, _units(column))
+        for column in sorted(vehicle - {"time"} & set(self.data.columns)):
+            variables[column] = (("time",), self.data[column].to_numpy(), _units(column))
+        meta = {k: v for k, v in self.metadata.items() if isinstance(v, str | int | float | bool)}
+        return xr.Dataset(
+            {k: (dims, data, {"units": unit}) for k, (dims, data, unit) in variables.items()},
+            coords={
+                "time": ("time", time, {"units": "s"}),
+                "wheelset": names,
+                "side": list(sides),
+            },
+            attrs=meta,
+        )
+
     def summary(self) -> dict:
         """The headline numbers of the run (``torsim simulate --json``). With N > 1 wheelsets
         the scalars are the vehicle's — the tangential force summed over the wheelsets and
@@ -156,6 +208,17 @@ def _switches(d: pd.DataFrame) -> int:
 
 
 VEHICLE_COLUMNS = frozenset({"time", "position", "vehicle_speed", "resistance"})
+
+
+def _units(column: str) -> str:
+    """The unit of a column of a single-wheelset frame, or of a per-contact variable's base
+    name (``force`` of ``force_right``), from :data:`COLUMNS_DOC` ("" where it names none)."""
+    for key in (column, f"{column}_right"):
+        if key in COLUMNS_DOC:
+            return COLUMNS_DOC[key]
+    if column.startswith("torque_"):
+        return COLUMNS_DOC["torque_<spring>"]
+    return ""
 
 
 def _single_order(columns, tail: str) -> list[str]:
