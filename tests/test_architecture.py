@@ -411,3 +411,78 @@ def test_cli_starts_without_the_numerical_stack():
     assert out["bad"]["codes"] == [2] * len(BAD)
     loaded = set(out["bad"]["modules"]) & set(HEAVY)
     assert loaded <= {"numpy"}, sorted(loaded)
+
+
+# ------------------------------------------------------------------ the words right and left
+
+# where a person reads or writes the words: the input files (config/), the result's column
+# names, the database, measured rides' channel maps, the command line and report/figure text
+SIDE_WORDS_ALLOWED = (
+    "torsim/config/",
+    "torsim/db/",
+    "torsim/rides/",
+    "torsim/cli/",
+    "torsim/run/result.py",
+    "torsim/analysis/plots.py",
+    "torsim/analysis/stability_plots.py",
+    "torsim/studies/report_html.py",
+)
+# the contact kernel's files (issue 31's other part): contacts become (wheelset, side) arrays there
+SIDE_WORDS_KERNEL = (
+    "torsim/run/coupling.py",
+    "torsim/analysis/stability.py",
+    "torsim/model/contact/",
+)
+
+
+def side_words(source: str) -> int:
+    """How many string literals of ``source`` are the word "right" or "left" — not counting
+    docstrings, nor keyword values where the word means a direction of something else
+    (``searchsorted(side="right")``, ``ha="right"``, ``merge(how="left")``)."""
+    tree = ast.parse(source)
+    skip = set()
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if isinstance(body, list) and body and isinstance(body[0], ast.Expr):
+            skip.add(id(body[0].value))  # a docstring
+        if isinstance(node, ast.keyword) and node.arg in {"side", "ha", "how", "loc"}:
+            skip.add(id(node.value))
+    return sum(
+        isinstance(n, ast.Constant) and n.value in ("right", "left") and id(n) not in skip
+        for n in ast.walk(tree)
+    )
+
+
+def _side_word_counts() -> dict[str, int]:
+    root = PACKAGE_DIR.parent
+    counts = {}
+    for path in sorted(PACKAGE_DIR.rglob("*.py")):
+        rel = path.relative_to(root).as_posix()
+        n = side_words(path.read_text())
+        if n:
+            counts[rel] = n
+    return counts
+
+
+def test_side_words_counter_counts_literals_only():
+    code = 'def f(w):\n    """right or left"""\n    x.searchsorted(1, side="right")\n'
+    assert side_words(code + '    return 0 if w == "right" else "left"\n') == 2
+    assert side_words(code) == 0
+
+
+def test_right_and_left_only_where_a_person_reads_them():
+    """Issue 31: contacts are indexed by (wheelset, side); the words right and left appear only
+    in the input files, the result's column names, the database, ride channel maps, the
+    command line and report text (the contact kernel's files: the next test)."""
+    elsewhere = {
+        m: n
+        for m, n in _side_word_counts().items()
+        if not m.startswith(SIDE_WORDS_ALLOWED) and not m.startswith(SIDE_WORDS_KERNEL)
+    }
+    assert elsewhere == {}
+
+
+@pytest.mark.xfail(reason="the contact kernel's files (issue 31, its kernel part) still name sides")
+def test_right_and_left_not_in_the_contact_kernel():
+    kernel = {m: n for m, n in _side_word_counts().items() if m.startswith(SIDE_WORDS_KERNEL)}
+    assert kernel == {}

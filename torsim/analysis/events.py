@@ -63,6 +63,7 @@ import numpy as np
 import pandas as pd
 
 from torsim.config.parameters import DriveTrain
+from torsim.config.scenario import WHEELS
 from torsim.model.drivetrain import chain_matrices
 from torsim.model.modal import modal_analysis, wheelset_mode
 
@@ -307,7 +308,7 @@ def _wheelset_events(
     t = d["time"].to_numpy()
     torque = d["axle_torque"].to_numpy()
     inertias = dtp.reflected_inertias()
-    wheel_name = {"right": dtp.right_wheel, "left": dtp.left_wheel}
+    wheel_name = dict(zip(WHEELS, (dtp.right_wheel, dtp.left_wheel), strict=True))
     events = _event_list(result)
     if not events:
         return []
@@ -478,7 +479,7 @@ def _working_point(
     i = int(np.flatnonzero(before)[-1])  # the last sample before the change
     t, x = float(d["time"].iloc[i]), float(d["position"].iloc[i])
     speed = float(d["vehicle_speed"].iloc[i])
-    law, c1 = result.profile.lookup(0 if wheel == "right" else 1, t, x)
+    law, c1 = result.profile.lookup(WHEELS.index(wheel), t, x)
     law = _at_load(law, d, i)
     w = np.linspace(0.0, 3.0, 3001)
     forces = law.force_array(w, speed, c1)
@@ -509,7 +510,7 @@ def _energy_estimate(
     names = modal.coordinates
     mode = wheelset_mode(modal, dtp)  # the wheelset torsion mode (article: mode 3)
     raw = dict(zip(names, modal.mode_shapes[mode], strict=True))
-    ref = raw[dtp.right_wheel if wheel == "right" else dtp.left_wheel]
+    ref = raw[(dtp.right_wheel, dtp.left_wheel)[WHEELS.index(wheel)]]
     if ref == 0 or result.profile is None:
         return 0.0
     phi = {n: v / ref for n, v in raw.items()}  # mode shape, event wheel = 1

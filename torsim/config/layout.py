@@ -37,6 +37,10 @@ if TYPE_CHECKING:
 GRAVITY = 9.81  # [m/s^2], the value torsim.model.resistance uses (a test keeps them equal)
 WEIGHT_TOLERANCE = 0.005  # relative: sum of 2 Q over the wheelsets vs. mass * g
 DEFAULT_DRIVETRAIN = "default"  # a wheelset's name for the vehicle's top-level [drivetrain]
+# the two wheels of a wheelset, in this order everywhere (side index 0, 1): the words a vehicle
+# file, a scenario and the result's column names use (force_right, force_left)
+Rail = Literal["right", "left"]
+WHEELS: tuple[Rail, Rail] = ("right", "left")
 MIN_WHEEL_RADIUS = 0.1  # [m], the lower bound of wheel.radius: wheels closer than 2 r overlap
 
 

@@ -39,6 +39,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, field_validator, model_serializer, model_validator
 
+from torsim.config.layout import WHEELS, Rail
 from torsim.config.parameters import (
     DATA_DIR,
     ConditionFile,
@@ -62,8 +63,6 @@ MAX_STEPS = 10_000_000
 MAX_OUTPUT_SAMPLES = 1_000_000
 TRACK = 1e7  # [m] bound on track positions (10 000 km): keeps sums of positions exact enough
 Wheel = Literal["right", "left", "both"]
-Rail = Literal["right", "left"]  # one wheel's rail
-WHEELS: tuple[Rail, Rail] = ("right", "left")
 
 
 def _left_rail_wet() -> dict[Rail, float]:

@@ -40,6 +40,7 @@ from typing import Any, Protocol, runtime_checkable
 
 from pydantic import BaseModel, ValidationError
 
+from torsim.config.layout import WHEELS
 from torsim.errors import TorsimInputError
 from torsim.plugins.registry import CONTROLLER_REGISTRY
 
@@ -59,7 +60,7 @@ class Measurement:
     spring_torques: list[float] = field(default_factory=list)  # [Nm], order of spring_names
     axle_torque: float = 0.0  # torque in the wheelset axle (drivetrain.axle) [Nm]
     vehicle_speed: float = 0.0  # speed of the vehicle over the rail [m/s]
-    wheel_names: tuple[str, ...] = ("right", "left")
+    wheel_names: tuple[str, ...] = WHEELS
     spring_names: tuple[str, ...] = ()
 
 

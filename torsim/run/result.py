@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import pandas as pd
 
 from torsim.config.parameters import Vehicle
-from torsim.config.scenario import AdhesionProfile, Scenario
+from torsim.config.scenario import WHEELS, AdhesionProfile, Scenario
 from torsim.model.loadspectrum import rainflow_spectrum
 from torsim.model.wheelsets import Wheelsets
 
@@ -107,7 +107,7 @@ class Result:
         views = [self.wheelset(j).data for j in range(len(names))]
         time = self.data["time"].to_numpy()
         variables: dict = {}
-        sides = ("right", "left")  # the result's column naming (force_right, force_left)
+        sides = WHEELS  # the result's column naming (force_right, force_left)
         first = views[0]
         per_contact = sorted(
             {c[: -len(s) - 1] for c in first.columns for s in sides if c.endswith("_" + s)}

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any, TypedDict
 
 import exudyn as exu
 
+from torsim.config.layout import WHEELS
 from torsim.control.base import Measurement
 from torsim.control.motor import PT2Motor
 from torsim.errors import SimulationFailed
@@ -24,7 +25,7 @@ if TYPE_CHECKING:  # for the annotations only
 
 RUNAWAY_SLIP = 20.0  # [m/s] a wheel slipping faster than this has run away: the run failed
 START_OF_STEP = exu.ConfigurationType.StartOfStep
-SIDES = ("right", "left")  # the two wheels of a wheelset, in coupling order
+SIDES = WHEELS  # the two wheels of a wheelset, in coupling order
 
 
 class _Sensors:

@@ -35,7 +35,7 @@ from __future__ import annotations
 import numpy as np
 
 from torsim.config.parameters import Vehicle
-from torsim.config.scenario import Scenario, wetness_factor
+from torsim.config.scenario import WHEELS, Scenario, wetness_factor
 from torsim.model.contact.patch import adhesion_maximum
 from torsim.model.contact.scaling import load_factor
 from torsim.model.load_transfer import fixed_point
@@ -91,7 +91,5 @@ def _first_interval_c1(scenario: Scenario) -> tuple[float, float]:
     if sp is None:
         return (1.0, 1.0)
     levels = sp.wetness_levels()
-    right, left = (
-        wetness_factor(levels[rail][0]) if rail in levels else 1.0 for rail in ("right", "left")
-    )
+    right, left = (wetness_factor(levels[rail][0]) if rail in levels else 1.0 for rail in WHEELS)
     return (right, left)
