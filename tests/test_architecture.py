@@ -269,6 +269,21 @@ def test_simulation_is_build_solve_collect_in_short_functions():
     assert {"_build", "_solve", "_collect"} <= calls
 
 
+# the contact kernel's files (issue 31's kernel part rewrites them): not held to the limit yet
+LONG_FUNCTIONS_KERNEL = ("run/coupling.py", "run/native/coupling.py", "analysis/stability.py")
+
+
+def test_no_function_in_run_or_model_over_60_lines():
+    """Issue 31: the physics and the run in functions a newcomer reads in one pass."""
+    long = {}
+    for folder in ("run", "model"):
+        for path in sorted((PACKAGE_DIR / folder).rglob("*.py")):
+            rel = path.relative_to(PACKAGE_DIR).as_posix()
+            if rel not in LONG_FUNCTIONS_KERNEL and _long_functions(path.read_text(), 60):
+                long[rel] = _long_functions(path.read_text(), 60)
+    assert long == {}
+
+
 def test_analysis_and_plots_only_analyse_and_draw():
     """Layers: analysis works on results and never runs a simulation; plots draw what they
     are given (no event detection in a figure); studies run and collect."""

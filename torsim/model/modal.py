@@ -138,16 +138,7 @@ def identify_inertias(
     (largest first). Nothing is chosen here: see :func:`choose_physical`.
     """
     names, _, stiffness, _ = chain_matrices(drivetrain)
-    if equal is None:
-        equal = [(drivetrain.right_wheel, drivetrain.left_wheel)]
-    groups: list[list[str]] = [list(g) for g in equal]
-    grouped = {n for g in groups for n in g}
-    groups += [[n] for n in names if n not in grouped]
-    if len(groups) != len(targets_hz):
-        raise ValueError(
-            f"{len(groups)} unknown inertias but {len(targets_hz)} target frequencies; "
-            "they must be equal"
-        )
+    groups = _unknowns(drivetrain, names, equal, len(targets_hz))
     pos = {n: i for i, n in enumerate(names)}
     target = np.sort(np.asarray(targets_hz, float))
 
@@ -173,22 +164,39 @@ def identify_inertias(
         j = expand(sol.x)
         if not any(np.allclose(j, k, rtol=1e-4) for k in found):
             found.append(j)
-    solutions = []
-    for j in found:
-        f = frequencies_scipy(np.diag(j), stiffness)
-        res = f[1:] - target
-        inertias = {n: float(j[pos[n]]) for n in names}
-        solutions.append(
-            InertiaSolution(
-                inertias=inertias,
-                frequencies_hz=f.tolist(),
-                residuals_hz=res.tolist(),
-                max_abs_residual_hz=float(np.max(np.abs(res))),
-                physical=is_physical(inertias, drivetrain.motor),
-            )
-        )
+    solutions = [_solution(drivetrain, names, j, stiffness, target) for j in found]
     solutions.sort(key=lambda s: -s.inertias[drivetrain.motor])
     return solutions
+
+
+def _unknowns(drivetrain: DriveTrain, names, equal, n_targets: int) -> list[list[str]]:
+    """The groups of inertias that share one unknown: ``equal`` (default the two wheels), each
+    other inertia its own; as many as there are target frequencies."""
+    if equal is None:
+        equal = [(drivetrain.right_wheel, drivetrain.left_wheel)]
+    groups: list[list[str]] = [list(g) for g in equal]
+    grouped = {n for g in groups for n in g}
+    groups += [[n] for n in names if n not in grouped]
+    if len(groups) != n_targets:
+        raise ValueError(
+            f"{len(groups)} unknown inertias but {n_targets} target frequencies; they must be equal"
+        )
+    return groups
+
+
+def _solution(drivetrain: DriveTrain, names, j, stiffness, target) -> InertiaSolution:
+    """One inertia set ``j`` [kg m^2] (in the order of ``names``) with its frequencies [Hz] and
+    their residuals against ``target`` [Hz]."""
+    f = frequencies_scipy(np.diag(j), stiffness)
+    res = f[1:] - target
+    inertias = {n: float(j[i]) for i, n in enumerate(names)}
+    return InertiaSolution(
+        inertias=inertias,
+        frequencies_hz=f.tolist(),
+        residuals_hz=res.tolist(),
+        max_abs_residual_hz=float(np.max(np.abs(res))),
+        physical=is_physical(inertias, drivetrain.motor),
+    )
 
 
 def is_physical(inertias: dict[str, float], motor: str) -> bool:

@@ -293,6 +293,19 @@ def _python_pre_step(state: _GateState, take_sample, t_s: float, tol: float, pro
     return pre_step
 
 
+def _start_sensors(model: _Model, ws, initial_speed: float) -> tuple[list, list]:
+    """Per wheelset its sensors, bound to the system, and their first measurement."""
+    sensors, meas = [], []
+    for j in range(ws.count):
+        measure = _Sensors(
+            model.drivetrains[j].nodes, ws.drivetrains[j], model.vehicle_node, initial_speed
+        )
+        measure.bind(model.mbs)
+        sensors.append(measure)
+        meas.append(measure.initial(model.omega0[j], model.m0, model.angles[j]))
+    return sensors, meas
+
+
 class _ControlSampler:
     """The preStep user function: each controller group sampled on its own time grid
     t_k = k T_s (zero-order hold), by time — at the first step that starts at or after t_k.
@@ -315,14 +328,7 @@ class _ControlSampler:
         self.records: list[list[tuple]] = [[] for _ in range(ws.count)]
         self.load_records: list[tuple] = []  # (t_k, Q per wheelset [N]) with load transfer
         update_loads = _load_update(sim, model, self.load_records)
-        sensors, meas = [], []
-        for j in range(ws.count):
-            measure = _Sensors(
-                model.drivetrains[j].nodes, ws.drivetrains[j], model.vehicle_node, sc.initial_speed
-            )
-            measure.bind(model.mbs)
-            sensors.append(measure)
-            meas.append(measure.initial(model.omega0[j], model.m0, model.angles[j]))
+        sensors, meas = _start_sensors(model, ws, sc.initial_speed)
         controllers = sim.controllers
         for g, members in enumerate(ws.groups):
             controllers[g].start(group_measurement([meas[j] for j in members]), model.m0)
@@ -338,8 +344,25 @@ class _ControlSampler:
         self.error: BaseException | None = None
         self._frozen: dict | None = None
         assert model.coupling is not None  # built by Simulation._add_coupling
-        records = self.records
         t_s, tol, r = sim.controller.sample_time, self.tol, veh.wheel.radius
+        take_sample = self._sample_function(sim, model, sensors, meas, update_loads)
+        # the compiled sensors' configuration (installed with the gate, after the coupling's)
+        self._sensor_config = (
+            [(m, s.rotor, s.wheels, s.springs, s.axle) for s, m in zip(sensors, meas, strict=True)],
+            model.vehicle_index,
+            sc.initial_speed,
+            r,
+            RUNAWAY_SLIP,
+        )
+        self.take_sample, self.progress = take_sample, progress
+        self.pre_step = _python_pre_step(state, take_sample, t_s, tol, progress)
+
+    def _sample_function(self, sim: Simulation, model: _Model, sensors, meas, update_loads):
+        """``take_sample(t_k, t0) -> bool``: the controllers' sample at t_k [s] (read the
+        sensors, update the loads, step every group's controller, set the motors, record)."""
+        ws, records, state = sim.wheelsets, self.records, self._state
+        tol, r = self.tol, sim.vehicle.wheel.radius
+        controllers = sim.controllers
         # built once, not per sample: per group its controller, its members' motor indices
         # and their measurements (a group of one acts on its own: no group_measurement call)
         groups = [
@@ -381,16 +404,7 @@ class _ControlSampler:
                 return False
             return True
 
-        # the compiled sensors' configuration (installed with the gate, after the coupling's)
-        self._sensor_config = (
-            [(m, s.rotor, s.wheels, s.springs, s.axle) for s, m in zip(sensors, meas, strict=True)],
-            model.vehicle_index,
-            sc.initial_speed,
-            r,
-            RUNAWAY_SLIP,
-        )
-        self.take_sample, self.progress = take_sample, progress
-        self.pre_step = _python_pre_step(state, take_sample, t_s, tol, progress)
+        return take_sample
 
     def on_sample(self, t_k: float, t0: float) -> bool:
         """The compiled gate's call at a sample (it keeps ``pre_step``'s bookkeeping in C++).

@@ -187,41 +187,10 @@ class Simulation:
         self.wheelsets = wheelsets or vehicle_wheelsets(vehicle)
         self.analytic_jacobian = analytic_jacobian  # False: Exudyn differentiates numerically
         self.jacobian_every_step = jacobian_every_step  # True: the former policy (benchmarks)
-        groups = len(self.wheelsets.groups)
-        if controller is not None and groups > 1:
-            raise TorsimInputError(
-                f"one controller given for {groups} controller groups", key="control.kind"
-            )
-        self.controllers = (
-            [controller]
-            if controller is not None
-            else [make_controller(vehicle, scenario) for _ in range(groups)]
-        )
+        self.controllers = self._make_controllers(controller)
         self.controller = self.controllers[0]  # the first group's (its type and states)
-        self.patch = contact_patch(vehicle.wheel)
-        self.contact_law = vehicle.contact.law if contact_law is None else contact_law
-        self.default_law = make_contact_law(
-            self.contact_law, self.patch, resolve_condition(vehicle.contact), vehicle.contact
-        )
-        self.creep = None  # the steady law; with transient creep its relaxation (coupling.py)
-        if vehicle.contact.transient:
-            require_transient(self.default_law, law_label(self.contact_law))
-            length = vehicle.contact.relaxation_length or self.patch.relaxation_length
-            self.creep = CreepRelaxation(length, self.patch.kalker_stiffness, vehicle.contact.v_min)
-        recovery = scenario.spraying.rolled_over_recovery if scenario.spraying else 0.0
-        # the rail as each wheelset finds it: one profile, or one per wheelset where the
-        # wheelsets ahead have taken away part of the water (Spraying.rolled_over_recovery)
-        self.profiles = [
-            AdhesionProfile(
-                scenario,
-                self.default_law,
-                lambda name: make_contact_law(
-                    self.contact_law, self.patch, load_condition(name), vehicle.contact
-                ),
-                rolled_over=j,
-            )
-            for j in range(self.wheelsets.count if recovery > 0.0 else 1)
-        ]
+        self._make_contact(contact_law)
+        self.profiles = self._make_profiles()
         self.profile = self.profiles[0]  # wheelset 1's (every wheelset's without recovery)
         self.axle_loads = axle_loads(vehicle, scenario, self.wheelsets)
         # the laws are built for the patch at wheel.load; a wheelset at another static load, or
@@ -236,6 +205,49 @@ class Simulation:
                 f"of scenario.step_size ({scenario.step_size} s)",
                 key="scenario.step_size",
             )
+
+    def _make_controllers(self, controller: Controller | None) -> list[Controller]:
+        """One controller per controller group (``controller``: the one given, for one group)."""
+        groups = len(self.wheelsets.groups)
+        if controller is not None and groups > 1:
+            raise TorsimInputError(
+                f"one controller given for {groups} controller groups", key="control.kind"
+            )
+        if controller is not None:
+            return [controller]
+        return [make_controller(self.vehicle, self.scenario) for _ in range(groups)]
+
+    def _make_contact(self, contact_law: str | ContactLawFactory | None) -> None:
+        """The patch at the wheel's static load, the law on the vehicle's rail and, with
+        transient creep, its relaxation."""
+        vehicle = self.vehicle
+        self.patch = contact_patch(vehicle.wheel)
+        self.contact_law = vehicle.contact.law if contact_law is None else contact_law
+        self.default_law = make_contact_law(
+            self.contact_law, self.patch, resolve_condition(vehicle.contact), vehicle.contact
+        )
+        self.creep = None  # the steady law; with transient creep its relaxation (coupling.py)
+        if vehicle.contact.transient:
+            require_transient(self.default_law, law_label(self.contact_law))
+            length = vehicle.contact.relaxation_length or self.patch.relaxation_length
+            self.creep = CreepRelaxation(length, self.patch.kalker_stiffness, vehicle.contact.v_min)
+
+    def _make_profiles(self) -> list[AdhesionProfile]:
+        """The rail as each wheelset finds it: one profile, or one per wheelset where the
+        wheelsets ahead have taken away part of the water (Spraying.rolled_over_recovery)."""
+        scenario, contact = self.scenario, self.vehicle.contact
+        recovery = scenario.spraying.rolled_over_recovery if scenario.spraying else 0.0
+        return [
+            AdhesionProfile(
+                scenario,
+                self.default_law,
+                lambda name: make_contact_law(
+                    self.contact_law, self.patch, load_condition(name), contact
+                ),
+                rolled_over=j,
+            )
+            for j in range(self.wheelsets.count if recovery > 0.0 else 1)
+        ]
 
     @property
     def end_time(self) -> float:
