@@ -97,7 +97,7 @@ class Result:
         ``force.sel(wheelset="ws3", side="right")``); per wheelset (``wheelset``, ``time``):
         its other columns (``axle_torque`` [Nm], ``torque_<spring>``, ``m_set``, its own
         ``position`` [m], …); the vehicle's (``time``): ``vehicle_speed``, ``resistance``.
-        Each variable's ``units`` attribute is the unit of :data:`COLUMNS_DOC`; the
+        Each variable's ``units`` attribute is its unit in ``COLUMNS_DOC``; the
         dataset's attributes are the run's parameter hashes and versions.
         """
         import numpy as np
