@@ -212,6 +212,14 @@ def test_imports_point_down_the_layers():
     assert upward == []
 
 
+def python_json(code: str):
+    """What ``code`` prints as JSON, run by a fresh interpreter (what this test process has
+    imported says nothing about an import's order)."""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
 def test_importing_torsim_enters_no_module_half_initialised():
     """``import torsim`` and the modules of every public name import no module over a circle:
     no import statement reaches a torsim module that is still executing (Python would hand
@@ -236,9 +244,7 @@ def test_importing_torsim_enters_no_module_half_initialised():
         "    getattr(torsim, name)\n"
         "print(json.dumps([half, sorted(m for m in sys.modules if m.startswith('torsim'))]))\n"
     )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr
-    half, loaded = json.loads(proc.stdout)
+    half, loaded = python_json(code)
     assert "torsim.run.simulation" in loaded  # the public names were imported
     assert half == []
 
@@ -417,9 +423,7 @@ def test_cli_starts_without_the_numerical_stack():
         "    out[key] = {'codes': codes, 'modules': top}\n"
         "print(json.dumps(out))\n"
     )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr
-    out = json.loads(proc.stdout)
+    out = python_json(code)
     assert out["light"]["codes"] == [0] * len(LIGHT)
     loaded = set(out["light"]["modules"]) & set(HEAVY)
     assert not loaded, sorted(loaded)
