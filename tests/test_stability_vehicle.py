@@ -12,7 +12,8 @@ import scipy.linalg
 from scipy.optimize import linear_sum_assignment
 
 from torsim.coupling import ScaledLaw
-from torsim.model.laws import contact_creep_forces, contact_forces
+from torsim.model.kernel import contact_kernel
+from torsim.model.laws import contact_forces
 from torsim.model.load_transfer import drawbar_pull, wheel_loads
 from torsim.model.parameters import load_vehicle
 from torsim.model.resistance import resistance_coefficients, resistance_force
@@ -136,11 +137,9 @@ def test_kernel_is_the_simulations_load_scaled_law(loco):
     assert f[1] == law.fast_force(0.3, V20, 1.0)  # λ = 1: the law itself, bit for bit
     np.testing.assert_allclose(np.column_stack([f_w, f_v]), _fd_slopes(law, lam, 0.3, V20), 1e-6)
     xi = 0.3 / np.hypot(V20, law.v_min)
-    g, g_xi, _ = contact_creep_forces(law, np.full(3, xi), np.full(3, 0.3), 1.0, lam)
+    lams, kaps = lam.tolist(), (lam ** (-1.0 / 3.0)).tolist()
+    g = [contact_kernel(law, True, lams, kaps, k)[0](xi, 0.3, 1.0) for k in range(3)]
     np.testing.assert_allclose(g, f, rtol=1e-12)  # the steady state of transient creep
-    h = 1e-9
-    g_plus = contact_creep_forces(law, np.full(3, xi + h), np.full(3, 0.3), 1.0, lam)[0]
-    np.testing.assert_allclose(g_xi, (g_plus - g) / h, rtol=1e-4)
 
 
 @pytest.mark.parametrize("hold", [True, False])

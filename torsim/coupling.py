@@ -64,11 +64,9 @@ from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 from torsim.errors import SimulationFailed
+from torsim.model.kernel import DIRECTLY_DRIVEN, INDIRECTLY_DRIVEN, contact_kernel
 from torsim.model.resistance import V_EPS
 from torsim.scenario import AdhesionProfile
-
-DIRECTLY_DRIVEN, INDIRECTLY_DRIVEN = 0, 1  # side of a contact (the "right" / "left" rail)
-
 
 class CreepRelaxation(NamedTuple):
     """Transient creep of every wheel: σ ξ' + V_reg ξ = w, V_reg = √(V² + v_min²)."""
@@ -76,6 +74,20 @@ class CreepRelaxation(NamedTuple):
     length: float  # relaxation length σ [m]
     scale: float  # C [N]: the creep rows are multiplied by it (see module docstring)
     v_min: float  # [m/s], the same regularisation speed as the steady law's
+
+
+class UniformRail(NamedTuple):
+    """A rail of one law at one C1 everywhere and always — an ``AdhesionProfile`` for the
+    coupling's functions at an operating point (the stability map's linearisation)."""
+
+    law: object
+    c1: float = 1.0
+
+    def lookup(self, side: int, t: float, x: float):
+        return self.law, self.c1
+
+    def is_static(self) -> bool:
+        return True
 
 
 class ContactTable(NamedTuple):
@@ -185,51 +197,19 @@ class ScaledLaw:
         return self.factor * self.law.creep_force_array(self.kappa * s, w, c1)
 
 
-def _loaded(law, kind: str, k: int, loads: WheelLoads, v_min: float):
-    """(force, slopes) closures of ``law`` under contact k's load factor (WheelLoads), in the
-    signature of the steady (``kind`` "fast_force") or the transient ("fast_creep_force") law.
-    Built on the law's creep form F(ξ, w, C1) and its slopes (∂F/∂ξ, ∂F/∂w)."""
-    creep_force, creep_slopes = law.fast_creep_force, law.fast_creep_slopes
-    lams, kaps, vmin2, sqrt = loads.factor, loads.creep_factor, v_min * v_min, math.sqrt
-    if kind == "fast_creep_force":
-
-        def force(xi, w, c1):
-            return lams[k] * creep_force(kaps[k] * xi, w, c1)
-
-        def slopes(xi, w, c1):
-            lam, kap = lams[k], kaps[k]
-            f_xi, f_w = creep_slopes(kap * xi, w, c1)
-            return lam * kap * f_xi, lam * f_w
-
-        return force, slopes
-
-    def steady_force(w, v, c1):
-        return lams[k] * creep_force(kaps[k] * w / sqrt(v * v + vmin2), w, c1)
-
-    def steady_slopes(w, v, c1):  # (∂F/∂w, ∂F/∂V) of λ F(κ w / V_reg, w)
-        lam, kap = lams[k], kaps[k]
-        v_reg2 = v * v + vmin2
-        v_reg = sqrt(v_reg2)
-        s = w / v_reg
-        f_xi, f_w = creep_slopes(kap * s, w, c1)
-        return lam * (kap * f_xi / v_reg + f_w), -lam * kap * f_xi * s * v / v_reg2
-
-    return steady_force, steady_slopes
-
-
 def _step_cache(
     profiles: Sequence[AdhesionProfile],
     table: ContactTable,
     motor_torques,
-    force,
-    slopes,
+    transient: bool,
     loads: WheelLoads | None = None,
 ):
     """The per-step cache (module docstring), its ``refresh(t, x)`` and ``invalidate()``:
-    ``stamp`` [t of the cached step], the motor torques per wheelset, and per contact the law's
-    ``force`` and ``slopes`` closures and C1 at (t, x + offset) on its wheelset's profile — with
-    ``loads``, the laws scaled to each contact's load (:class:`WheelLoads`; closures built once
-    per law and contact)."""
+    ``stamp`` [t of the cached step], the motor torques per wheelset, and per contact the
+    kernel's ``force`` and ``rates`` closures of its law (torsim/model/kernel.py,
+    ``contact_kernel``) and C1 at (t, x + offset) on its wheelset's profile — with ``loads``,
+    the law scaled to each contact's load (:class:`WheelLoads`; closures built once per law and
+    contact)."""
     static = all(p.is_static() for p in profiles)
     sides, offsets, n_contacts = table.side, table.offset, len(table.side)
     # the profile of each contact's wheelset (one for all unless the rail differs per wheelset)
@@ -239,12 +219,12 @@ def _step_cache(
     forces, slope_fns, c1s = [None] * n_contacts, [None] * n_contacts, [0.0] * n_contacts
     scaled: dict = {}
 
+    lams, kaps = (None, None) if loads is None else (loads.factor, loads.creep_factor)
+
     def closures(law, k: int):
-        if loads is None:
-            return getattr(law, force), getattr(law, slopes)
-        key = (id(law), k)
+        key = (id(law), -1 if loads is None else k)
         if key not in scaled:
-            scaled[key] = _loaded(law, force, k, loads, law.v_min)
+            scaled[key] = contact_kernel(law, transient, lams, kaps, k)
         return scaled[key]
 
     def laws(t: float, x: float) -> None:
@@ -299,31 +279,34 @@ def coupling_functions(
     transient creep (then one creep coordinate per contact, last), None for the steady law;
     loads: each contact's load (axle-load transfer), None for the static loads; profile: the
     track's adhesion profile, or one per wheelset (the rail as each finds it).
+
+    One set of functions for both contact forms: contact k's force and rates (F_x, F_V) come
+    from the kernel (torsim/model/kernel.py) at its own variable x_k — the slip velocity
+    w = ω r − V (steady) or the creepage state ξ (transient) — and enter the Jacobian as
+
+        wheel row i:    −r F  →  J[i][u] = r ∂x/∂q_t[u] F_x,   J[i][v] = r F_V
+        vehicle row v:  +F    →  J[v][u] = −∂x/∂q_t[u] F_x,    J[v][v] = −Σ F_V + ∂F_res/∂V
+
+    (each times f_qt; u = the coordinate x depends on: the wheel, ∂x/∂q_t = r; the creep
+    coordinate, ∂x/∂q_t = 1), with transient creep also the relaxation's rows (creep row c:
+    C (w − V_reg ξ)).
     """
     profiles = [profile] if isinstance(profile, AdhesionProfile) else list(profile)
-    if creep is not None:
-        return _transient_functions(
-            radius, profiles, motor_torques, resistance, layout, hold_speed, creep, loads
-        )
+    transient = creep is not None
     r, r2 = radius, radius * radius
     hold = hold_speed is not None
     v0 = hold_speed or 0.0
+    sqrt = math.sqrt
+    scale, vmin2 = (creep.scale, creep.v_min * creep.v_min) if creep is not None else (0.0, 0.0)
     size, rotors, iv, table = layout
-    wheels = table.wheel
+    wheels, creeps = table.wheel, table.creep
+    own = creeps if transient else wheels  # the coordinate whose velocity x_k depends on
     n_w, n_c = len(rotors), len(wheels)
-    cache, refresh, invalidate = _step_cache(
-        profiles, table, motor_torques, "fast_force", "fast_slopes", loads
-    )
-    stamp, torques, force_fns, slope_fns, c1s = cache
+    cache, refresh, invalidate = _step_cache(profiles, table, motor_torques, transient, loads)
+    stamp, torques, force_fns, rate_fns, c1s = cache
     last = [0.0] * n_c
 
-    def forces(mbs, t, item, q, q_t):
-        speed = v0 if hold else q_t[iv]
-        if t != stamp[0]:
-            refresh(t, v0 * t if hold else q[iv])
-        out = [0.0] * size
-        for j in range(n_w):
-            out[rotors[j]] = torques[j]
+    def steady_contacts(q_t, speed, out) -> float:
         total = 0.0
         for k in range(n_c):
             i = wheels[k]
@@ -331,57 +314,9 @@ def coupling_functions(
             out[i] = -f * r
             last[k] = f
             total += f
-        if not hold:
-            out[iv] = total - _resistance(resistance, speed)
-        return out
+        return total
 
-    def jacobian(mbs, t, item, q, q_t, f_q, f_qt):
-        speed = v0 if hold else q_t[iv]
-        if t != stamp[0]:
-            refresh(t, v0 * t if hold else q[iv])
-        jac = [[0.0] * size for _ in range(size)]
-        fr, dsum = f_qt * r, 0.0
-        for k in range(n_c):
-            i = wheels[k]
-            f_w, f_v = slope_fns[k](q_t[i] * r - speed, speed, c1s[k])
-            jac[i][i] = f_qt * r2 * f_w
-            if not hold:
-                d = f_v - f_w  # d/dV at fixed ω (w = ω r − V)
-                jac[i][iv] = fr * d
-                jac[iv][i] = -fr * f_w
-                dsum += d
-        if not hold:
-            jac[iv][iv] = -f_qt * (dsum - _resistance_slope(resistance, speed))
-        return jac
-
-    return CouplingFunctions(forces, jacobian, invalidate, last)
-
-
-def _transient_functions(
-    radius, profiles, motor_torques, resistance, layout, hold_speed, creep, loads
-):
-    """:func:`coupling_functions` with transient creep; ξ_k = the velocity of creep[k]."""
-    r = radius
-    hold = hold_speed is not None
-    v0 = hold_speed or 0.0
-    sqrt = math.sqrt
-    scale, vmin2 = creep.scale, creep.v_min * creep.v_min
-    size, rotors, iv, table = layout
-    wheels, creeps = table.wheel, table.creep
-    n_w, n_c = len(rotors), len(wheels)
-    cache, refresh, invalidate = _step_cache(
-        profiles, table, motor_torques, "fast_creep_force", "fast_creep_slopes", loads
-    )
-    stamp, torques, force_fns, slope_fns, c1s = cache
-    last = [0.0] * n_c
-
-    def forces(mbs, t, item, q, q_t):
-        speed = v0 if hold else q_t[iv]
-        if t != stamp[0]:
-            refresh(t, v0 * t if hold else q[iv])
-        out = [0.0] * size
-        for j in range(n_w):
-            out[rotors[j]] = torques[j]
+    def transient_contacts(q_t, speed, out) -> float:
         v_reg = sqrt(speed * speed + vmin2)
         total = 0.0
         for k in range(n_c):
@@ -393,6 +328,18 @@ def _transient_functions(
             out[c] = scale * (q_t[i] * r - speed - slide)
             last[k] = f
             total += f
+        return total
+
+    contacts = transient_contacts if transient else steady_contacts
+
+    def forces(mbs, t, item, q, q_t):
+        speed = v0 if hold else q_t[iv]
+        if t != stamp[0]:
+            refresh(t, v0 * t if hold else q[iv])
+        out = [0.0] * size
+        for j in range(n_w):
+            out[rotors[j]] = torques[j]
+        total = contacts(q_t, speed, out)
         if not hold:
             out[iv] = total - _resistance(resistance, speed)
         return out
@@ -402,27 +349,36 @@ def _transient_functions(
         if t != stamp[0]:
             refresh(t, v0 * t if hold else q[iv])
         jac = [[0.0] * size for _ in range(size)]
-        v_reg = sqrt(speed * speed + vmin2)
-        dvreg = speed / v_reg  # ∂V_reg/∂V
-        k_, kr, kv = f_qt, f_qt * r, f_qt * scale  # −∂f/∂q_t times f_qt, row by row below
+        fr = f_qt * r
+        # the wheel row's and the vehicle row's factors on F_x: r ∂x/∂q_t and ∂x/∂q_t
+        k_wheel, k_vehicle = (fr, f_qt) if transient else (f_qt * r2, fr)
         dsum = 0.0
         for k in range(n_c):
-            i, c = wheels[k], creeps[k]
-            xi = q_t[c]
-            f_xi, f_w = slope_fns[k](xi, v_reg * xi, c1s[k])
-            # F = F(ξ, V_reg ξ): total derivatives in ξ and in V (through V_reg)
-            d_xi = f_xi + f_w * v_reg
-            jac[i][c] = kr * d_xi
-            jac[c][i] = -kv * r
-            jac[c][c] = kv * v_reg
+            i, u = wheels[k], own[k]
+            x = q_t[u] if transient else q_t[u] * r - speed
+            f_x, f_v = rate_fns[k](x, speed, c1s[k])
+            jac[i][u] = k_wheel * f_x
             if not hold:
-                d_v = f_w * xi * dvreg
-                jac[i][iv] = kr * d_v
-                jac[iv][c] = -k_ * d_xi
-                jac[c][iv] = kv * (1.0 + dvreg * xi)
-                dsum += d_v
+                d = f_v if transient else f_v - f_x  # d/dV at fixed q_t[u] (w = ω r − V)
+                jac[i][iv] = fr * d
+                jac[iv][u] = -k_vehicle * f_x
+                dsum += d
+        if transient:
+            _relaxation_rows(jac, q_t, speed, f_qt * scale, r, vmin2, wheels, creeps, iv)
         if not hold:
-            jac[iv][iv] = -k_ * (dsum - _resistance_slope(resistance, speed))
+            jac[iv][iv] = -f_qt * (dsum - _resistance_slope(resistance, speed))
         return jac
 
     return CouplingFunctions(forces, jacobian, invalidate, last)
+
+
+def _relaxation_rows(jac, q_t, speed, kv, r, vmin2, wheels, creeps, iv) -> None:
+    """The creep rows −∂/∂q_t of C (ω r − V − V_reg ξ) times f_qt (``kv`` = f_qt C): the
+    relaxation σ ξ' + V_reg ξ = w, not the law (module docstring)."""
+    v_reg = math.sqrt(speed * speed + vmin2)
+    dvreg = speed / v_reg  # ∂V_reg/∂V
+    for i, c in zip(wheels, creeps, strict=True):
+        jac[c][i] = -kv * r
+        jac[c][c] = kv * v_reg
+        if iv >= 0:
+            jac[c][iv] = kv * (1.0 + dvreg * q_t[c])

@@ -78,10 +78,18 @@ from scipy.optimize import linear_sum_assignment
 from torsim.model import vehicle_modes as vm
 from torsim.model.contact import adhesion_maximum as search_adhesion_maximum
 from torsim.model.contact import contact_patch, regularised_speed, resolve_condition
+from torsim.coupling import (
+    CouplingLayout,
+    CreepRelaxation,
+    UniformRail,
+    WheelLoads,
+    coupling_functions,
+    coupling_layout,
+)
+from torsim.model.kernel import creep_rates, side_wheels
 from torsim.model.laws import (
     ContactLaw,
     ContactLawFactory,
-    contact_creep_forces,
     contact_forces,
     law_label,
     make_contact_law,
@@ -136,7 +144,7 @@ def state_index(vehicle: Vehicle, hold_speed: bool, transient: bool) -> StateInd
     wheel, contact_ws, rotor = [], [], []
     for j, (_, _, train) in enumerate(trains):
         rotor.append(at[(j, train.motor)])
-        for side in (train.right_wheel, train.left_wheel):
+        for side in side_wheels(train):
             wheel.append(at[(j, side)])
             contact_ws.append(j)
     nv = 0 if hold_speed else 1
@@ -252,6 +260,49 @@ def operating_point(
     return OperatingPoint(speed, float(slip), loads, factors, forces, slopes, float(accel))
 
 
+def contact_jacobian(
+    vehicle: Vehicle,
+    law: ContactLaw,
+    point: OperatingPoint,
+    hold_speed: bool = False,
+    relaxation_length: float | None = None,
+) -> tuple[np.ndarray, CouplingLayout]:
+    """The coupling's Jacobian −∂f/∂q_t (f_qt = 1) at the operating point: the simulation's own
+    user function (torsim/coupling.py) on a rail of the law at C1 = 1, each contact at its load
+    factor, every wheel at ``point.slip`` — with transient creep (``relaxation_length`` σ [m])
+    its creep coordinates at ξ0 = w0 / V_reg, scaled by C = 1 (the creep rows are then those of
+    σ ξ' + V_reg ξ = w divided by σ). Returns (the matrix, the coupling's layout)."""
+    ws = vehicle_wheelsets(vehicle)
+    transient = relaxation_length is not None
+    layout = coupling_layout([0.0] * ws.count, hold_speed, transient)
+    loads = None
+    if not (point.factors == 1.0).all():  # else the law itself: also a law without creep form
+        loads = WheelLoads(2 * ws.count)
+        loads.set(np.repeat(point.loads, 2).tolist(), [law.patch.load] * (2 * ws.count))
+    creep = CreepRelaxation(relaxation_length, 1.0, law.v_min) if transient else None
+    per_axle = resistance_coefficients(vehicle.train)
+    functions = coupling_functions(
+        vehicle.wheel.radius,
+        [UniformRail(law)],
+        [lambda t: 0.0] * ws.count,
+        tuple(c * ws.count for c in per_axle),
+        layout,
+        point.speed if hold_speed else None,
+        creep,
+        loads,
+    )
+    q_t = [0.0] * layout.size
+    for i in layout.contacts.wheel:
+        q_t[i] = (point.slip + point.speed) / vehicle.wheel.radius
+    if not hold_speed:
+        q_t[layout.vehicle] = point.speed
+    if creep is not None:
+        for c in layout.contacts.creep:
+            q_t[c] = point.slip / regularised_speed(point.speed, law.v_min)
+    jac = functions.jacobian(None, 0.0, 0, [0.0] * layout.size, q_t, 0.0, 1.0)
+    return np.asarray(jac, dtype=float), layout
+
+
 def state_matrix(
     vehicle: Vehicle,
     law: ContactLaw,
@@ -267,9 +318,13 @@ def state_matrix(
     States (:class:`StateIndex`): angles φ and speeds ω of the inertias (wheel side; all
     wheelsets' drive trains, stacked), V (unless held), the creepages ξ of the contacts (with
     transient creep: ``relaxation_length`` σ [m]), M and dM/dt per motor. ``point``: the
-    operating point (default :func:`operating_point`: every wheel at ``slip``). Per contact k
-    on wheel i, with its slopes at its own load (``laws.contact_forces``) and the vehicle
-    mass m = N m_axle::
+    operating point (default :func:`operating_point`: every wheel at ``slip``).
+
+    The contacts, the vehicle's resistance and the creep relaxation enter through the
+    coupling's own Jacobian J = −∂f/∂q_t (:func:`contact_jacobian`, the one contact kernel of
+    the simulation): the rows of the wheels, the vehicle and the creep states get −J / mass
+    (the wheel's inertia J_i, the vehicle's m = N m_axle, σ for a creep state), e.g. per
+    contact k on wheel i::
 
         ω_i' ∋ −r (F_w r δω_i + (F_V − F_w) δV) / J_i,   V' ∋ (F_w r δω_i + (F_V − F_w) δV) / m
     """
@@ -278,51 +333,31 @@ def state_matrix(
     idx = state_index(vehicle, hold_speed, relaxation_length is not None)
     ws = vehicle_wheelsets(vehicle)
     n = len(coords_n)
-    r = vehicle.wheel.radius
     jinv = 1.0 / np.diag(mass)
     point = point or operating_point(vehicle, law, speed, slip, hold_speed)
-    contacts = len(idx.wheel)
     a = np.zeros((idx.size, idx.size))
-    iv = idx.vehicle
     a[:n, n : 2 * n] = np.eye(n)
     a[n : 2 * n, :n] = -jinv[:, None] * stiff
     a[n : 2 * n, n : 2 * n] = -jinv[:, None] * damp
-    # δF_k = dF_dw (r δω_k) + dF_dv δV + dF_dxi δξ_k, per contact at its own load
-    if relaxation_length is None:
-        w = np.full(contacts, float(slip))
-        _, f_w, f_v = contact_forces(law, w, speed, 1.0, point.factors)  # C1 = 1: its own rail
-        dF_dw, dF_dv, dF_dxi = f_w, f_v - f_w, np.zeros(contacts)
-    else:
-        sigma, v_reg = relaxation_length, regularised_speed(speed, law.v_min)
-        xi0 = slip / v_reg
-        xi, w = np.full(contacts, xi0), np.full(contacts, float(slip))
-        _, f_xi, f_w = contact_creep_forces(law, xi, w, 1.0, point.factors)  # F(ξ, V_reg ξ)
-        dF_dw, dF_dv, dF_dxi = np.zeros(contacts), f_w * xi0 * speed / v_reg, f_xi + f_w * v_reg
-    m = vehicle.train.mass_per_axle * ws.count  # the vehicle node: N axles' share
+    jac, layout = contact_jacobian(vehicle, law, point, hold_speed, relaxation_length)
+    # the coupling's coordinates → (the state of their velocity, 1 / their mass)
+    states, inv_mass = [], []
+    table = layout.contacts
+    for k, wheel in enumerate(table.wheel):
+        states.append((wheel, n + idx.wheel[k]))
+        inv_mass.append(jinv[idx.wheel[k]])
+    if not hold_speed:
+        states.append((layout.vehicle, idx.vehicle))
+        inv_mass.append(1.0 / (vehicle.train.mass_per_axle * ws.count))
     if relaxation_length is not None:
-        for k, j in enumerate(idx.wheel):  # σ δξ' = r δω − δV − V_reg δξ − (V/V_reg) ξ0 δV
-            ic = idx.creep[k]
-            a[ic, n + j] = r / sigma
-            a[ic, ic] = -v_reg / sigma
-            if not hold_speed:
-                a[ic, iv] = -(1.0 + speed / v_reg * xi0) / sigma
-            a[n + j, ic] -= jinv[j] * r * dF_dxi[k]
-            if not hold_speed:
-                a[iv, ic] += dF_dxi[k] / m
-    for k, j in enumerate(idx.wheel):  # contact on each wheel: −r δF_k
-        a[n + j, n + j] -= jinv[j] * r * r * dF_dw[k]
-        if not hold_speed:
-            a[n + j, iv] -= jinv[j] * r * dF_dv[k]
+        for k, creep in enumerate(table.creep):
+            states.append((creep, idx.creep[k]))
+            inv_mass.append(1.0 / relaxation_length)
+    rows = [c for c, _ in states]
+    cols = [s for _, s in states]
+    a[np.ix_(cols, cols)] -= np.asarray(inv_mass)[:, None] * jac[np.ix_(rows, rows)]
     for j, rotor in enumerate(idx.rotor):  # motor torque on the rotor
         a[n + rotor, idx.motor[j]] += jinv[rotor]
-    if not hold_speed:
-        f_roll, c_air, _ = resistance_coefficients(vehicle.train)
-        res_v = 2.0 * c_air * abs(speed)  # the rolling term is flat away from standstill
-        d_sum = 0.0
-        for k, j in enumerate(idx.wheel):
-            a[iv, n + j] += r * dF_dw[k] / m
-            d_sum += dF_dv[k]
-        a[iv, iv] += (d_sum - ws.count * res_v) / m
     t_i, t_e = vehicle.motor.t_i, vehicle.motor.t_ers
     gain = -vehicle.control.k_p / (t_i * t_e)
     for j, i_m in enumerate(idx.motor):
@@ -644,10 +679,7 @@ def exudyn_eigenvalues(
     sc = exu.SystemContainer()
     mbs = sc.AddSystem()
     handles = add_drivetrain(mbs, vehicle.drivetrain)
-    wheels = [
-        handles.nodes[vehicle.drivetrain.right_wheel],
-        handles.nodes[vehicle.drivetrain.left_wheel],
-    ]
+    wheels = [handles.nodes[side] for side in side_wheels(vehicle.drivetrain)]
     if relaxation_length is None:
         c = r**2 * law.fast_slopes(slip, speed, 1.0)[0]
         mass, damping = np.zeros((2, 2)), np.diag([c, c])
@@ -655,8 +687,8 @@ def exudyn_eigenvalues(
         v_reg = regularised_speed(speed, law.v_min)
         xi0 = slip / v_reg
         creep_law = require_transient(law, type(law).__name__)  # vehicle_law checked it
-        f_xi, f_w = creep_law.fast_creep_slopes(xi0, slip, 1.0)
-        dF_dxi = f_xi + f_w * v_reg
+        vmin2 = law.v_min * law.v_min
+        dF_dxi = creep_rates(creep_law.fast_creep_slopes, xi0, speed, 1.0, 1.0, 1.0, vmin2)[0]
         scale = law.patch.kalker_stiffness
         wheels += [mbs.AddNode(eii.Node1D(referenceCoordinates=[0.0])) for _ in range(2)]
         mass = np.diag([0.0, 0.0, scale * relaxation_length, scale * relaxation_length])
@@ -704,7 +736,7 @@ def exudyn_vehicle_eigenvalues(
     wheels = []
     for j, train in enumerate(ws.drivetrains):
         handles = add_drivetrain(mbs, train, ws.prefix(j))
-        wheels += [handles.nodes[train.right_wheel], handles.nodes[train.left_wheel]]
+        wheels += [handles.nodes[side] for side in side_wheels(train)]
     f_w, f_v = np.asarray(slopes, float).T
     size = len(wheels) + (0 if hold_speed else 1)
     mass, damping = np.zeros((size, size)), np.zeros((size, size))

@@ -30,6 +30,7 @@ from scipy.optimize import brentq
 from scipy.special import ellipe, ellipk
 
 from torsim.errors import TorsimInputError
+from torsim.model.kernel import steady_slopes_of
 from torsim.model.parameters import DATA_DIR, ConditionFile, Contact, Wheel, read_toml, validate
 
 # ----------------------------------------------------------------------------- Hertz
@@ -309,8 +310,10 @@ class PolachLaw:
         self._eps_coef = math.pi / 4.0 * patch.kalker_stiffness / patch.load
         self._two_q_over_pi = 2.0 * patch.load / math.pi
         self.fast_force = self._make_fast_force()
-        self.fast_slopes = self._make_fast_slopes()
         self.fast_creep_force, self.fast_creep_slopes = self._make_fast_creep()
+        # (∂F/∂w, ∂F/∂V) [N s/m] of the steady law, for the analytic Jacobian: the kernel's
+        # chain rule on the creep slopes below (default C2, C4, C5)
+        self.fast_slopes = steady_slopes_of(self.fast_creep_slopes, v_min)
 
     def _make_fast_force(self) -> Callable[[float, float, float], float]:
         """:meth:`force` as a closure over local constants: the same arithmetic without
@@ -333,49 +336,16 @@ class PolachLaw:
 
         return fast_force
 
-    def _make_fast_slopes(self) -> Callable[[float, float, float], tuple[float, float]]:
-        """(∂F/∂w [N s/m], ∂F/∂V [N s/m]) analytically, as a closure over local constants (math
-        only; default C2, C4, C5) — for the implicit solver's Jacobian user function, called
-        when Exudyn renews its Jacobian.
-
-        With g(ε) = kA ε/(1 + (kA ε)²) + atan(kS ε): F = (2Q/π) μ g(ε), ε = κ s/μ,
-        s = w/V_reg, μ = μ0 C1 ((1 − A) e^(−B|w|) + A).
-        """
-        c = self.condition
-        mu0, ka, ks, a_inf, b = c.mu0, c.k_a, c.k_s, c.polach_a, c.polach_b
-        one_minus_a, vmin2 = 1.0 - a_inf, self.v_min * self.v_min
-        eps_coef, k = self._eps_coef, self._two_q_over_pi
-        exp, sqrt, atan = math.exp, math.sqrt, math.atan
-
-        def fast_slopes(w: float, v: float, c1: float = 1.0) -> tuple[float, float]:
-            v_reg2 = v * v + vmin2
-            v_reg = sqrt(v_reg2)
-            s = w / v_reg
-            scale = mu0 * c1
-            decay = scale * one_minus_a * exp(-b * (w if w >= 0.0 else -w))
-            mu = decay + scale * a_inf
-            if mu <= 0.0:
-                return 0.0, 0.0
-            mu_w = -b * decay if w > 0.0 else b * decay if w < 0.0 else 0.0
-            eps = eps_coef * s / mu
-            ka_eps, ks_eps = ka * eps, ks * eps
-            den = 1.0 + ka_eps * ka_eps
-            g = ka_eps / den + atan(ks_eps)
-            g_eps = ka * (1.0 - ka_eps * ka_eps) / (den * den) + ks / (1.0 + ks_eps * ks_eps)
-            eps_w = eps_coef * (mu / v_reg - s * mu_w) / (mu * mu)
-            eps_v = -eps_coef * s * v / (v_reg2 * mu)
-            return k * (mu_w * g + mu * g_eps * eps_w), k * mu * g_eps * eps_v
-
-        return fast_slopes
-
     def _make_fast_creep(self):
         """Polach's force from a creepage *state* ξ (transient creep, docs/contact.md) and the
         slip velocity w, which sets μ through C3: (force(ξ, w, c1) [N],
         slopes(ξ, w, c1) = (∂F/∂ξ [N], ∂F/∂w at fixed ξ [N s/m])); math only, default C2, C4,
         C5. With ξ = w / V_reg (the steady state) force(ξ, w) is :meth:`force`.
 
-        F = (2Q/π) μ g(ε), ε = κ ξ/μ: ∂F/∂ξ = (2Q/π) κ g'(ε) and, as μ enters ε too,
-        ∂F/∂w = (2Q/π) μ_w (g − ε g').
+        With g(ε) = kA ε/(1 + (kA ε)²) + atan(kS ε): F = (2Q/π) μ g(ε), ε = κ ξ/μ,
+        μ = μ0 C1 ((1 − A) e^(−B|w|) + A), κ = (π/4) G a b c11 / Q: ∂F/∂ξ = (2Q/π) κ g'(ε)
+        and, as μ enters ε too, ∂F/∂w = (2Q/π) μ_w (g − ε g'). These two are Polach's only
+        hand-written derivatives; every other one is the kernel's (torsim/model/kernel.py).
         """
         c = self.condition
         mu0, ka, ks, a_inf, b = c.mu0, c.k_a, c.k_s, c.polach_a, c.polach_b
@@ -440,7 +410,7 @@ class PolachLaw:
         self, slip_velocity: float, speed: float, c1: float = 1.0
     ) -> tuple[float, float, float]:
         """(F [N], ∂F/∂w [N s/m], ∂F/∂V [N s/m]); the slopes analytically for the default C2,
-        C4, C5 (see ``fast_slopes``)."""
+        C4, C5 (``fast_slopes``: the kernel's chain rule on the creep slopes)."""
         return (self.force(slip_velocity, speed, c1), *self.fast_slopes(slip_velocity, speed, c1))
 
     def mu_array(self, slip_velocity, c1=1.0, creepage=0.0) -> np.ndarray:

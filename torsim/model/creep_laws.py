@@ -19,6 +19,7 @@ import numpy as np
 
 from torsim.errors import TorsimInputError
 from torsim.model.contact import AdhesionCondition, ContactPatch, fastsim_force
+from torsim.model.kernel import steady_slopes_of
 
 if TYPE_CHECKING:  # imported where FASTSIM's table is made: ~30 ms of every run's start else
     from scipy.interpolate import PchipInterpolator
@@ -69,22 +70,15 @@ class CreepageLaw:
     # --------------------------------------------------------------- derived
 
     def _make_steady(self):
-        """fast_force(w, V, C1) and fast_slopes(w, V, C1) from the creepage pair, with
-        ∂s/∂w = 1/V_reg and ∂s/∂V = −s V / V_reg²."""
+        """fast_force(w, V, C1) and fast_slopes(w, V, C1) from the creepage pair: F(w / V_reg,
+        w, C1) and the kernel's chain rule (torsim/model/kernel.py, ``steady_rates``)."""
         vmin2, sqrt = self.v_min * self.v_min, math.sqrt
-        force, slopes = self.creep_force, self.creep_slopes
+        force = self.creep_force
 
         def fast_force(w: float, v: float, c1: float = 1.0) -> float:
             return force(w / sqrt(v * v + vmin2), w, c1)
 
-        def fast_slopes(w: float, v: float, c1: float = 1.0) -> tuple[float, float]:
-            v_reg2 = v * v + vmin2
-            v_reg = sqrt(v_reg2)
-            s = w / v_reg
-            f_s, f_w = slopes(s, w, c1)
-            return f_s / v_reg + f_w, -f_s * s * v / v_reg2
-
-        return fast_force, fast_slopes
+        return fast_force, steady_slopes_of(self.creep_slopes, self.v_min)
 
     def force(self, slip_velocity: float, speed: float, c1: float = 1.0) -> float:
         """F [N] (scalar) at slip velocity w and vehicle speed V [m/s]."""
@@ -121,18 +115,13 @@ class KalkerLinearLaw(CreepageLaw):
     def __init__(self, patch: ContactPatch, condition: AdhesionCondition, v_min: float = 0.1):
         self.condition = condition
         self.stiffness = initial_reduction(condition) * patch.kalker_stiffness  # C [N]
-        super().__init__(patch, v_min)
+        super().__init__(patch, v_min)  # fast_slopes: the kernel's, from creep_slopes below
         stiffness, vmin2, sqrt = self.stiffness, v_min * v_min, math.sqrt
 
         def fast_force(w: float, v: float, c1: float = 1.0) -> float:
             return stiffness * w / sqrt(v * v + vmin2)
 
-        def fast_slopes(w: float, v: float, c1: float = 1.0) -> tuple[float, float]:
-            v_reg2 = v * v + vmin2
-            v_reg = sqrt(v_reg2)
-            return stiffness / v_reg, -stiffness * w * v / (v_reg2 * v_reg)
-
-        self.fast_force, self.fast_slopes = fast_force, fast_slopes
+        self.fast_force = fast_force
 
     def creep_force(self, s: float, w: float, c1: float = 1.0) -> float:
         return self.stiffness * s
@@ -269,13 +258,7 @@ class FastsimLaw(CreepageLaw):
         def fast_force(w: float, v: float, c1: float = 1.0) -> float:
             return creep_force(w / sqrt(v * v + vmin2), w, c1)
 
-        def fast_slopes(w: float, v: float, c1: float = 1.0) -> tuple[float, float]:
-            v_reg2 = v * v + vmin2
-            v_reg = sqrt(v_reg2)
-            s = w / v_reg
-            f_s = creep_slopes(s, w, c1)[0]
-            return f_s / v_reg, -f_s * s * v / v_reg2
-
+        fast_slopes = steady_slopes_of(creep_slopes, self.v_min)  # the kernel's chain rule
         return fast_force, fast_slopes, creep_force, creep_slopes
 
     def creep_force(self, s: float, w: float = 0.0, c1: float = 1.0) -> float:

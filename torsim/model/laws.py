@@ -46,6 +46,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 from torsim.errors import TorsimInputError
+from torsim.model.kernel import contact_kernel
 
 if TYPE_CHECKING:  # for the annotations only
     from torsim.model.contact import AdhesionCondition, ContactPatch
@@ -271,22 +272,16 @@ register_contact_law("kalker", _kalker)
 _BUILTIN = frozenset(_REGISTRY)  # the names above; any other is a script's or a plug-in's
 
 
-# ----------------------------------------------------------------------------- the kernel
-# The contact law per contact at its own normal load, in array form: what a linearisation of
-# the whole vehicle (torsim/stability.py) needs per contact, and the formulas the coupling's
-# per-step closures (coupling._loaded) evaluate one contact at a time.
-
-
-def _load_factors(load_factor: Any, size: int) -> list[float]:
-    import numpy as np
-
-    return np.broadcast_to(np.asarray(load_factor, dtype=float), (size,)).tolist()
+# ----------------------------------------------------------------------------- arrays
+# The steady contacts at their loads as arrays (the stability map's operating point), through
+# the one kernel per contact (torsim/model/kernel.py).
 
 
 def contact_forces(
     law: ContactLaw, slip_velocity: Any, speed: float, c1: Any = 1.0, load_factor: Any = 1.0
 ) -> tuple[Any, Any, Any]:
-    """The steady law per contact at its load: F, ∂F/∂w, ∂F/∂V, each an array over contacts.
+    """The steady contacts at their loads: F, ∂F/∂w, ∂F/∂V, each an array over contacts —
+    :func:`contact_kernel` per contact.
 
     Parameters
     ----------
@@ -304,63 +299,34 @@ def contact_forces(
     Returns
     -------
     tuple of numpy.ndarray
-        F [N], ∂F/∂w [N s/m], ∂F/∂V at fixed w [N s/m].
+        F [N], ∂F/∂w [N s/m], ∂F/∂V at fixed w [N s/m], shaped as ``slip_velocity``.
 
     Notes
     -----
     λ = 1: the law's own ``fast_force``/``fast_slopes`` (bit for bit what a single wheelset
-    gets). λ ≠ 1: Hertz's patch grows as Q^(1/3) at a fixed a/b, the creep stiffness as
-    Q^(2/3), the saturation μ Q as Q (Johnson, Contact Mechanics, 1985, § 4.2; coupling.py's
-    ``WheelLoads``), so F(s, w; Q) = λ F(κ s, w; Q0), κ = λ^(−1/3), s = w / V_reg,
-    V_reg = √(V² + v_min²), through the law's creep form (``fast_creep_force``/``_slopes``)::
-
-        ∂F/∂w = λ (κ F_ξ / V_reg + F_w),   ∂F/∂V = −λ κ F_ξ s V / V_reg².
+    gets); λ ≠ 1 through the law's creep form (Hertz's patch grows as Q^(1/3) at a fixed a/b,
+    the creep stiffness as Q^(2/3), the saturation μ Q as Q: Johnson, Contact Mechanics, 1985,
+    § 4.2; coupling.py's ``WheelLoads``).
     """
     import numpy as np
 
-    w = np.atleast_1d(np.asarray(slip_velocity, dtype=float))
-    size = w.size
+    w = np.asarray(slip_velocity, dtype=float)
+    flat = np.atleast_1d(w).ravel()
+    size = flat.size
     c1s, lams = _load_factors(c1, size), _load_factors(load_factor, size)
+    kaps = [lam ** (-1.0 / 3.0) for lam in lams]
     out = np.empty((3, size))
-    for k, (wk, ck, lam) in enumerate(zip(w.tolist(), c1s, lams, strict=True)):
-        if lam == 1.0:
-            out[0, k] = law.fast_force(wk, speed, ck)
-            out[1, k], out[2, k] = law.fast_slopes(wk, speed, ck)
-            continue
-        creep = require_transient(law, type(law).__name__)
-        kap = lam ** (-1.0 / 3.0)
-        v_reg2 = speed * speed + law.v_min * law.v_min
-        v_reg = math.sqrt(v_reg2)
-        s = wk / v_reg
-        f_xi, f_w = creep.fast_creep_slopes(kap * s, wk, ck)
-        out[0, k] = lam * creep.fast_creep_force(kap * s, wk, ck)
-        out[1, k] = lam * (kap * f_xi / v_reg + f_w)
-        out[2, k] = -lam * kap * f_xi * s * speed / v_reg2
-    return out[0], out[1], out[2]
+    if any(lam != 1.0 for lam in lams):
+        require_transient(law, type(law).__name__)  # the load scaling needs the creep form
+    for k, (wk, ck) in enumerate(zip(flat.tolist(), c1s, strict=True)):
+        force, rates = contact_kernel(law, False, lams, None if lams[k] == 1.0 else kaps, k)
+        out[0, k] = force(wk, speed, ck)
+        out[1, k], out[2, k] = rates(wk, speed, ck)
+    shape = w.shape if w.ndim else (1,)
+    return out[0].reshape(shape), out[1].reshape(shape), out[2].reshape(shape)
 
 
-def contact_creep_forces(
-    law: ContactLaw, creepage: Any, slip_velocity: Any, c1: Any = 1.0, load_factor: Any = 1.0
-) -> tuple[Any, Any, Any]:
-    """The law per contact from its creepage state (transient creep) at its load: F, ∂F/∂ξ,
-    ∂F/∂w (w the patch's slip velocity V_reg ξ, at fixed ξ), arrays over contacts [N, N,
-    N s/m]. λ = 1: the law's ``fast_creep_*``; else F = λ F(κ ξ, w; Q0) as in
-    :func:`contact_forces`, so ∂F/∂ξ = λ κ F_ξ(κ ξ, w), ∂F/∂w = λ F_w(κ ξ, w)."""
+def _load_factors(load_factor: Any, size: int) -> list[float]:
     import numpy as np
 
-    creep = require_transient(law, type(law).__name__)
-    xi = np.atleast_1d(np.asarray(creepage, dtype=float))
-    size = xi.size
-    w = np.broadcast_to(np.asarray(slip_velocity, dtype=float), (size,)).tolist()
-    c1s, lams = _load_factors(c1, size), _load_factors(load_factor, size)
-    out = np.empty((3, size))
-    for k, (xk, wk, ck, lam) in enumerate(zip(xi.tolist(), w, c1s, lams, strict=True)):
-        if lam == 1.0:
-            out[0, k] = creep.fast_creep_force(xk, wk, ck)
-            out[1, k], out[2, k] = creep.fast_creep_slopes(xk, wk, ck)
-            continue
-        kap = lam ** (-1.0 / 3.0)
-        f_xi, f_w = creep.fast_creep_slopes(kap * xk, wk, ck)
-        out[0, k] = lam * creep.fast_creep_force(kap * xk, wk, ck)
-        out[1, k], out[2, k] = lam * kap * f_xi, lam * f_w
-    return out[0], out[1], out[2]
+    return np.broadcast_to(np.asarray(load_factor, dtype=float).ravel(), (size,)).tolist()

@@ -116,9 +116,9 @@ struct Law {
         }
     }
 
-    // The two slope functions' Polach pieces, with the operations of the Python slopes (which
-    // write μ as μ0 C1 (1 − A) e^(−B|w|) + μ0 C1 A, not as steady() and creep() do):
-    // μ(w) and dμ/dw [s/m] (falling friction)
+    // Polach's μ(w) and dμ/dw [s/m] (falling friction), and g(ε) = kA ε / (1 + (kA ε)²) +
+    // atan(kS ε) with g'(ε): the pieces of creep_slopes, with the Python slopes' operations
+    // (μ written as μ0 C1 (1 − A) e^(−B|w|) + μ0 C1 A, not as steady() and creep() do)
     double polach_mu(double w, double c1_, double& mu_w) const {
         double scale = mu0 * c1_;
         double decay = scale * one_minus_a * std::exp(-b * (w >= 0.0 ? w : -w));
@@ -126,45 +126,11 @@ struct Law {
         return decay + scale * a_inf;
     }
 
-    // g(ε) = kA ε / (1 + (kA ε)²) + atan(kS ε) and g'(ε)
     double polach_g(double eps, double& g_eps) const {
         double ka_eps = ka * eps, ks_eps = ks * eps;
         double den = 1.0 + ka_eps * ka_eps;
         g_eps = ka * (1.0 - ka_eps * ka_eps) / (den * den) + ks / (1.0 + ks_eps * ks_eps);
         return ka_eps / den + std::atan(ks_eps);
-    }
-
-    // fast_slopes(w, V, C1): (∂F/∂w, ∂F/∂V) [N s/m] of the steady law (the Jacobian)
-    void steady_slopes(double w, double v, double c1_, double& f_w, double& f_v) const {
-        double v_reg2 = v * v + vmin2;
-        double v_reg = std::sqrt(v_reg2);
-        switch (kind) {
-            case POLACH: {
-                double s = w / v_reg, mu_w, g_eps;
-                double mu = polach_mu(w, c1_, mu_w);
-                if (mu <= 0.0) {
-                    f_w = 0.0, f_v = 0.0;
-                    return;
-                }
-                double eps = eps_coef * s / mu;
-                double g = polach_g(eps, g_eps);
-                double eps_w = eps_coef * (mu / v_reg - s * mu_w) / (mu * mu);
-                double eps_v = -eps_coef * s * v / (v_reg2 * mu);
-                f_w = k * (mu_w * g + mu * g_eps * eps_w);
-                f_v = k * mu * g_eps * eps_v;
-                return;
-            }
-            case FASTSIM: {
-                double s = w / v_reg, f_s, unused;
-                creep_slopes(s, w, c1_, f_s, unused);
-                f_w = f_s / v_reg;
-                f_v = -f_s * s * v / v_reg2;
-                return;
-            }
-            default:  // KALKER
-                f_w = stiffness / v_reg;
-                f_v = -stiffness * w * v / (v_reg2 * v_reg);
-        }
     }
 
     // fast_creep_slopes(ξ, w, C1): (∂F/∂ξ [N], ∂F/∂w at fixed ξ [N s/m])
@@ -199,6 +165,31 @@ struct Law {
         }
     }
 };
+
+// The contact kernel (torsim/model/kernel.py, steady_rates and creep_rates): a contact's rates
+// (F_x, F_V) from its law's creep slopes at its load factors λ, κ — the same operations in the
+// same order as the Python kernel; λ = κ = 1 at the law's own load (multiplying by 1.0 is exact).
+// steady: F = λ F(κ w / V_reg, w, C1), x = w: (∂F/∂w, ∂F/∂V at fixed w)
+void steady_rates(const Law& L, double w, double v, double c1, double lam, double kap,
+                  double& f_x, double& f_v) {
+    double v_reg2 = v * v + L.vmin2;
+    double v_reg = std::sqrt(v_reg2);
+    double s = w / v_reg, g_xi, g_w;
+    L.creep_slopes(kap * s, w, c1, g_xi, g_w);
+    f_x = lam * (kap * g_xi / v_reg + g_w);
+    f_v = -lam * kap * g_xi * s * v / v_reg2;
+}
+
+// transient: F = λ F(κ ξ, V_reg ξ, C1), x = ξ: (dF/dξ, ∂F/∂V at fixed ξ)
+void creep_rates(const Law& L, double xi, double v, double c1, double lam, double kap,
+                 double& f_x, double& f_v) {
+    double v_reg = std::sqrt(v * v + L.vmin2);
+    double g_xi, g_w;
+    L.creep_slopes(kap * xi, v_reg * xi, c1, g_xi, g_w);
+    double f_xi = lam * kap * g_xi, f_w = lam * g_w;
+    f_x = f_xi + f_w * v_reg;
+    f_v = f_w * xi * (v / v_reg);
+}
 
 // The law and C1 of one rail along the track (scenario.py, AdhesionProfile): sections by
 // position (bounds[0] = -inf) and C1 steps by time (times[0] = -inf).
@@ -356,74 +347,46 @@ double resistance_slope(double speed) {
     return C.f_roll / C.v_eps * sech2 + 2.0 * C.c_air * std::abs(speed);
 }
 
-// The analytic Jacobian −∂f/∂q_t · f_qt (coupling.py, ``jacobian`` of coupling_functions and
-// of _transient_functions): the same entries, the same operations in the same order, written
-// into ``jac`` (size × size, row-major, zeroed by the caller). The forces depend on q only
-// through the piecewise constant track sections: no f_q term.
+// The analytic Jacobian −∂f/∂q_t · f_qt (coupling.py, ``jacobian`` of coupling_functions):
+// the kernel's rates of each contact placed as there, the same operations in the same order,
+// written into ``jac`` (size × size, row-major, zeroed by the caller). The forces depend on q
+// only through the piecewise constant track sections: no f_q term.
 void jacobian_into(double t, const std::vector<double>& q, const std::vector<double>& q_t,
                    double f_qt, double* jac) {
     ++C.jacobians;
     const int n = C.size, iv = C.vehicle;
-    const bool hold = C.hold;
+    const bool hold = C.hold, tr = C.transient;
     double speed = hold ? C.v0 : q_t[iv];
     if (t != C.stamp) refresh(t, hold ? C.v0 * t : q[iv]);
-    double r = C.r, dsum = 0.0;
+    double r = C.r, dsum = 0.0, fr = f_qt * r;
     auto at = [jac, n](int row, int col) -> double& { return jac[row * n + col]; };
-    if (C.transient) {
-        double v_reg = std::sqrt(speed * speed + C.vmin2);
-        double dvreg = speed / v_reg;  // ∂V_reg/∂V
-        double k_ = f_qt, kr = f_qt * r, kv = f_qt * C.scale;
-        for (std::size_t k = 0; k < C.contacts.size(); ++k) {
-            const Contact& ct = C.contacts[k];
-            const Law& L = C.laws[C.law_of[k]];
-            int i = ct.wheel, c = ct.creep;
-            double xi = q_t[c], f_xi, f_w;
-            if (C.loaded) {  // coupling.py _loaded: λ F(κ ξ, w)
-                double lam = ct.lam, kap = ct.kap, g_xi, g_w;
-                L.creep_slopes(kap * xi, v_reg * xi, C.c1s[k], g_xi, g_w);
-                f_xi = lam * kap * g_xi, f_w = lam * g_w;
-            } else {
-                L.creep_slopes(xi, v_reg * xi, C.c1s[k], f_xi, f_w);
-            }
-            // F = F(ξ, V_reg ξ): total derivatives in ξ and in V (through V_reg)
-            double d_xi = f_xi + f_w * v_reg;
-            at(i, c) = kr * d_xi;
-            at(c, i) = -kv * r;
-            at(c, c) = kv * v_reg;
-            if (!hold) {
-                double d_v = f_w * xi * dvreg;
-                at(i, iv) = kr * d_v;
-                at(iv, c) = -k_ * d_xi;
-                at(c, iv) = kv * (1.0 + dvreg * xi);
-                dsum += d_v;
-            }
-        }
-        if (!hold) at(iv, iv) = -k_ * (dsum - resistance_slope(speed));
-        return;
-    }
-    double r2 = r * r, fr = f_qt * r;
+    // the wheel row's and the vehicle row's factors on F_x: r ∂x/∂q_t and ∂x/∂q_t
+    double k_wheel = tr ? fr : f_qt * (r * r), k_vehicle = tr ? f_qt : fr;
     for (std::size_t k = 0; k < C.contacts.size(); ++k) {
         const Contact& ct = C.contacts[k];
         const Law& L = C.laws[C.law_of[k]];
-        int i = ct.wheel;
-        double w = q_t[i] * r - speed, f_w, f_v;
-        if (C.loaded) {  // coupling.py _loaded: (∂F/∂w, ∂F/∂V) of λ F(κ w / V_reg, w)
-            double lam = ct.lam, kap = ct.kap, g_xi, g_w;
-            double v_reg2 = speed * speed + L.vmin2;
-            double v_reg = std::sqrt(v_reg2);
-            double s = w / v_reg;
-            L.creep_slopes(kap * s, w, C.c1s[k], g_xi, g_w);
-            f_w = lam * (kap * g_xi / v_reg + g_w);
-            f_v = -lam * kap * g_xi * s * speed / v_reg2;
-        } else {
-            L.steady_slopes(w, speed, C.c1s[k], f_w, f_v);
-        }
-        at(i, i) = f_qt * r2 * f_w;
+        int i = ct.wheel, u = tr ? ct.creep : ct.wheel;
+        double f_x, f_v;
+        if (tr)
+            creep_rates(L, q_t[u], speed, C.c1s[k], ct.lam, ct.kap, f_x, f_v);
+        else
+            steady_rates(L, q_t[u] * r - speed, speed, C.c1s[k], ct.lam, ct.kap, f_x, f_v);
+        at(i, u) = k_wheel * f_x;
         if (!hold) {
-            double d = f_v - f_w;  // d/dV at fixed ω (w = ω r − V)
+            double d = tr ? f_v : f_v - f_x;  // d/dV at fixed q_t[u] (w = ω r − V)
             at(i, iv) = fr * d;
-            at(iv, i) = -fr * f_w;
+            at(iv, u) = -k_vehicle * f_x;
             dsum += d;
+        }
+    }
+    if (tr) {  // the relaxation's rows (coupling.py, _relaxation_rows)
+        double v_reg = std::sqrt(speed * speed + C.vmin2);
+        double dvreg = speed / v_reg;  // ∂V_reg/∂V
+        double kv = f_qt * C.scale;
+        for (const Contact& ct : C.contacts) {
+            at(ct.creep, ct.wheel) = -kv * r;
+            at(ct.creep, ct.creep) = kv * v_reg;
+            if (!hold) at(ct.creep, iv) = kv * (1.0 + dvreg * q_t[ct.creep]);
         }
     }
     if (!hold) at(iv, iv) = -f_qt * (dsum - resistance_slope(speed));
