@@ -68,6 +68,7 @@ from torsim.model.kernel import DIRECTLY_DRIVEN, INDIRECTLY_DRIVEN, contact_kern
 from torsim.model.resistance import V_EPS
 from torsim.scenario import AdhesionProfile
 
+
 class CreepRelaxation(NamedTuple):
     """Transient creep of every wheel: σ ξ' + V_reg ξ = w, V_reg = √(V² + v_min²)."""
 

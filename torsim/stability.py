@@ -75,9 +75,6 @@ import pandas as pd
 import scipy.linalg
 from scipy.optimize import linear_sum_assignment
 
-from torsim.model import vehicle_modes as vm
-from torsim.model.contact import adhesion_maximum as search_adhesion_maximum
-from torsim.model.contact import contact_patch, regularised_speed, resolve_condition
 from torsim.coupling import (
     CouplingLayout,
     CreepRelaxation,
@@ -86,6 +83,9 @@ from torsim.coupling import (
     coupling_functions,
     coupling_layout,
 )
+from torsim.model import vehicle_modes as vm
+from torsim.model.contact import adhesion_maximum as search_adhesion_maximum
+from torsim.model.contact import contact_patch, regularised_speed, resolve_condition
 from torsim.model.kernel import creep_rates, side_wheels
 from torsim.model.laws import (
     ContactLaw,

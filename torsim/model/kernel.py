@@ -129,5 +129,3 @@ def contact_kernel(law: Any, transient: bool, lams: list, kaps: list | None, k: 
         return steady_rates(creep_slopes, w, v, c1, lams[k], kaps[k], vmin2)
 
     return steady_force, steady_loaded_rates
-
-

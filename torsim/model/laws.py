@@ -41,7 +41,6 @@ so no module of a law imports this one: no import cycle.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
