@@ -157,7 +157,7 @@ def test_coupling_jacobian_is_the_central_difference_of_its_forces(vehicle, law,
             if compiled is not None:
                 ext = native.module()
                 got = -np.asarray(ext.jacobian(t, q, q_t.tolist(), 1.0))
-                fd_c, _, _ = _central(lambda x, t=t: ext.forces(t, q, x.tolist()), q_t, h)
+                fd_c, _, _ = _central(lambda x, t=t, e=ext: e.forces(t, q, x.tolist()), q_t, h)
                 _assert_close(got, fd_c, h, peak, f"compiled Jacobian, state {sample}")
     finally:
         if compiled is not None:
