@@ -179,11 +179,12 @@ def _contact_rhs(vehicle, law, point, sigma, hold, x):
     forces = np.empty(n_c)
     if sigma is None:
         for k in range(n_c):
-            forces[k] = ScaledLaw(law, point.factors[k]).force(omega[k] * r - speed, speed)
+            lam = point.factors.flat[k]  # contact k = 2 × wheelset + side
+            forces[k] = ScaledLaw(law, lam).force(omega[k] * r - speed, speed)
     else:
         xi = x[n_c + (0 if hold else 1) :]
         v_reg = regularised_speed(speed, law.v_min)
-        lam = point.factors
+        lam = point.factors.ravel()
         forces = lam * law.creep_force_array(lam ** (-1.0 / 3.0) * xi, v_reg * xi, 1.0)
     out = [-r * forces / inertia]
     if not hold:

@@ -154,7 +154,7 @@ def test_whole_vehicle_state_matrix_matches_exudyn(loco, hold):
         a, _ = state_matrix(loco, law, V20, slip, control=False, hold_speed=hold, point=point)
         end = state_index(loco, hold, False).motor[0]  # the PT2s decouple in open loop
         ours = scipy.linalg.eigvals(a[:end, :end])
-        slopes = _fd_slopes(law, point.factors, slip, V20)
+        slopes = _fd_slopes(law, point.factors.ravel(), slip, V20)
         theirs = exudyn_vehicle_eigenvalues(loco, V20, slopes, hold)
         if not hold:  # the vehicle position: one more zero eigenvalue in Exudyn
             theirs = np.delete(theirs, np.argmin(np.abs(theirs)))
@@ -172,7 +172,7 @@ def test_operating_point_loads_are_the_pitch_balance(loco):
     train = loco.train
     for hold in (True, False):
         p = operating_point(loco, law, V20, 0.2, hold)
-        traction = p.forces[0::2] + p.forces[1::2]
+        traction = p.forces.sum(axis=1)  # per wheelset: its two sides
         per_axle = resistance_force(V20, *resistance_coefficients(train))
         accel = 0.0 if hold else (traction.sum() - 4 * per_axle) / (4 * train.mass_per_axle)
         z = drawbar_pull(traction.sum(), accel, loco.layout, train.mass, per_axle * 4)
@@ -180,8 +180,9 @@ def test_operating_point_loads_are_the_pitch_balance(loco):
         np.testing.assert_allclose(p.loads, expected, rtol=1e-9)
         assert p.acceleration == pytest.approx(accel, rel=1e-9, abs=1e-12)
         assert p.loads.sum() == pytest.approx(loco.layout.static_loads.sum(), rel=1e-12)
-        for k, lam in enumerate(p.factors):
-            assert p.forces[k] == pytest.approx(ScaledLaw(law, lam).force(0.2, V20), rel=1e-12)
+        for (j, side), lam in np.ndenumerate(p.factors):
+            want = ScaledLaw(law, lam).force(0.2, V20)
+            assert p.forces[j, side] == pytest.approx(want, rel=1e-12)
         assert np.argmin(p.loads) == 0 and p.loads[0] < p.loads[1] and p.loads[2] < p.loads[3]
 
 

@@ -86,7 +86,7 @@ from torsim.coupling import (
 from torsim.model import vehicle_modes as vm
 from torsim.model.contact import adhesion_maximum as search_adhesion_maximum
 from torsim.model.contact import contact_patch, regularised_speed, resolve_condition
-from torsim.model.kernel import creep_rates, side_wheels
+from torsim.model.kernel import DIRECTLY_DRIVEN, SIDES, creep_rates, side_wheels
 from torsim.model.laws import (
     ContactLaw,
     ContactLawFactory,
@@ -177,14 +177,16 @@ def state_index(vehicle: Vehicle, hold_speed: bool, transient: bool) -> StateInd
 
 @dataclass(frozen=True)
 class OperatingPoint:
-    """The steady point a vehicle is linearised about (module docstring: one slip velocity)."""
+    """The steady point a vehicle is linearised about (module docstring: one slip velocity).
+    Per contact: arrays indexed by (wheelset, side) — side 0 the directly driven wheel
+    (``kernel.SIDES``), contact k = 2 × wheelset + side in the flat order of the coupling."""
 
     speed: float  # V [m/s]
     slip: float  # w0 of every wheel [m/s]
     loads: np.ndarray  # Q of each wheel, per wheelset [N]
-    factors: np.ndarray  # λ = Q / Q0 per contact [-] (Q0: the law's patch load)
-    forces: np.ndarray  # F per contact [N]
-    slopes: np.ndarray  # ∂F/∂w per contact at its load [N s/m] (laws.contact_forces)
+    factors: np.ndarray  # λ = Q / Q0 per (wheelset, side) [-] (Q0: the law's patch load)
+    forces: np.ndarray  # F per (wheelset, side) [N]
+    slopes: np.ndarray  # ∂F/∂w per (wheelset, side) at its load [N s/m] (laws.contact_forces)
     acceleration: float  # of the vehicle [m/s²] (0 with a held speed)
 
 
@@ -245,17 +247,16 @@ def operating_point(
     load moves by ≲ 20 % of a force's share, so each step shrinks the error ~5-fold)."""
     ws = vehicle_wheelsets(vehicle)
     q0 = law.patch.load
-    w = np.full(2 * ws.count, float(slip))
+    w = np.full((ws.count, len(SIDES)), float(slip))  # (wheelset, side)
 
     def traction(loads):
-        forces = contact_forces(law, w, speed, 1.0, np.repeat(loads / q0, 2))[0]
-        return forces[0::2] + forces[1::2]
+        return contact_forces(law, w, speed, 1.0, (loads / q0)[:, None])[0].sum(axis=1)
 
     lifted = f"at w0 = {slip:g} m/s the traction lifts a wheelset off the rail (load transfer)"
     loads, accel = _fixed_point_loads(
         vehicle, ws, np.asarray(ws.loads, dtype=float), traction, speed, hold_speed, 1e-13, lifted
     )
-    factors = np.repeat(loads / q0, 2)
+    factors = np.broadcast_to((loads / q0)[:, None], w.shape).copy()
     forces, slopes, _ = contact_forces(law, w, speed, 1.0, factors)
     return OperatingPoint(speed, float(slip), loads, factors, forces, slopes, float(accel))
 
@@ -278,7 +279,8 @@ def contact_jacobian(
     loads = None
     if not (point.factors == 1.0).all():  # else the law itself: also a law without creep form
         loads = WheelLoads(2 * ws.count)
-        loads.set(np.repeat(point.loads, 2).tolist(), [law.patch.load] * (2 * ws.count))
+        per_contact = np.repeat(point.loads, len(SIDES)).tolist()  # λ = Q / Q0 as point.factors
+        loads.set(per_contact, [law.patch.load] * len(per_contact))
     creep = CreepRelaxation(relaxation_length, 1.0, law.v_min) if transient else None
     per_axle = resistance_coefficients(vehicle.train)
     functions = coupling_functions(
@@ -480,7 +482,7 @@ def stability_map(
             if single:  # the law at the static load (one wheelset, no load transfer)
                 mu, slope = law.force(w, speed) / patch.load, law.fast_slopes(w, speed, 1.0)[0]
             else:
-                mu, slope = point.forces / np.repeat(point.loads, 2), point.slopes
+                mu, slope = point.forces / point.loads[:, None], point.slopes
             for m, (lam_e, shape, mac) in tracked.items():
                 mag = abs(lam_e)
                 row = {
@@ -493,8 +495,8 @@ def stability_map(
                     "growth_rate": lam_e.real,
                     "mac": mac,
                     "axle_energy_share": shares[m],
-                    "mu": mu if single else float(mu[2 * owner[m]]),
-                    "slope": slope if single else float(slope[2 * owner[m]]),
+                    "mu": mu if single else float(mu[owner[m], DIRECTLY_DRIVEN]),
+                    "slope": slope if single else float(slope[owner[m], DIRECTLY_DRIVEN]),
                 }
                 if not single:
                     j = owner[m]

@@ -309,23 +309,22 @@ def contact_forces(
     """
     import numpy as np
 
-    w = np.asarray(slip_velocity, dtype=float)
-    flat = np.atleast_1d(w).ravel()
-    size = flat.size
-    c1s, lams = _load_factors(c1, size), _load_factors(load_factor, size)
+    w = np.atleast_1d(np.asarray(slip_velocity, dtype=float))
+    flat = w.ravel()
+    c1s, lams = _broadcast(c1, w.shape), _broadcast(load_factor, w.shape)
     kaps = [lam ** (-1.0 / 3.0) for lam in lams]
-    out = np.empty((3, size))
+    out = np.empty((3, flat.size))
     if any(lam != 1.0 for lam in lams):
         require_transient(law, type(law).__name__)  # the load scaling needs the creep form
     for k, (wk, ck) in enumerate(zip(flat.tolist(), c1s, strict=True)):
         force, rates = contact_kernel(law, False, lams, None if lams[k] == 1.0 else kaps, k)
         out[0, k] = force(wk, speed, ck)
         out[1, k], out[2, k] = rates(wk, speed, ck)
-    shape = w.shape if w.ndim else (1,)
-    return out[0].reshape(shape), out[1].reshape(shape), out[2].reshape(shape)
+    return out[0].reshape(w.shape), out[1].reshape(w.shape), out[2].reshape(w.shape)
 
 
-def _load_factors(load_factor: Any, size: int) -> list[float]:
+def _broadcast(value: Any, shape: tuple) -> list[float]:
+    """``value`` broadcast to ``shape`` (per contact), flat."""
     import numpy as np
 
-    return np.broadcast_to(np.asarray(load_factor, dtype=float).ravel(), (size,)).tolist()
+    return np.broadcast_to(np.asarray(value, dtype=float), shape).ravel().tolist()
