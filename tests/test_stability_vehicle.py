@@ -138,7 +138,7 @@ def test_kernel_is_the_simulations_load_scaled_law(loco):
     np.testing.assert_allclose(np.column_stack([f_w, f_v]), _fd_slopes(law, lam, 0.3, V20), 1e-6)
     xi = 0.3 / np.hypot(V20, law.v_min)
     lams, kaps = lam.tolist(), (lam ** (-1.0 / 3.0)).tolist()
-    g = [contact_kernel(law, True, lams, kaps, k)[0](xi, 0.3, 1.0) for k in range(3)]
+    g = [contact_kernel(law, True, (lams, kaps), k)[0](xi, 0.3, 1.0) for k in range(3)]
     np.testing.assert_allclose(g, f, rtol=1e-12)  # the steady state of transient creep
 
 

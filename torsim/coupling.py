@@ -36,14 +36,16 @@ of the wheel rows: the coupling terms r C (wheel → creep) and r ∂F/∂ξ (cr
 of one size, which keeps Newton's residual norm balanced.
 
 The Jacobian −∂f/∂q_t is analytic (the forces depend on q only through the piecewise constant
-track sections), so Newton needs no numerical differentiation. Its entries per contact k, with
-F_w = ∂F/∂w, F_V = ∂F/∂V (steady law) and i = wheel[k], v = the vehicle coordinate:
+track sections), so Newton needs no numerical differentiation. Each contact's derivatives come
+from the one contact kernel (torsim/model/kernel.py: the law's creep slopes composed once,
+for both the steady and the transient contact); one loop places them. Its entries per contact
+k, with F_w = ∂F/∂w, F_V = ∂F/∂V (steady law) and i = wheel[k], v = the vehicle coordinate:
 
     J[i][i] = r² F_w,   J[i][v] = r (F_V − F_w),   J[v][i] = −r F_w,
     J[v][v] = −Σ_k (F_V − F_w) + N ∂F_res/∂V                     (each times Exudyn's f_qt)
 
-and with transient creep (c = creep[k], F_ξ, F_w the law's creep slopes, V_reg = √(V² + v_min²))
-the wheel rows couple to the creep velocity instead (see ``_transient_functions``).
+and with transient creep (c = creep[k], V_reg = √(V² + v_min²)) the wheel rows couple to the
+creep velocity instead, with the kernel's dF/dξ and ∂F/∂V at fixed ξ (``coupling_functions``).
 Summation order: contacts in table order, starting from 0.0 — for N = 1 the same floating-point
 operations as the former two-wheel functions (bit-identical results).
 
@@ -199,7 +201,7 @@ class ScaledLaw:
 
 
 def _step_cache(
-    profiles: Sequence[AdhesionProfile],
+    profiles: Sequence[AdhesionProfile | UniformRail],
     table: ContactTable,
     motor_torques,
     transient: bool,
@@ -220,12 +222,12 @@ def _step_cache(
     forces, slope_fns, c1s = [None] * n_contacts, [None] * n_contacts, [0.0] * n_contacts
     scaled: dict = {}
 
-    lams, kaps = (None, None) if loads is None else (loads.factor, loads.creep_factor)
+    factors = None if loads is None else (loads.factor, loads.creep_factor)
 
     def closures(law, k: int):
         key = (id(law), -1 if loads is None else k)
         if key not in scaled:
-            scaled[key] = contact_kernel(law, transient, lams, kaps, k)
+            scaled[key] = contact_kernel(law, transient, factors, k)
         return scaled[key]
 
     def laws(t: float, x: float) -> None:
@@ -263,7 +265,7 @@ def _resistance_slope(resistance, speed: float) -> float:
 
 def coupling_functions(
     radius: float,
-    profile: AdhesionProfile | Sequence[AdhesionProfile],
+    profile: AdhesionProfile | Sequence[AdhesionProfile | UniformRail],
     motor_torques: Sequence[Callable[[float], float]],
     resistance: tuple[float, float, float],
     layout: CouplingLayout,

@@ -7,8 +7,9 @@ and optionally the slip control's rotation-speed P loop — is linearised about 
 operating point and its eigenvalues λ give, per mode, the damped frequency Im λ / 2π and the
 damping ratio ζ = −Re λ / |λ|.
 
-Linearised contact: δF_j = ∂F/∂w (r δω_j − δV) + ∂F/∂V δV (the analytic slopes
-``fast_slopes`` of the contact law — ``contact.law`` or a factory, torsim/model/laws.py).
+Linearised contact: δF_j = ∂F/∂w (r δω_j − δV) + ∂F/∂V δV — taken from the simulation's own
+coupling Jacobian at the operating point (:func:`contact_jacobian`: the one contact kernel,
+torsim/model/kernel.py, of the law ``contact.law`` or a factory), divided by the masses.
 Beyond the adhesion maximum ∂F/∂w < 0: the contact then acts on each wheel as a negative
 damper r²·|∂F/∂w| — the mechanism of the article's torsional vibration. A law without a
 falling branch (FASTSIM, Kalker's linear law) never gives ∂F/∂w < 0: its map stays stable.
@@ -281,13 +282,15 @@ def contact_jacobian(
         loads = WheelLoads(2 * ws.count)
         per_contact = np.repeat(point.loads, len(SIDES)).tolist()  # λ = Q / Q0 as point.factors
         loads.set(per_contact, [law.patch.load] * len(per_contact))
-    creep = CreepRelaxation(relaxation_length, 1.0, law.v_min) if transient else None
-    per_axle = resistance_coefficients(vehicle.train)
+    creep = None
+    if relaxation_length is not None:
+        creep = CreepRelaxation(relaxation_length, 1.0, law.v_min)
+    f_roll, c_air, f_grade = resistance_coefficients(vehicle.train)  # per axle, N axles
     functions = coupling_functions(
         vehicle.wheel.radius,
         [UniformRail(law)],
         [lambda t: 0.0] * ws.count,
-        tuple(c * ws.count for c in per_axle),
+        (f_roll * ws.count, c_air * ws.count, f_grade * ws.count),
         layout,
         point.speed if hold_speed else None,
         creep,

@@ -94,24 +94,26 @@ def steady_slopes_of(creep_slopes: Slopes, v_min: float) -> Slopes:
     return fast_slopes
 
 
-def contact_kernel(law: Any, transient: bool, lams: list, kaps: list | None, k: int):
+def contact_kernel(law: Any, transient: bool, loads: tuple[list, list] | None, k: int):
     """(force, rates) of contact ``k`` for the coupling's user functions, math only.
 
     Steady: ``force(w, V, C1)`` [N], ``rates(w, V, C1)`` = (∂F/∂w, ∂F/∂V); transient:
-    ``force(ξ, V_reg ξ, C1)`` [N], ``rates(ξ, V, C1)`` = (dF/dξ, ∂F/∂V at fixed ξ). ``lams``,
-    ``kaps``: the lists of every contact's λ and κ (``WheelLoads``, read at each call: they
-    change between steps), or ``kaps`` None for the laws at their static load — then the
-    law's own ``fast_force``/``fast_slopes`` (a law of one's own without a creep form)."""
-    if kaps is None and not transient:
+    ``force(ξ, V_reg ξ, C1)`` [N], ``rates(ξ, V, C1)`` = (dF/dξ, ∂F/∂V at fixed ξ).
+    ``loads``: (λ, κ), the lists of every contact's load factors (``WheelLoads``, read at each
+    call: they change between steps), or None for the law at its static load — then, steady,
+    the law's own ``fast_force``/``fast_slopes`` (also a law of one's own without a creep
+    form). The creep form is checked by the caller (``laws.require_transient``)."""
+    if loads is None and not transient:
         return law.fast_force, law.fast_slopes
-    creep_force, creep_slopes = law.fast_creep_force, law.fast_creep_slopes  # checked by the caller
+    creep_force, creep_slopes = law.fast_creep_force, law.fast_creep_slopes
     vmin2, sqrt = law.v_min * law.v_min, math.sqrt
-    if kaps is None:  # transient at the static load
+    if loads is None:  # transient at the static load
 
         def rates(xi, v, c1):
             return creep_rates(creep_slopes, xi, v, c1, 1.0, 1.0, vmin2)
 
         return creep_force, rates
+    lams, kaps = loads
     if transient:
 
         def force(xi, w, c1):

@@ -317,7 +317,7 @@ def contact_forces(
     if any(lam != 1.0 for lam in lams):
         require_transient(law, type(law).__name__)  # the load scaling needs the creep form
     for k, (wk, ck) in enumerate(zip(flat.tolist(), c1s, strict=True)):
-        force, rates = contact_kernel(law, False, lams, None if lams[k] == 1.0 else kaps, k)
+        force, rates = contact_kernel(law, False, None if lams[k] == 1.0 else (lams, kaps), k)
         out[0, k] = force(wk, speed, ck)
         out[1, k], out[2, k] = rates(wk, speed, ck)
     return out[0].reshape(w.shape), out[1].reshape(w.shape), out[2].reshape(w.shape)
