@@ -99,6 +99,7 @@ from torsim.model.laws import (
 from torsim.model.modal import axle_energy_share
 from torsim.model.parameters import Vehicle
 from torsim.model.resistance import resistance_coefficients, resistance_force
+from torsim.scenario import WHEELS
 from torsim.wheelsets import Wheelsets, vehicle_wheelsets
 
 OPERATING_POINT = (
@@ -156,10 +157,10 @@ def state_index(vehicle: Vehicle, hold_speed: bool, transient: bool) -> StateInd
     name = [c.inertia if single else c.label for c in coords]
     labels = [f"phi:{x}" for x in name] + [f"omega:{x}" for x in name]
     labels += [] if hold_speed else ["V"]
-    if transient:
-        sides = ("right", "left")
+    if transient:  # contact k = 2 × wheelset + side; the side's name as the TOML writes it
+        side_name = [WHEELS[k % len(SIDES)] for k in range(len(wheel))]
         labels += [
-            f"xi:{sides[k % 2]}" if single else f"xi:{trains[contact_ws[k]][0]}.{sides[k % 2]}"
+            f"xi:{side_name[k]}" if single else f"xi:{trains[contact_ws[k]][0]}.{side_name[k]}"
             for k in range(len(wheel))
         ]
     labels += ["M", "dM"] if single else [f"{x}:{w}" for w, _, _ in trains for x in ("M", "dM")]
