@@ -1,4 +1,4 @@
-"""The one contact kernel (torsim/model/kernel.py): every entry of the coupling's Jacobian —
+"""The one contact kernel (torsim/model/contact/kernel.py): every entry of the coupling's Jacobian —
 Python and compiled — and of the stability map's state matrix against central differences of
 the force, for every built-in law, steady and transient creep, one and four wheelsets, a moving
 and a held vehicle; and the stability map and the coupling's Jacobian taking their derivatives
@@ -21,19 +21,7 @@ import math
 import numpy as np
 import pytest
 
-from torsim import native
-from torsim.coupling import ScaledLaw, coupling_layout
-from torsim.model import kernel
-from torsim.model import vehicle_modes as vm
-from torsim.model.contact import PolachLaw, regularised_speed
-from torsim.model.creep_laws import CreepageLaw
-from torsim.model.laws import register_contact_law
-from torsim.model.parameters import load_vehicle
-from torsim.model.resistance import resistance_coefficients, resistance_force
-from torsim.native.coupling import NativeCoupling
-from torsim.scenario import load_scenario
-from torsim.simulation import Simulation
-from torsim.stability import (
+from torsim.analysis.stability import (
     contact_jacobian,
     critical_slip,
     operating_point,
@@ -42,6 +30,18 @@ from torsim.stability import (
     state_matrix,
     vehicle_law,
 )
+from torsim.config.parameters import load_vehicle
+from torsim.config.scenario import load_scenario
+from torsim.model import kernel
+from torsim.model import vehicle_modes as vm
+from torsim.model.contact.creep_laws import CreepageLaw
+from torsim.model.contact.laws import register_contact_law
+from torsim.model.contact.patch import PolachLaw, regularised_speed
+from torsim.model.resistance import resistance_coefficients, resistance_force
+from torsim.run import native
+from torsim.run.coupling import ScaledLaw, coupling_layout
+from torsim.run.native.coupling import NativeCoupling
+from torsim.run.simulation import Simulation
 
 EPS = np.finfo(float).eps
 REL = 1e-6
