@@ -32,8 +32,8 @@ from torsim.analysis.stability import (
 )
 from torsim.config.parameters import load_vehicle
 from torsim.config.scenario import load_scenario
-from torsim.model import kernel
 from torsim.model import vehicle_modes as vm
+from torsim.model.contact import kernel
 from torsim.model.contact.creep_laws import CreepageLaw
 from torsim.model.contact.laws import register_contact_law
 from torsim.model.contact.patch import PolachLaw, regularised_speed
