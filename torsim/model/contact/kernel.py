@@ -2,7 +2,7 @@
 Jacobian and the stability map's state matrix need, composed once from the contact law's own
 creep pair.
 
-What a law writes (torsim/model/contact/laws.py, ``TransientContactLaw``): its force from a creepage
+What a law writes (model/contact/laws.py, ``TransientContactLaw``): its force from a creepage
 F(ξ, w, C1) — ξ [-] the creepage, w [m/s] the slip velocity that sets μ (Polach's falling
 friction C3), C1 [-] the rail's factor — and that force's two partial derivatives
 (∂F/∂ξ [N], ∂F/∂w at fixed ξ [N s/m]). Nothing else of a law is differentiated by hand.
@@ -21,8 +21,8 @@ one loop for both compositions; the stability map's state matrix is that Jacobia
 the masses (analysis/stability.py); a built-in law's ``fast_slopes`` is :func:`steady_rates`
 at λ = κ = 1 (:func:`steady_slopes_of`).
 
-Why this and not the C++ kernel as the one source (design, docs/internals.md "One kernel per
-contact law"): a contact law of one's own is Python and must run everywhere, and the built-in
+Why this and not the C++ kernel as the one source (docs/contact.md, "One kernel per contact
+law"): a contact law of one's own is Python and must run everywhere, and the built-in
 laws must run without a compiler (the Python coupling is the fallback), so the Python kernel
 has to exist in any case; making it the source and the compiled coupling
 (native/_coupling.cpp) its transcription — the same operations in the same order, held bit for
