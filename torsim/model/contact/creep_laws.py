@@ -3,7 +3,7 @@ linear law and FASTSIM (tabulated). Each satisfies :class:`torsim.model.contact.
 including the creepage-state pair of transient creep.
 
 Common to all: slip velocity w = ω r − V [m/s], creepage s = w / V_reg with
-V_reg = √(V² + v_min²) (the regularisation of model/contact.py), force F [N] positive in
+V_reg = √(V² + v_min²) (the regularisation of model/contact/patch.py), force F [N] positive in
 traction, C1 [-] the scenario's factor on μ. Kalker's coefficients are reduced by Polach's
 initial factor (kA + kS)/2 of the rail's condition, so that every law has the condition's
 initial slope C = (kA + kS)/2 · G a b c11 (as in ``torsim contact curves``, article Fig. 5).
@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from torsim.errors import TorsimInputError
+from torsim.model.contact.kernel import steady_slopes_of
 from torsim.model.contact.patch import AdhesionCondition, ContactPatch, fastsim_force
 
 if TYPE_CHECKING:  # imported where FASTSIM's table is made: ~30 ms of every run's start else
@@ -69,22 +70,15 @@ class CreepageLaw:
     # --------------------------------------------------------------- derived
 
     def _make_steady(self):
-        """fast_force(w, V, C1) and fast_slopes(w, V, C1) from the creepage pair, with
-        ∂s/∂w = 1/V_reg and ∂s/∂V = −s V / V_reg²."""
+        """fast_force(w, V, C1) and fast_slopes(w, V, C1) from the creepage pair: F(w / V_reg,
+        w, C1) and the kernel's chain rule (torsim/model/contact/kernel.py, ``steady_rates``)."""
         vmin2, sqrt = self.v_min * self.v_min, math.sqrt
-        force, slopes = self.creep_force, self.creep_slopes
+        force = self.creep_force
 
         def fast_force(w: float, v: float, c1: float = 1.0) -> float:
             return force(w / sqrt(v * v + vmin2), w, c1)
 
-        def fast_slopes(w: float, v: float, c1: float = 1.0) -> tuple[float, float]:
-            v_reg2 = v * v + vmin2
-            v_reg = sqrt(v_reg2)
-            s = w / v_reg
-            f_s, f_w = slopes(s, w, c1)
-            return f_s / v_reg + f_w, -f_s * s * v / v_reg2
-
-        return fast_force, fast_slopes
+        return fast_force, steady_slopes_of(self.creep_slopes, self.v_min)
 
     def force(self, slip_velocity: float, speed: float, c1: float = 1.0) -> float:
         """F [N] (scalar) at slip velocity w and vehicle speed V [m/s]."""
@@ -121,18 +115,13 @@ class KalkerLinearLaw(CreepageLaw):
     def __init__(self, patch: ContactPatch, condition: AdhesionCondition, v_min: float = 0.1):
         self.condition = condition
         self.stiffness = initial_reduction(condition) * patch.kalker_stiffness  # C [N]
-        super().__init__(patch, v_min)
+        super().__init__(patch, v_min)  # fast_slopes: the kernel's, from creep_slopes below
         stiffness, vmin2, sqrt = self.stiffness, v_min * v_min, math.sqrt
 
         def fast_force(w: float, v: float, c1: float = 1.0) -> float:
             return stiffness * w / sqrt(v * v + vmin2)
 
-        def fast_slopes(w: float, v: float, c1: float = 1.0) -> tuple[float, float]:
-            v_reg2 = v * v + vmin2
-            v_reg = sqrt(v_reg2)
-            return stiffness / v_reg, -stiffness * w * v / (v_reg2 * v_reg)
-
-        self.fast_force, self.fast_slopes = fast_force, fast_slopes
+        self.fast_force = fast_force
 
     def creep_force(self, s: float, w: float, c1: float = 1.0) -> float:
         return self.stiffness * s
@@ -183,7 +172,7 @@ def fastsim_table(patch: ContactPatch, grid: int, pressure: str) -> PchipInterpo
 
 
 class FastsimLaw(CreepageLaw):
-    """Kalker's FASTSIM (model/contact.py, ``fastsim_force``) as a contact law for the time
+    """Kalker's FASTSIM (model/contact/patch.py, ``fastsim_force``) as a contact law for the time
     simulation: F = μ Q φ(C s / (μ Q)), μ = μ0 · C1, C = (kA + kS)/2 · G a b c11.
 
     FASTSIM per call marches a grid² patch (24² elements: ~0.1 ms in numpy) — far too slow for
@@ -269,13 +258,7 @@ class FastsimLaw(CreepageLaw):
         def fast_force(w: float, v: float, c1: float = 1.0) -> float:
             return creep_force(w / sqrt(v * v + vmin2), w, c1)
 
-        def fast_slopes(w: float, v: float, c1: float = 1.0) -> tuple[float, float]:
-            v_reg2 = v * v + vmin2
-            v_reg = sqrt(v_reg2)
-            s = w / v_reg
-            f_s = creep_slopes(s, w, c1)[0]
-            return f_s / v_reg, -f_s * s * v / v_reg2
-
+        fast_slopes = steady_slopes_of(creep_slopes, self.v_min)  # the kernel's chain rule
         return fast_force, fast_slopes, creep_force, creep_slopes
 
     def creep_force(self, s: float, w: float = 0.0, c1: float = 1.0) -> float:

@@ -1,7 +1,7 @@
 """Contact laws as plug-ins: what a law must provide, and the registry that builds one by name.
 
 A contact law turns a wheel's slip into its tangential force. The coupling (Exudyn's user
-functions, run/coupling.py), its analytic Jacobian, the stability map (torsim/analysis/stability.py)
+functions, run/coupling.py), its analytic Jacobian, the stability map (analysis/stability.py)
 and the post-processing (simulation.py, analysis.py) all use one law object per wheel and rail
 condition through :class:`ContactLaw`; the built-ins are
 
@@ -41,11 +41,11 @@ so no module of a law imports this one: no import cycle.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 from torsim.errors import TorsimInputError
+from torsim.model.contact.kernel import contact_kernel
 from torsim.plugins.registry import CONTACT_LAW_REGISTRY
 
 if TYPE_CHECKING:  # for the annotations only
@@ -252,22 +252,16 @@ def _kalker(patch: ContactPatch, condition: AdhesionCondition, contact: Contact)
 # declared by name in torsim/plugins/registry.py (imported from there on first use)
 
 
-# ----------------------------------------------------------------------------- the kernel
-# The contact law per contact at its own normal load, in array form: what a linearisation of
-# the whole vehicle (analysis/stability.py) needs per contact, and the formulas the coupling's
-# per-step closures (coupling._loaded) evaluate one contact at a time.
-
-
-def _load_factors(load_factor: Any, size: int) -> list[float]:
-    import numpy as np
-
-    return np.broadcast_to(np.asarray(load_factor, dtype=float), (size,)).tolist()
+# ----------------------------------------------------------------------------- arrays
+# The steady contacts at their loads as arrays (the stability map's operating point), through
+# the one kernel per contact (torsim/model/contact/kernel.py).
 
 
 def contact_forces(
     law: ContactLaw, slip_velocity: Any, speed: float, c1: Any = 1.0, load_factor: Any = 1.0
 ) -> tuple[Any, Any, Any]:
-    """The steady law per contact at its load: F, ∂F/∂w, ∂F/∂V, each an array over contacts.
+    """The steady contacts at their loads: F, ∂F/∂w, ∂F/∂V, each an array over contacts —
+    :func:`contact_kernel` per contact.
 
     Parameters
     ----------
@@ -285,63 +279,33 @@ def contact_forces(
     Returns
     -------
     tuple of numpy.ndarray
-        F [N], ∂F/∂w [N s/m], ∂F/∂V at fixed w [N s/m].
+        F [N], ∂F/∂w [N s/m], ∂F/∂V at fixed w [N s/m], shaped as ``slip_velocity``.
 
     Notes
     -----
     λ = 1: the law's own ``fast_force``/``fast_slopes`` (bit for bit what a single wheelset
-    gets). λ ≠ 1: Hertz's patch grows as Q^(1/3) at a fixed a/b, the creep stiffness as
-    Q^(2/3), the saturation μ Q as Q (Johnson, Contact Mechanics, 1985, § 4.2; coupling.py's
-    ``WheelLoads``), so F(s, w; Q) = λ F(κ s, w; Q0), κ = λ^(−1/3), s = w / V_reg,
-    V_reg = √(V² + v_min²), through the law's creep form (``fast_creep_force``/``_slopes``)::
-
-        ∂F/∂w = λ (κ F_ξ / V_reg + F_w),   ∂F/∂V = −λ κ F_ξ s V / V_reg².
+    gets); λ ≠ 1 through the law's creep form (Hertz's patch grows as Q^(1/3) at a fixed a/b,
+    the creep stiffness as Q^(2/3), the saturation μ Q as Q: Johnson, Contact Mechanics, 1985,
+    § 4.2; coupling.py's ``WheelLoads``).
     """
     import numpy as np
 
     w = np.atleast_1d(np.asarray(slip_velocity, dtype=float))
-    size = w.size
-    c1s, lams = _load_factors(c1, size), _load_factors(load_factor, size)
-    out = np.empty((3, size))
-    for k, (wk, ck, lam) in enumerate(zip(w.tolist(), c1s, lams, strict=True)):
-        if lam == 1.0:
-            out[0, k] = law.fast_force(wk, speed, ck)
-            out[1, k], out[2, k] = law.fast_slopes(wk, speed, ck)
-            continue
-        creep = require_transient(law, type(law).__name__)
-        kap = lam ** (-1.0 / 3.0)
-        v_reg2 = speed * speed + law.v_min * law.v_min
-        v_reg = math.sqrt(v_reg2)
-        s = wk / v_reg
-        f_xi, f_w = creep.fast_creep_slopes(kap * s, wk, ck)
-        out[0, k] = lam * creep.fast_creep_force(kap * s, wk, ck)
-        out[1, k] = lam * (kap * f_xi / v_reg + f_w)
-        out[2, k] = -lam * kap * f_xi * s * speed / v_reg2
-    return out[0], out[1], out[2]
+    flat = w.ravel()
+    c1s, lams = _broadcast(c1, w.shape), _broadcast(load_factor, w.shape)
+    kaps = [lam ** (-1.0 / 3.0) for lam in lams]
+    out = np.empty((3, flat.size))
+    if any(lam != 1.0 for lam in lams):
+        require_transient(law, type(law).__name__)  # the load scaling needs the creep form
+    for k, (wk, ck) in enumerate(zip(flat.tolist(), c1s, strict=True)):
+        force, rates = contact_kernel(law, False, None if lams[k] == 1.0 else (lams, kaps), k)
+        out[0, k] = force(wk, speed, ck)
+        out[1, k], out[2, k] = rates(wk, speed, ck)
+    return out[0].reshape(w.shape), out[1].reshape(w.shape), out[2].reshape(w.shape)
 
 
-def contact_creep_forces(
-    law: ContactLaw, creepage: Any, slip_velocity: Any, c1: Any = 1.0, load_factor: Any = 1.0
-) -> tuple[Any, Any, Any]:
-    """The law per contact from its creepage state (transient creep) at its load: F, ∂F/∂ξ,
-    ∂F/∂w (w the patch's slip velocity V_reg ξ, at fixed ξ), arrays over contacts [N, N,
-    N s/m]. λ = 1: the law's ``fast_creep_*``; else F = λ F(κ ξ, w; Q0) as in
-    :func:`contact_forces`, so ∂F/∂ξ = λ κ F_ξ(κ ξ, w), ∂F/∂w = λ F_w(κ ξ, w)."""
+def _broadcast(value: Any, shape: tuple) -> list[float]:
+    """``value`` broadcast to ``shape`` (per contact), flat."""
     import numpy as np
 
-    creep = require_transient(law, type(law).__name__)
-    xi = np.atleast_1d(np.asarray(creepage, dtype=float))
-    size = xi.size
-    w = np.broadcast_to(np.asarray(slip_velocity, dtype=float), (size,)).tolist()
-    c1s, lams = _load_factors(c1, size), _load_factors(load_factor, size)
-    out = np.empty((3, size))
-    for k, (xk, wk, ck, lam) in enumerate(zip(xi.tolist(), w, c1s, lams, strict=True)):
-        if lam == 1.0:
-            out[0, k] = creep.fast_creep_force(xk, wk, ck)
-            out[1, k], out[2, k] = creep.fast_creep_slopes(xk, wk, ck)
-            continue
-        kap = lam ** (-1.0 / 3.0)
-        f_xi, f_w = creep.fast_creep_slopes(kap * xk, wk, ck)
-        out[0, k] = lam * creep.fast_creep_force(kap * xk, wk, ck)
-        out[1, k], out[2, k] = lam * kap * f_xi, lam * f_w
-    return out[0], out[1], out[2]
+    return np.broadcast_to(np.asarray(value, dtype=float), shape).ravel().tolist()
