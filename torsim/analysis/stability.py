@@ -90,6 +90,7 @@ from torsim.model.contact.laws import (
 )
 from torsim.model.contact.patch import adhesion_maximum as search_adhesion_maximum
 from torsim.model.contact.patch import contact_patch, regularised_speed, resolve_condition
+from torsim.model.contact.scaling import load_scaling
 from torsim.model.load_transfer import fixed_point
 from torsim.model.modal import axle_energy_share
 from torsim.model.resistance import resistance_coefficients, resistance_force
@@ -651,12 +652,12 @@ def wheelset_adhesion_maxima(
     v_reg = regularised_speed(speed, law.v_min)
 
     def traction(loads):  # both wheels of a wheelset: one slip, one load
-        lam = loads / q0
-        return 2.0 * lam * law.creep_force_array(lam ** (-1.0 / 3.0) * (w / v_reg), w, 1.0)
+        lam, kappa = load_scaling(loads, q0)
+        return 2.0 * lam * law.creep_force_array(kappa * (w / v_reg), w, 1.0)
 
     loads, _ = _fixed_point_loads(vehicle, ws, static, traction, speed, hold_speed, 1e-12)
-    lam = loads / q0
-    wheel = lam * law.creep_force_array(lam ** (-1.0 / 3.0) * (w / v_reg), w, 1.0)
+    lam, kappa = load_scaling(loads, q0)
+    wheel = lam * law.creep_force_array(kappa * (w / v_reg), w, 1.0)
     best = np.argmax(wheel, axis=1)
     return [(float(w[k]), float(wheel[j, k] / loads[j, k])) for j, k in enumerate(best)]
 

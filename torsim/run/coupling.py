@@ -68,6 +68,7 @@ from typing import NamedTuple
 from torsim.config.scenario import AdhesionProfile
 from torsim.errors import SimulationFailed
 from torsim.model.contact.kernel import DIRECTLY_DRIVEN, INDIRECTLY_DRIVEN, contact_kernel
+from torsim.model.contact.scaling import creepage_factor, load_factor
 from torsim.model.resistance import V_EPS
 
 
@@ -167,13 +168,13 @@ class WheelLoads:
     def set(self, loads: Sequence[float], static: Sequence[float]) -> None:
         """Loads Q_k [N] over the static Q_0,k [N], per contact."""
         for k, (q, q0) in enumerate(zip(loads, static, strict=True)):
-            lam = q / q0
+            lam = load_factor(q, q0)
             if not lam > 0.0:  # a wheel off the rail: outside what this model describes
                 raise SimulationFailed(
                     f"the load of contact {k + 1} fell to {q / 1e3:.1f} kN: the traction lifts "
                     "the wheelset off the rail (axle-load transfer)"
                 )
-            self.factor[k], self.creep_factor[k] = lam, lam ** (-1.0 / 3.0)
+            self.factor[k], self.creep_factor[k] = lam, creepage_factor(lam)
 
 
 class ScaledLaw:
@@ -182,7 +183,7 @@ class ScaledLaw:
     through the law's creep form; λ = 1 is the law itself."""
 
     def __init__(self, law, factor: float):
-        self.law, self.factor, self.kappa = law, factor, factor ** (-1.0 / 3.0)
+        self.law, self.factor, self.kappa = law, factor, creepage_factor(factor)
         self.v_min = law.v_min
 
     def _creepage(self, w, v):

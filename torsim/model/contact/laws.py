@@ -46,6 +46,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 from torsim.errors import TorsimInputError
 from torsim.model.contact.kernel import contact_kernel
+from torsim.model.contact.scaling import creepage_factor
 from torsim.plugins.registry import CONTACT_LAW_REGISTRY
 
 if TYPE_CHECKING:  # for the annotations only
@@ -293,7 +294,7 @@ def contact_forces(
     w = np.atleast_1d(np.asarray(slip_velocity, dtype=float))
     flat = w.ravel()
     c1s, lams = _broadcast(c1, w.shape), _broadcast(load_factor, w.shape)
-    kaps = [lam ** (-1.0 / 3.0) for lam in lams]
+    kaps = [creepage_factor(lam) for lam in lams]
     out = np.empty((3, flat.size))
     if any(lam != 1.0 for lam in lams):
         require_transient(law, type(law).__name__)  # the load scaling needs the creep form
