@@ -1,15 +1,17 @@
 """``torsim campaign report`` as a newcomer reads it: the slope under |dμ|/|dv_s| is a
-magnitude, a fit through two events has no R² (it is 1 whatever the events), and a missing
-value has one mark."""
+magnitude, a fit through two events has no R² (it is 1 whatever the events), a fit over fewer
+than 4 events or with R² < 0.9 is "no law (n, R²)", not a slope, and a missing value has one
+mark."""
 
 from __future__ import annotations
 
 import re
 
 from tests.inprocess import invoke
+from torsim.analysis import linear_fit
 from torsim.campaigns.runner import run_campaign
 from torsim.campaigns.spec import CampaignSpec
-from torsim.cli.campaign_cmd import MISSING, _number
+from torsim.cli.campaign_cmd import MISSING, _law, _number
 from torsim.db.store import Store
 
 
@@ -37,8 +39,20 @@ def test_report_of_a_two_event_fit(tmp_path):
     cells = [c.strip() for c in re.split(r"[│|]", row) if c.strip()]
     fit_all, slope, r2 = cells[4], cells[5], cells[6]
     assert fit_all == "2/2" and r2 == MISSING  # two points: no R²
-    assert float(slope) > 0
+    assert slope == f"no law (2, {MISSING})"  # two events make no law
     assert "--mu auto switched" not in out  # simulations only: the rail's μ
+
+
+def test_a_law_needs_four_events_and_r2_of_0_9():
+    """The slope of a fit is printed only for a law: 4 events or more and R² ≥ 0.9; else
+    "no law (n, R²)" — e.g. the scattered wet→dry rows of a locomotive's report."""
+    line = linear_fit([-0.1, -0.2, -0.3, -0.4], [0.08, 0.16, 0.24, 0.32])  # |dμ| = 0.8 |dv_s|
+    assert _law(line) == "0.800"
+    assert _law(linear_fit([-0.1, -0.2, -0.3], [0.08, 0.16, 0.24])) == "no law (3, 1.00)"
+    scattered = linear_fit([-0.1, -0.2, -0.3, -0.4, -0.5], [0.3, 0.1, 0.35, 0.05, 0.4])
+    assert scattered["r2"] < 0.9
+    assert _law(scattered) == f"no law (5, {scattered['r2']:.2f})"
+    assert _law(linear_fit([-0.1], [0.1])) == MISSING  # no fit at all
 
 
 def test_study_table_fits_80_columns_without_cutting(capsys):

@@ -18,6 +18,12 @@ A campaign is a TOML file (built-in ones in ``torsim/campaigns/builtin/``)::
 or, instead of ``[grid]``, an explicit list of cases: ``[[cases]]`` tables of the same keys.
 Every key is a dotted path into the vehicle (``vehicle.…``) or scenario (``scenario.…``) tree.
 Each case is identified by the SHA-256 of its full parameter tree (vehicle + scenario).
+
+Overrides of a run (``torsim campaign run NAME --set KEY=VALUE``, :func:`with_run_overrides`)
+apply to every case after ``[set]`` and are not part of the stored definition: they change
+each case's parameter tree, hence its hash, so the same campaign run with and without them
+holds two sets of cases side by side, each resumable. Each run records them among its varied
+values (``params``), where :func:`override_finder` finds them again.
 A range of integers (``{ start = 1, stop = 5, step = 1 }``) gives integers, any other range floats.
 
 Every case is checked before anything runs or is stored (:func:`expand_cases`): its parameter
@@ -31,6 +37,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any
@@ -118,6 +125,8 @@ class CampaignSpec(_Strict):
     grid: dict[str, GridValue] = Field(default_factory=dict)
     cases: list[dict[str, Any]] = Field(default_factory=list)
     _source: str = PrivateAttr("")  # the file it was read from, for messages
+    # a run's --set overrides (dotted keys with their tree's prefix): not in the definition
+    _overrides: dict[str, Any] = PrivateAttr(default_factory=dict)
 
     @field_validator("metrics")
     @classmethod
@@ -149,6 +158,10 @@ class CampaignSpec(_Strict):
             if not key.startswith(("vehicle.", "scenario.")):
                 raise ValueError(f"key '{key}' must start with 'vehicle.' or 'scenario.'")
         return self
+
+    def varied_keys(self) -> frozenset[str]:
+        """The dotted keys the cases vary (the grid's, or those of the explicit cases)."""
+        return frozenset(self.grid) | {k for c in self.cases for k in c}
 
     def case_overrides(self) -> list[dict[str, Any]]:
         """The varied values of every case, in order (dotted keys)."""
@@ -226,7 +239,7 @@ def expand_cases(spec: CampaignSpec, check_runnable: bool = True) -> list[Case]:
     base_scenario = load_scenario(spec.scenario)
     cases = []
     for index, varied in enumerate(spec.case_overrides()):
-        values = {**spec.set, **varied}
+        values = {**spec.set, **varied, **spec._overrides}
         veh_over = {
             k.removeprefix("vehicle."): v for k, v in values.items() if k.startswith("vehicle.")
         }
@@ -251,7 +264,7 @@ def expand_cases(spec: CampaignSpec, check_runnable: bool = True) -> list[Case]:
         cases.append(
             Case(
                 index=index,
-                params=varied,
+                params={**varied, **spec._overrides},  # a run's overrides recorded with it
                 vehicle=v_dump,
                 scenario=s_dump,
                 param_hash=stable_hash({"vehicle": v_dump, "scenario": s_dump}),
@@ -263,3 +276,62 @@ def expand_cases(spec: CampaignSpec, check_runnable: bool = True) -> list[Case]:
             "two cases have the same parameters", source=spec._source or spec.name
         )
     return cases
+
+
+def with_run_overrides(spec: CampaignSpec, items: list[tuple[str, Any]]) -> CampaignSpec:
+    """``spec`` with a run's ``--set`` overrides for every case (a copy; see the module doc).
+
+    ``items`` are ``(dotted key, value)`` pairs as ``torsim simulate --set`` takes them: a key
+    ``scenario.…`` sets the scenario, ``vehicle.…`` or a bare key (``contact.transient``) the
+    vehicle. Each is checked against the campaign's vehicle and scenario as ``simulate --set``
+    checks it (an unknown key or a bad value names ``--set``); a key the campaign varies is
+    refused (every case would be the same).
+    """
+    from torsim.scenario import load_scenario
+
+    overrides: dict[str, Any] = {}
+    for key, value in items:
+        full = key if key.startswith(("vehicle.", "scenario.")) else f"vehicle.{key}"
+        if full in spec.varied_keys():
+            raise TorsimInputError(
+                f"the campaign varies '{full}' from case to case; an override would make "
+                "every case the same",
+                source="--set",
+                key=key,
+            )
+        overrides[full] = value
+    vehicle = {
+        k.removeprefix("vehicle."): v for k, v in overrides.items() if k.startswith("vehicle.")
+    }
+    scenario = {
+        k.removeprefix("scenario."): v for k, v in overrides.items() if k.startswith("scenario.")
+    }
+    if vehicle:  # checked on the campaign's own vehicle, the grid's values come later
+        with files_relative_to(Path(spec._source).parent if spec._source else Path.cwd()):
+            with_overrides(load_vehicle(spec.vehicle), vehicle, f"{spec.vehicle} with --set")
+    if scenario:
+        with_overrides(load_scenario(spec.scenario), scenario, f"{spec.scenario} with --set")
+    copy = spec.model_copy()
+    copy._source, copy._overrides = spec._source, overrides
+    return copy
+
+
+def override_finder(definition: dict | None) -> Callable[[dict[str, Any]], dict[str, Any]]:
+    """For a campaign's stored ``definition``: a function giving the ``--set`` overrides a run
+    was made with from its varied values (``params``) — the keys the definition does not vary.
+    A measured ride's campaign (``{"origin": "measured"}``: params of the file, not of a grid)
+    has none."""
+    if not definition or definition.get("origin") == "measured":
+        return lambda params: {}
+    varied = CampaignSpec.model_validate(definition).varied_keys()
+    return lambda params: {k: v for k, v in params.items() if k not in varied}
+
+
+def overrides_text(overrides: dict[str, Any]) -> str:
+    """``{"vehicle.contact.transient": True}`` → ``vehicle.contact.transient=true`` (as
+    typed after ``--set``; several joined by spaces); "" for none."""
+    import json
+
+    return " ".join(
+        f"{k}={v if isinstance(v, str) else json.dumps(v)}" for k, v in sorted(overrides.items())
+    )

@@ -15,13 +15,23 @@ from torsim.cli.common import (
     clean_errors,
     collected_after_startup,
     output_dir,
+    parse_sets,
     parse_size,
     print_json,
 )
+from torsim.cli.progress import Progress, console
 from torsim.errors import TorsimInputError
 
 app = typer.Typer(no_args_is_help=True)
 db_app = typer.Typer(no_args_is_help=True)
+
+
+RUN_SET_HELP = (
+    "override a parameter of every case, validated like simulate --set: vehicle.KEY=VALUE or "
+    "KEY=VALUE (the vehicle), scenario.KEY=VALUE; e.g. vehicle.contact.transient=true. Part of "
+    "each case's hash: the campaign's runs with other overrides (or none) stay, a run again with "
+    "the same ones resumes; campaign report shows each set of overrides apart"
+)
 
 
 @app.command("run")
@@ -29,10 +39,14 @@ db_app = typer.Typer(no_args_is_help=True)
 def run(
     campaign: str = typer.Argument(..., help="built-in campaign name or a campaign TOML file"),
     db: str = typer.Option(None, "--db", help=DB_HELP),
+    sets: list[str] = typer.Option(None, "--set", help=RUN_SET_HELP),
     workers: int = typer.Option(None, "--workers", help="local worker processes (default: cores)"),
     scheduler: str = typer.Option(None, "--scheduler", help="Dask scheduler address"),
     fresh: bool = typer.Option(
-        False, "--fresh", help="delete this campaign's runs first and store its new definition"
+        False,
+        "--fresh",
+        help="delete this campaign's runs first (those with any --set too) and store its new "
+        "definition",
     ),
     worker_memory: str = typer.Option(
         None,
@@ -41,14 +55,18 @@ def run(
         "is stored as failed with a MemoryError (README 'Database')",
     ),
 ) -> None:
-    """Run every case of a campaign that is not stored yet; store peak torques and events."""
+    """Run every case of a campaign that is not stored yet; store peak torques and events.
+
+    Progress goes to stderr: a bar on a terminal, otherwise (a pipe, a log file) a plain line
+    at the start, at every 5 % of the cases or 8 s, and at the end."""
     with collected_after_startup() as startup_done, contextlib.ExitStack() as stack:
-        _run(campaign, db, workers, scheduler, fresh, worker_memory, startup_done, stack)
+        _run(campaign, db, sets, workers, scheduler, fresh, worker_memory, startup_done, stack)
 
 
 def _run(
     campaign: str,
     db: str | None,
+    sets: list[str] | None,
     workers: int | None,
     scheduler: str | None,
     fresh: bool,
@@ -56,22 +74,15 @@ def _run(
     startup_done: Callable[[], None],
     stack: contextlib.ExitStack,
 ) -> None:
-    from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeRemainingColumn,
-    )
-
-    from torsim.campaigns.spec import load_campaign
+    from torsim.campaigns.spec import load_campaign, overrides_text, with_run_overrides
 
     if workers is not None and workers < 1:
         raise TorsimInputError(f"must be at least 1, got {workers}", source="--workers")
     memory = parse_size(worker_memory, "--worker-memory")
     check_worker_options(workers, memory, scheduler, shown=worker_memory or "")
     spec = load_campaign(campaign)
+    if sets:
+        spec = with_run_overrides(spec, parse_sets(sets))
     # pandas, Exudyn and SciPy once the definition is known to be good; the workers (forked)
     # find them imported
     from torsim.campaigns.runner import local_workers, run_campaign
@@ -84,47 +95,11 @@ def _run(
     from torsim.db.store import Store
 
     store = Store(db)
-    console = Console(stderr=True)
+    label = " ".join([spec.name, *(["--set", overrides_text(spec._overrides)] if sets else [])])
+    # started once the campaign is checked (definition, scheduler), so a refusal is one line
+    progress = stack.enter_context(Progress(label))
     if store.upgraded_from is not None:
-        console.print(
-            f"database upgraded in place: schema {store.upgraded_from} -> {store.version}"
-        )
-    state = {"failed": 0, "bar": False}
-    # no auto-refresh thread: worker processes are forked while the bar is shown. The bar
-    # starts once the campaign is checked (definition, scheduler), so a refusal is one line.
-    bar = Progress(
-        TextColumn(f"[bold]{spec.name}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("failed: {task.fields[failed]}"),
-        TimeRemainingColumn(),
-        console=console,
-        auto_refresh=False,
-    )
-    task = bar.add_task(spec.name, total=None, failed=0)
-
-    def started(todo: int, skipped: int) -> None:
-        bar.start()
-        state["bar"] = True
-        bar.update(task, total=todo)
-        bar.refresh()
-        if skipped:
-            console.print(f"{skipped} case(s) already stored: skipped")
-
-    def stop_bar() -> None:  # a bar never started would print an empty line
-        if state["bar"]:
-            bar.stop()
-            state["bar"] = False
-
-    def finished(result: dict) -> None:
-        if result["status"] != "done":
-            state["failed"] += 1
-            console.print(  # one line, however long: not wrapped at the terminal's width
-                f"case {result['case_index']} failed: {result.get('error', '').splitlines()[0]}",
-                soft_wrap=True,
-            )
-        bar.update(task, advance=1, failed=state["failed"])
-        bar.refresh()
+        progress.say(f"database upgraded in place: schema {store.upgraded_from} -> {store.version}")
 
     startup_done()  # the start is done: what it built is frozen, shared with the forked workers
     try:
@@ -134,27 +109,27 @@ def _run(
             workers=workers,
             scheduler=scheduler,
             fresh=fresh,
-            on_start=started,
-            on_result=finished,
+            on_start=progress.start,
+            on_result=progress.case_finished,
             cases=cases,
             worker_memory=memory,
             pool=pool,
         )
     except KeyboardInterrupt:
-        stop_bar()
-        console.print("interrupted: finished cases are stored; run again to resume")
+        progress.stop()
+        progress.say("interrupted: finished cases are stored; run again to resume")
         raise typer.Exit(130) from None
-    finally:
-        stop_bar()
+    progress.stop()
     if report.stored_elsewhere:
-        console.print(
+        progress.say(
             f"{report.stored_elsewhere} case(s) were stored meanwhile by another run of "
             f"{report.name}: kept once"
         )
-    Console().print(
-        f"campaign {report.name}: {report.total} cases, {report.skipped} already stored, "
+    console().print(
+        f"campaign {label}: {report.total} cases, {report.skipped} already stored, "
         f"{report.done} done, {report.failed} failed in {report.wall_time_s:.1f} s "
-        f"-> {store.url}"
+        f"-> {store.url}",
+        markup=False,
     )
 
 
@@ -224,13 +199,22 @@ def _mu_column(events, mu: str) -> str:
 
 
 def _events(db: str | None, names: list[str]):
-    """The stored events of one or more campaigns, with a ``campaign`` column."""
+    """The stored events of one or more campaigns, with a ``campaign`` column and an
+    ``overrides`` one: the ``--set`` overrides of the event's run as typed ("" for none)."""
+    import json
+
     import pandas as pd
+
+    from torsim.campaigns.spec import override_finder, overrides_text
 
     frames = []
     for name in dict.fromkeys(names):
-        events = _open(db, name).events(name)
-        frames.append(events.assign(campaign=name))
+        store = _open(db, name)
+        events = store.events(name)
+        found = override_finder(store.campaign_spec(name))
+        params = [json.loads(p) if isinstance(p, str) else p or {} for p in events["params"]]
+        texts = [overrides_text(found(p)) for p in params]
+        frames.append(events.assign(campaign=name, overrides=texts))
     return pd.concat(frames, ignore_index=True)
 
 
@@ -246,7 +230,6 @@ def report(
     given): the fits of |dμ| over dv_s and M_t over dt_max (events at the adhesion limit on a
     resting axle), dt_max, mode and peak torque."""
     import pandas as pd
-    from rich.console import Console
     from rich.markup import escape
     from rich.table import Table
 
@@ -257,8 +240,10 @@ def report(
     column = _mu_column(events, mu)
     name = " + ".join(dict.fromkeys(names))
     several = events["campaign"].nunique() > 1
+    overridden = bool(events["overrides"].any())  # runs with --set: their groups apart
     by_wheelset = has_wheelsets(events)  # a whole vehicle: every group per wheelset too
-    keys = ("campaign",) * several + ("wheelset",) * by_wheelset + GROUP_KEYS
+    front = ("campaign",) * several + ("overrides",) * overridden + ("wheelset",) * by_wheelset
+    keys = front + GROUP_KEYS
     selection = EventSelection()
     groups = group_report(events, selection, keys, column)
     data = {
@@ -280,10 +265,10 @@ def report(
         f"{selection.utilisation_min:.0%} of the adhesion maximum on a resting axle"
         + ("; dμ of the transmitted μ = F/Q" if column == "d_mu_transmitted" else "")
     )
-    columns = ("campaign",) * several + ("wheelset",) * by_wheelset
-    columns += ("V [km/h]", "change", "rails", "wheel", "fit/all")
-    columns += ("|dμ|/|dv_s| [s/m]", "R²")
-    columns += ("dt_max [ms]", "f [Hz]", "mode", "peak |M_t| [kNm]", "superposed")
+    columns = ("campaign",) * several + ("--set",) * overridden + ("wheelset",) * by_wheelset
+    columns += ("V [km/h]", "change", "rails", "wheel", "events fit/all")
+    columns += ("|dμ|/|dv_s| [s/m]", "R² [-]")
+    columns += ("dt_max [ms]", "f [Hz]", "mode", "peak |M_t| [kNm]", "superposed [events]")
     for col in columns:
         table.add_column(escape(col), justify="right")
     for g in groups:
@@ -293,15 +278,14 @@ def report(
             dt += f" ± {g['dt_max_std_s'] * 1e3:.1f}"
         table.add_row(
             *((g["campaign"],) if several else ()),
+            *((g["overrides"] or "none",) if overridden else ()),
             *((g["wheelset"],) if by_wheelset else ()),
             f"{g['speed_kmh']:g}",
             g["change"],
             g["rails"],
             g["wheel"],
             f"{g['n_fit']}/{g['n_events']}",
-            # |dμ| is fitted over the signed dv_s, and a group is one kind of change (dry->wet:
-            # dv_s > 0, wet->dry: dv_s < 0), so the magnitude is the slope over |dv_s|
-            _number(abs(fit["slope"]), ".3f"),
+            _law(fit),
             _number(fit["r2"], ".3f") if fit["n"] > 2 else MISSING,  # 2 points: R² = 1 always
             dt,
             _number(g["frequency_hz_median"], ".1f"),
@@ -309,11 +293,11 @@ def report(
             _number(g["peak_torque_nm"] / 1e3, ".1f"),
             str(g["superposed"]),
         )
-    console = Console(width=160)
-    console.print(table)
+    out = console(min_width=160)
+    out.print(table)
     delays = data.get("arrival_delays", {})
     if delays.get("max_deviation_s") is not None:
-        console.print(
+        out.print(
             f"water arrival: {len(delays['rows'])} delays of a wheelset's first event after "
             "wheelset 1's against distance / speed, largest deviation "
             f"{delays['max_deviation_s'] * 1e3:.2f} ms"
@@ -322,14 +306,14 @@ def report(
         why = [f"wheel load {p['load_ratio']:.0%} of the mean"] if p["load_ratio"] else []
         why += ["its first contact with water"] * p["first_water"]
         why += ["on a swinging axle (superposed)"] * p["superposed"]
-        console.print(
+        out.print(
             f"{p['speed_kmh']:g} km/h: highest axle torque |M_t| {p['peak_torque_nm'] / 1e3:.1f} "
             f"kNm on {p['wheelset']} ({p['wheel']} wheel, {p['change']} at {p['time_s']:.2f} s"
             f"{'; ' + ', '.join(why) if why else ''}); per wheelset "
             + ", ".join(f"{k} {v / 1e3:.1f}" for k, v in p["peak_by_wheelset_nm"].items())
         )
         if (q := p.get("selected")) is not None:  # among the events the laws are about
-            console.print(
+            out.print(
                 f"  at the limit, at rest: {q['peak_torque_nm'] / 1e3:.1f} kNm on {q['wheelset']}"
                 f" ({q['change']}, wheel load {q['load_ratio'] or float('nan'):.0%} of the mean);"
                 " per wheelset "
@@ -340,10 +324,32 @@ def report(
             "dμ: the transmitted μ = F/Q for every group — --mu auto switched to it because a "
             "measured ride is among the campaigns (--mu available: the rail's μ of simulations)"
         )
+    typer.echo(
+        f"no law (n, R²): fewer than {LAW_MIN_EVENTS} events or R² below {LAW_MIN_R2} — the "
+        "fit is no linear law of |dμ| over dv_s; superposed: events on a still swinging axle"
+    )
+    if overridden:
+        typer.echo("--set: the overrides the group's runs were made with (campaign run --set)")
     typer.echo(f"{MISSING}: no value (a fit needs 2 events with different dv_s; R² 3 or more)")
 
 
 MISSING = "—"  # the one mark of a missing value in the tables
+# a fit of |dμ| over dv_s that is a law: over this many events at least, with this R² at least
+LAW_MIN_EVENTS = 4
+LAW_MIN_R2 = 0.9
+
+
+def _law(fit: dict) -> str:
+    """The slope |dμ|/|dv_s| [s/m] of a group's fit, or "no law (n, R²)" where the fit is
+    none: fewer than ``LAW_MIN_EVENTS`` events or R² below ``LAW_MIN_R2``. |dμ| is fitted
+    over the signed dv_s, and a group is one kind of change (dry->wet: dv_s > 0, wet->dry:
+    dv_s < 0), so the magnitude is the slope over |dv_s|."""
+    slope, r2, n = fit["slope"], fit["r2"], fit["n"]
+    if slope != slope:  # no fit at all (fewer than 2 distinct dv_s)
+        return MISSING
+    if n < LAW_MIN_EVENTS or not r2 >= LAW_MIN_R2:
+        return f"no law ({n}, {_number(r2, '.2f') if n > 2 else MISSING})"
+    return f"{abs(slope):.3f}"
 
 
 def _number(value: float | None, spec: str) -> str:
@@ -370,6 +376,9 @@ def plot(
 
     out = output_dir(out, "--out")  # before any figure is drawn
     events = _events(db, names)
+    if events["overrides"].any():  # runs with --set overrides: a series of their own each
+        marks = (" --set " + events["overrides"]).where(events["overrides"] != "", "")
+        events = events.assign(campaign=events["campaign"] + marks)
     name = "_vs_".join(dict.fromkeys(names))
     if events.empty:
         raise TorsimInputError(f"campaign '{name}' has no stored events to plot", source="campaign")
@@ -434,7 +443,6 @@ def query(
     timeout: float = typer.Option(30.0, "--timeout", help="time limit of the query [s]"),
 ) -> None:
     """Run one read-only SQL statement (SELECT, WITH, VALUES, EXPLAIN) on the database."""
-    from rich.console import Console
     from rich.table import Table
 
     from torsim.db.store import Store
@@ -454,7 +462,7 @@ def query(
             table.add_column(str(col))
         for row in frame.itertuples(index=False):
             table.add_row(*[f"{v:.6g}" if isinstance(v, float) else str(v) for v in row])
-        Console(width=200).print(table)
+        console(min_width=200).print(table)
 
 
 @db_app.command("upgrade")

@@ -15,6 +15,7 @@ from torsim.cli.common import (
     parse_sets,
     print_json,
 )
+from torsim.cli.progress import console
 from torsim.errors import TorsimInputError
 
 app = typer.Typer(no_args_is_help=True)
@@ -23,12 +24,14 @@ app = typer.Typer(no_args_is_help=True)
 @app.command("curves")
 @clean_errors
 def curves(
-    speeds: str = typer.Option("10,20,36,200", "--speeds", help="vehicle speeds, km/h"),
+    speeds: str = typer.Option(
+        "10,20,36,200", "--speeds", help="vehicle speeds [km/h], comma-separated"
+    ),
     condition: str = typer.Option(None, "--condition", help="adhesion condition name or TOML"),
     law: str = typer.Option(
         None, "--law", help="polach|fastsim|kalker, comma-separated; default contact.law"
     ),
-    max_slip: float = typer.Option(5.0, "--max-slip", help="largest slip velocity, m/s"),
+    max_slip: float = typer.Option(5.0, "--max-slip", help="largest slip velocity [m/s]"),
     vehicle: str = typer.Option("br120", "--vehicle", help="vehicle name or TOML file"),
     sets: list[str] = typer.Option(None, "--set", help="parameter override KEY=VALUE"),
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
@@ -38,7 +41,6 @@ def curves(
     """Adhesion coefficient over slip velocity for each vehicle speed."""
     # imported here, not at the top: scipy's import costs every other command ~0.4 s
     import numpy as np
-    from rich.console import Console
     from rich.table import Table
 
     from torsim.model.contact import adhesion_curve, contact_patch, resolve_condition
@@ -108,4 +110,4 @@ def curves(
         table.add_row(
             c.law, f"{c.speed_kmh:g}", f"{c.mu_max:.4f}", f"{c.slip_velocity_at_max_ms:.3f}"
         )
-    Console().print(table)
+    console().print(table)

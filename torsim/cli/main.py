@@ -20,6 +20,10 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    # help as written: with typer's default ("rich") every "[s]", "[Hz]", "[rides]" of a help
+    # text is read as Rich markup and vanishes. None (given here, it holds for every command
+    # and group below) is click's own plain help: no markup read, no "<bool>" type tags.
+    rich_markup_mode=None,
 )
 model_cmd.register(app)
 app.add_typer(contact_cmd.app, name="contact", help="Wheel-rail contact: adhesion curves.")

@@ -8,12 +8,12 @@ writes ``max_torque.html`` (self-contained) and ``max_torque.json`` into ``--out
 
 from __future__ import annotations
 
-from functools import partial
 from pathlib import Path
 
 import typer
 
 from torsim.cli.common import DB_HELP, clean_errors, output_dir
+from torsim.cli.progress import Progress, console
 
 
 @clean_errors
@@ -54,8 +54,6 @@ def max_torque(
         raise TorsimInputError(f"must be at least 1, got {workers}", source="--workers")
     out = output_dir(out, "--out")
 
-    from rich.console import Console
-
     from torsim.db.store import Store
     from torsim.maxtorque import reference_spec, study, to_json
     from torsim.model.parameters import load_vehicle
@@ -65,7 +63,7 @@ def max_torque(
     if seed is not None:
         prog = with_seed(prog, seed)
     vehicle = load_vehicle(prog.vehicle)  # its [strength] table: checked before anything runs
-    console = Console(stderr=True)
+    err = console(stderr=True)
     if run:
         from torsim.campaigns.runner import run_campaign
         from torsim.campaigns.spec import expand_cases
@@ -77,21 +75,19 @@ def max_torque(
             (r, expand_cases(r)) for r in refs
         ]
         store = Store(db, create=True)
-
-        def say_start(name: str, todo: int, skipped: int) -> None:
-            console.print(f"{name}: {todo} case(s) to run, {skipped} stored")
-
         for spec, cases in jobs:
-            report = run_campaign(
-                spec,
-                store,
-                workers=workers,
-                scheduler=scheduler,
-                cases=cases,
-                on_start=partial(say_start, spec.name),
-            )
+            with Progress(spec.name) as progress:  # stderr: a bar, or lines when piped
+                report = run_campaign(
+                    spec,
+                    store,
+                    workers=workers,
+                    scheduler=scheduler,
+                    cases=cases,
+                    on_start=progress.start,
+                    on_result=progress.case_finished,
+                )
             if report.failed:
-                console.print(f"{spec.name}: {report.failed} case(s) failed")
+                err.print(f"{spec.name}: {report.failed} case(s) failed", markup=False)
     else:
         store = Store(db, create=False)
     numbers = study(prog, store, vehicle, rides, return_rides, 0.9, bootstrap, measured)
@@ -102,7 +98,7 @@ def max_torque(
         out.mkdir(exist_ok=True)
         (out / "max_torque.json").write_text(text, encoding="utf-8")
         (out / "max_torque.html").write_text(render(numbers), encoding="utf-8")
-        console.print(f"wrote {out / 'max_torque.html'} and {out / 'max_torque.json'}")
+        err.print(f"wrote {out / 'max_torque.html'} and {out / 'max_torque.json'}", markup=False)
     if json_out:
         typer.echo(text)
         return

@@ -17,6 +17,7 @@ from torsim.cli.common import (
     parse_sets,
     print_json,
 )
+from torsim.cli.progress import console
 from torsim.errors import TorsimInputError
 
 
@@ -34,7 +35,6 @@ def modal(
 ) -> None:
     """Eigenfrequencies, damping ratios and mode shapes of the levitating drive train."""
     from rich import box
-    from rich.console import Console
     from rich.table import Table
 
     from torsim.model.parameters import load_vehicle
@@ -55,7 +55,7 @@ def modal(
     if as_json:
         print_json(result.to_dict())
         return
-    console = Console()
+    shown = console()
     table = Table(title=f"Levitating drive train: {veh.name}")
     for col in ("mode", "f \\[Hz]", "|λ|/2π \\[Hz]", "f_d \\[Hz]", "zeta \\[-]"):
         table.add_column(col, justify="right")
@@ -64,8 +64,8 @@ def modal(
     ):
         natural = fd / math.sqrt(1.0 - z * z) if 0.0 <= z < 1.0 else math.nan
         table.add_row(str(i + 1), f"{f:.2f}", f"{natural:.2f}", f"{fd:.2f}", f"{z:.4f}")
-    console.print(table)
-    console.print(
+    shown.print(table)
+    shown.print(
         "f: undamped eigenfrequency. |λ|/2π, f_d = Im λ/2π and ζ = −Re λ/|λ| belong to the "
         "damped mode matched to it (λ its eigenvalue). The damping sits in the couplings, not "
         "in proportion to mass or stiffness, so the damped modes are not the undamped ones: "
@@ -83,15 +83,14 @@ def modal(
         shapes.add_column(f"mode {i + 1}\n{f:.1f} Hz", justify="right", min_width=8)
     for k, name in enumerate(result.coordinates):
         shapes.add_row(name, *[f"{m[k]:+.3f}" for m in result.mode_shapes])
-    console.print(shapes)
+    shown.print(shapes)
     if plot is not None:
-        console.print(f"mode shapes written to {plot}")
+        shown.print(f"mode shapes written to {plot}")
 
 
 def _vehicle_modal(veh, as_json: bool) -> None:
     """``torsim modal`` of a vehicle with several wheelsets: every mode of its levitating drive
     trains, each assigned to its wheelset by shape, the wheelset torsion modes marked."""
-    from rich.console import Console
     from rich.table import Table
 
     from torsim.model.modal import vehicle_modes
@@ -103,7 +102,14 @@ def _vehicle_modal(veh, as_json: bool) -> None:
         print_json({"vehicle": veh.name, "modes": [m.to_dict() for m in modes]})
         return
     table = Table(title=f"Levitating drive trains of {veh.name}: {ws.count} wheelsets")
-    for col in ("mode", "f \\[Hz]", "wheelset", "energy in it", "axle strain energy", "kind"):
+    for col in (
+        "mode",
+        "f \\[Hz]",
+        "wheelset",
+        "kinetic energy in it \\[-]",
+        "axle strain energy \\[-]",
+        "kind",
+    ):
         table.add_column(col, justify="right")
     for i, m in enumerate(modes):
         kind = (
@@ -117,19 +123,27 @@ def _vehicle_modal(veh, as_json: bool) -> None:
             f"{m.axle_energy_share:.3f}",
             kind,
         )
-    Console(width=120).print(table)
+    shown = console(min_width=120)
+    shown.print(table)
+    shown.print(
+        "kinetic energy in it: the mode's share in that wheelset; axle strain energy: the share "
+        "of its strain energy in the wheelset axles; kind empty: neither a wheelset's torsion "
+        "nor rigid",
+        markup=False,
+    )
 
 
 @clean_errors
 def identify(
-    targets: str = typer.Option(..., "--targets", help="measured non-zero eigenfrequencies, Hz"),
+    targets: str = typer.Option(
+        ..., "--targets", help="measured non-zero eigenfrequencies [Hz], comma-separated"
+    ),
     vehicle: str = typer.Option("br120", "--vehicle", help=VEHICLE_HELP),
     sets: list[str] = typer.Option(None, "--set", help=SET_HELP),
     starts: int = typer.Option(60, "--starts", help="multi-start count of the search"),
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
 ) -> None:
     """Fit the inertias (equal wheels) to measured eigenfrequencies; list every exact solution."""
-    from rich.console import Console
     from rich.table import Table
 
     from torsim.model.parameters import load_vehicle
@@ -158,7 +172,7 @@ def identify(
             }
         )
         return
-    console = Console()
+    shown = console()
     names = list(veh.drivetrain.inertias)
     table = Table(title="Inertia sets \\[kg m^2, wheel side] reproducing " + targets + " Hz")
     table.add_column("inertia")
@@ -168,8 +182,8 @@ def identify(
         table.add_row(n, *[f"{s.inertias[n]:.6g}" for s in solutions])
     table.add_row("max |res| \\[Hz]", *[f"{s.max_abs_residual_hz:.1e}" for s in solutions])
     table.add_row("physical", *["yes" if s.physical else "no" for s in solutions])
-    console.print(table)
+    shown.print(table)
     if chosen is None:
-        console.print("no physical solution found (rotor is never the largest inertia)")
+        shown.print("no physical solution found (rotor is never the largest inertia)")
     else:
-        console.print(f"chosen: #{solutions.index(chosen)} — {reason}")
+        shown.print(f"chosen: #{solutions.index(chosen)} — {reason}")

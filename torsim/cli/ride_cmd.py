@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from torsim.cli.common import DB_HELP, VEHICLE_HELP, clean_errors, print_json
+from torsim.cli.progress import Progress, console
 from torsim.errors import TorsimInputError
 
 app = typer.Typer(no_args_is_help=True)
@@ -16,37 +17,56 @@ MAP_HELP = "channel map TOML: which channel is which quantity, units, scale (doc
 @app.command("import")
 @clean_errors
 def import_(
-    file: Path = typer.Argument(..., help="ride file: ASAM MDF 4 (.mf4), CSV or Parquet"),
-    campaign: str = typer.Option(..., "--campaign", help="campaign the ride is stored in"),
+    files: list[Path] = typer.Argument(
+        ..., help="ride files: ASAM MDF 4 (.mf4), CSV or Parquet; one run each"
+    ),
+    campaign: str = typer.Option(..., "--campaign", help="campaign the rides are stored in"),
     channels: Path = typer.Option(..., "--channels", help=MAP_HELP),
     vehicle: str = typer.Option("br120", "--vehicle", help=VEHICLE_HELP),
     db: str = typer.Option(None, "--db", help=DB_HELP),
-    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
+    as_json: bool = typer.Option(
+        False, "--json", help='print one JSON object (several files: {"rides": [one each]})'
+    ),
 ) -> None:
-    """Import a measured ride: its torsional events into the database (origin 'measured').
+    """Import measured rides: their torsional events into the database (origin 'measured').
 
-    The same event analysis as simulated runs; a file already stored is not stored again."""
-    from rich.console import Console
-
+    The same event analysis as simulated runs; a file already stored is not stored again.
+    Each file is stored as it is read, so the files before a bad one stay stored; progress
+    on stderr when several are given."""
     from torsim.model.parameters import load_vehicle
     from torsim.rides.importer import import_ride
 
     veh = load_vehicle(vehicle)
-    out = import_ride(file, channels, campaign, veh, db)
+    shown = console()
+    rides = []
+    with Progress(f"ride import {campaign}", unit="files", count_failed=False) as progress:
+        if len(files) > 1:
+            progress.start(len(files))
+        for file in files:
+            out = import_ride(file, channels, campaign, veh, db)
+            rides.append(out)
+            if not as_json:
+                with progress.writing():  # between the progress lines, whole
+                    _say_imported(shown, file, campaign, out)
+            progress.advance()
     if as_json:
-        print_json(out)
-        return
-    console = Console()
+        print_json(rides[0] if len(rides) == 1 else {"rides": rides})
+
+
+def _say_imported(shown, file: Path, campaign: str, out: dict) -> None:
+    """The lines of one imported ride: its run and each event."""
     if not out["stored"]:
-        console.print(
+        shown.print(
             f"{file}: already stored as run {out['run_id']} of campaign '{out['campaign']}' "
-            "(same file content): not stored again"
+            "(same file content): not stored again",
+            markup=False,
         )
         return
-    console.print(
+    shown.print(
         f"{file}: run {out['run_id']} of campaign '{campaign}', {out['speed_kmh']:.1f} km/h, "
         f"peak axle torque {out['axle_torque_peak_nm'] / 1e3:.1f} kNm, "
-        f"{len(out['events'])} event(s) found from the {out['criterion']} signal"
+        f"{len(out['events'])} event(s) found from the {out['criterion']} signal",
+        markup=False,
     )
     for e in out["events"]:
         # a measurement has no available μ of the rail: its dμ is the transmitted one (F/Q)
@@ -57,11 +77,12 @@ def import_(
         )
         speed = e.get("speed_kmh_event")
         at = f" at {speed:.1f} km/h" if speed is not None and speed == speed else ""
-        console.print(
+        shown.print(
             f"  {e['wheel']:5s} wheel at {e['time_s']:.3f} s{at}: {d_mu}, "
             f"dv_s = {e['d_vs']:.3f} m/s, dt_max = {e['dt_max'] * 1e3:.1f} ms, "
             f"total M_t at first max = {e['mt_first_max'] / 1e3:.1f} kNm, "
-            f"largest total |M_t| = {e['mt_abs_max'] / 1e3:.1f} kNm"
+            f"largest total |M_t| = {e['mt_abs_max'] / 1e3:.1f} kNm",
+            markup=False,
         )
 
 
@@ -79,15 +100,13 @@ def fit_adhesion(
         help="dry, wet or all: the samples to fit where the file has a spraying channel "
         "(default dry); without one every sample is fitted",
     ),
-    stride: float = typer.Option(5e-3, "--stride", help="one sample per this many seconds"),
+    stride: float = typer.Option(5e-3, "--stride", help="one sample per this time [s]"),
     vehicle: str = typer.Option("br120", "--vehicle", help=VEHICLE_HELP),
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
 ) -> None:
     """Fit Polach's μ0, k_A, k_S, A, B to measured creep force over slip (a slip sweep).
 
     The left wheel's force; --out writes a condition TOML usable as contact.condition."""
-    from rich.console import Console
-
     from torsim.model.contact import contact_patch
     from torsim.model.parameters import load_vehicle
     from torsim.rides.channels import load_channel_map
@@ -146,9 +165,9 @@ def fit_adhesion(
     if as_json:
         print_json(report)
         return
-    console = Console()
-    console.print(what)
-    console.print(
+    shown = console()
+    shown.print(what)
+    shown.print(
         f"{fit.n} samples, slip {fit.slip_range[0]:.3f} … {fit.slip_range[1]:.3f} m/s, "
         f"{fit.mean_speed * 3.6:.1f} km/h; residual rms {fit.residual_rms:.2e} "
         f"(max {fit.residual_max:.2e}) in units of μ"
@@ -156,9 +175,9 @@ def fit_adhesion(
     for k, v in fit.values.items():
         lo_ci, hi_ci = fit.ci95[k]
         flag = "  at a bound" if k in fit.at_bound else ""
-        console.print(f"  {k:9s} {v:.4f}  95 % [{lo_ci:.4f}, {hi_ci:.4f}]{flag}")
+        shown.print(f"  {k:9s} {v:.4f}  95 % [{lo_ci:.4f}, {hi_ci:.4f}]{flag}")
     if out is not None:
-        console.print(f"written: {out}")
+        shown.print(f"written: {out}")
 
 
 @app.command("example")
@@ -180,8 +199,6 @@ def example(
 
     A simulated run with sensor noise and a torque offset (torsim/rides/synthetic.py), not a
     measurement."""
-    from rich.console import Console
-
     from torsim.cli.simulate_cmd import run_with_progress, split_sets
     from torsim.errors import SimulationFailed
     from torsim.files import write_text
@@ -214,6 +231,6 @@ def example(
     out.mkdir(parents=True, exist_ok=True)
     ride = write_ride(frame, out / f"ride.{fmt}")
     write_text(out / "channels.toml", channel_map_text(result, frame))
-    Console().print(
+    console().print(
         f"written: {ride} ({len(frame)} samples at {rate_hz:g} Hz), {out}/channels.toml"
     )

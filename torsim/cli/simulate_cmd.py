@@ -17,6 +17,7 @@ from torsim.cli.common import (
     parse_sets,
     print_json,
 )
+from torsim.cli.progress import console
 
 
 def split_sets(sets: list[str] | None):
@@ -31,7 +32,6 @@ def run_with_progress(sim, label: str, quiet: bool = False):
     """Run ``sim`` with a rich progress bar on stderr (simulated time)."""
     if quiet:
         return sim.run()
-    from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
     duration = sim.scenario.end_time
@@ -40,7 +40,7 @@ def run_with_progress(sim, label: str, quiet: bool = False):
         BarColumn(),
         TextColumn("{task.completed:.1f}/{task.total:.1f} s simulated"),
         TimeRemainingColumn(),
-        console=Console(stderr=True),
+        console=console(stderr=True),
         transient=True,
     ) as bar:
         task = bar.add_task(label, total=duration)
@@ -57,8 +57,6 @@ def simulate(
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
 ) -> None:
     """Simulate one scenario in the time domain (drive train + contact + motor + control)."""
-    from rich.console import Console
-
     from torsim.errors import SimulationFailed
     from torsim.model.parameters import load_vehicle
     from torsim.scenario import load_scenario
@@ -87,14 +85,14 @@ def simulate(
     if as_json:
         print_json(summary)
         return
-    console = Console()
+    shown = console()
     for key, value in summary.items():
         if key not in ("events", "axle_torque_rainflow"):
-            console.print(f"{key:32s} {value}")
+            shown.print(f"{key:32s} {value}")
     for e in events:
         # total M_t at the first maximum beside the dynamic swing of the first half-period,
         # and Vogel's law beside the swing only: both are amplitudes (docs/analysis.md)
-        console.print(
+        shown.print(
             f"event {e['wheelset'] + ' ' if 'wheelset' in e else ''}{e['wheel']} wheel at "
             f"{e['time_s']:.3f} s: dμ = {e['d_mu']:.3f}, "
             f"dv_s = {e['d_vs']:.3f} m/s, dt_max = {e['dt_max'] * 1e3:.1f} ms, "

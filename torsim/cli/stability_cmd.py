@@ -15,6 +15,7 @@ from torsim.cli.common import (
     parse_sets,
     print_json,
 )
+from torsim.cli.progress import Progress, console
 from torsim.errors import TorsimInputError
 
 MAX_POINTS = 5000  # slip velocities per speed: each is a linearisation and an eigenproblem
@@ -47,6 +48,31 @@ def _peaked(slip: float) -> bool:
     return slip < 0.999 * 5.0
 
 
+def _footnote(wheelsets: bool = False) -> None:
+    """What the stability tables' words and empty cells mean."""
+    typer.echo(
+        "w: slip velocity; ζ = 0: the mode's damping ratio crosses zero (right of it the mode "
+        "grows: self-excited); none/— under μ_max: the law has no adhesion maximum below 5 m/s"
+        + ("; Q there: the wheel load at ζ = 0 (— if stable over the range)" if wheelsets else "")
+    )
+
+
+def _map_with_progress(veh, kmh: list[float], slips, condition, control: bool, hold_speed: bool):
+    """:func:`torsim.stability.stability_map`, one speed at a time for the progress on stderr
+    (the map tracks its modes per speed from the reference shapes: the same rows)."""
+    import pandas as pd
+
+    from torsim.stability import stability_map
+
+    with Progress("stability map", unit="speeds", count_failed=False) as progress:
+        progress.start(len(kmh))
+        frames = []
+        for v in kmh:
+            frames.append(stability_map(veh, [v], slips, condition, control, hold_speed))
+            progress.advance()
+    return pd.concat(frames, ignore_index=True)
+
+
 def _critical_png(plot: Path) -> Path:
     """The critical-slip figure next to ``plot``: <stem>_critical.png."""
     return Path(plot).with_name(Path(plot).stem + "_critical.png")
@@ -57,9 +83,11 @@ def stability(
     vehicle: str = typer.Option("br120", "--vehicle", help=VEHICLE_HELP),
     sets: list[str] = typer.Option(None, "--set", help=SET_HELP),
     condition: str = typer.Option(None, "--condition", help="adhesion condition name or TOML"),
-    speeds: str = typer.Option("10,20,40,60", "--speeds", help="vehicle speeds, km/h"),
+    speeds: str = typer.Option(
+        "10,20,40,60", "--speeds", help="vehicle speeds [km/h], comma-separated"
+    ),
     slip_range: str = typer.Option(
-        "0.005:2.0:200", "--slip-range", help="FROM:TO:COUNT slip velocities, m/s"
+        "0.005:2.0:200", "--slip-range", help="FROM:TO:COUNT slip velocities [m/s]"
     ),
     no_control: bool = typer.Option(False, "--no-control", help="open loop: no speed P loop"),
     hold_speed: bool = typer.Option(False, "--hold-speed", help="vehicle speed held constant"),
@@ -67,7 +95,6 @@ def stability(
     plot: Path = typer.Option(None, "--plot", help="PNG of ζ over slip (+ _critical.png)"),
 ) -> None:
     """Linearise about each steady operating point; damping of every mode, tracked by shape."""
-    from rich.console import Console
     from rich.table import Table
 
     from torsim.model.parameters import load_vehicle
@@ -78,9 +105,9 @@ def stability(
     slips = parse_range(slip_range)
     veh = load_vehicle(vehicle, parse_sets(sets))
     # SciPy and pandas once the input is known to be good
-    from torsim.stability import adhesion_maximum, critical_slip, stability_map, wheelset_mode
+    from torsim.stability import adhesion_maximum, critical_slip, wheelset_mode
 
-    frame = stability_map(veh, kmh, slips, condition, control=not no_control, hold_speed=hold_speed)
+    frame = _map_with_progress(veh, kmh, slips, condition, not no_control, hold_speed)
     if veh.layout is not None and len(veh.layout.wheelsets) > 1:
         _report_wheelsets(veh, frame, kmh, condition, hold_speed, plot, as_json)
         return
@@ -111,7 +138,7 @@ def stability(
         )
         return
     table = Table(title=f"Wheelset torsion mode ({mode}): where its damping crosses zero")
-    for col in ("V \\[km/h]", "adhesion max at w \\[m/s]", "μ_max", "ζ = 0 at w \\[m/s]"):
+    for col in ("V \\[km/h]", "adhesion max at w \\[m/s]", "μ_max \\[-]", "ζ = 0 at w \\[m/s]"):
         table.add_column(col, justify="right")
     for v in kmh:
         c = crit.get(v)
@@ -121,13 +148,13 @@ def stability(
             f"{maxima[v][1]:.3f}" if peaked[v] else "—",
             "stable over the range" if c is None else f"{c:.3f}",
         )
-    Console().print(table)
+    console().print(table)
+    _footnote()
 
 
 def _report_wheelsets(veh, frame, kmh, condition, hold_speed, plot, as_json) -> None:
     """The table, JSON and figures of a vehicle of N > 1 wheelsets: per wheelset its torsion
     mode's critical slip and adhesion maximum at the map's operating point (stability.py)."""
-    from rich.console import Console
     from rich.table import Table
 
     from torsim.stability import (
@@ -190,7 +217,7 @@ def _report_wheelsets(veh, frame, kmh, condition, hold_speed, plot, as_json) -> 
         "wheelset",
         "mode",
         "adhesion max at w \\[m/s]",
-        "μ_max",
+        "μ_max \\[-]",
         "ζ = 0 at w \\[m/s]",
         "Q there \\[kN]",
     ):
@@ -207,4 +234,5 @@ def _report_wheelsets(veh, frame, kmh, condition, hold_speed, plot, as_json) -> 
                 "stable over the range" if c is None else f"{c:.3f}",
                 "—" if q is None else f"{q / 1e3:.1f}",
             )
-    Console().print(table)
+    console().print(table)
+    _footnote(wheelsets=True)

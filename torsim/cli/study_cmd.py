@@ -13,6 +13,7 @@ import typer
 
 from torsim.cli import maxtorque_cmd
 from torsim.cli.common import DB_HELP, clean_errors, print_json
+from torsim.cli.progress import Progress, console
 from torsim.errors import TorsimInputError
 
 app = typer.Typer(no_args_is_help=True)
@@ -20,8 +21,6 @@ app.command("max-torque")(maxtorque_cmd.max_torque)  # torsim/cli/maxtorque_cmd.
 
 
 def _run(name: str, db: str | None, workers: int | None, run: bool):
-    from rich.console import Console
-
     from torsim.db.store import Store
 
     if workers is not None and workers < 1:
@@ -31,18 +30,19 @@ def _run(name: str, db: str | None, workers: int | None, run: bool):
         from torsim.campaigns.runner import run_campaign
         from torsim.campaigns.spec import load_campaign
 
-        console = Console(stderr=True)
         spec = load_campaign(name)
-        report = run_campaign(
-            spec,
-            store,
-            workers=workers,
-            on_start=lambda todo, skipped: console.print(
-                f"{name}: {todo} case(s) to run, {skipped} stored"
-            ),
-        )
+        with Progress(name) as progress:  # stderr: a bar, or lines when piped
+            report = run_campaign(
+                spec,
+                store,
+                workers=workers,
+                on_start=progress.start,
+                on_result=progress.case_finished,
+            )
         if report.failed:
-            console.print(f"{name}: {report.failed} case(s) failed (see torsim campaign status)")
+            console(stderr=True).print(
+                f"{name}: {report.failed} case(s) failed (see torsim campaign status)", markup=False
+            )
     return store
 
 
@@ -51,7 +51,6 @@ def _table(title: str, frame, columns: dict[str, str]) -> None:
     # (labels carry their unit on a line of their own), no value is cut — a long word or
     # number folds onto the next line instead of ending in "…".
     from rich import box
-    from rich.console import Console
     from rich.markup import escape
     from rich.table import Table
 
@@ -69,7 +68,7 @@ def _table(title: str, frame, columns: dict[str, str]) -> None:
         )
     for r in rows:
         table.add_row(*r)
-    Console().print(table)
+    console().print(table)
 
 
 def _fmt(value) -> str:
