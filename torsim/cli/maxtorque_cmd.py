@@ -106,7 +106,7 @@ def max_torque(
 
 
 def _print_summary(numbers: dict) -> None:
-    from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     rr = numbers["return_rides"]
@@ -116,7 +116,7 @@ def _print_summary(numbers: dict) -> None:
     )
     for label in [
         "model",
-        "level",
+        "level [km/h]",
         "rides",
         "total GEV [kNm]",
         "largest [kNm]",
@@ -126,7 +126,7 @@ def _print_summary(numbers: dict) -> None:
         "Vogel max [kNm]",
         "slip safety [-]",
     ]:
-        table.add_column(label, justify="right")
+        table.add_column(escape(label), justify="right")  # "[kNm]" is no markup
 
     def k(x):
         return "—" if x is None else f"{x / 1e3:.1f}"
@@ -156,4 +156,9 @@ def _print_summary(numbers: dict) -> None:
                 k(g["largest_vogel_nm"]),
                 safety,
             )
-    Console(width=max(Console().width, 160)).print(table)
+    console(min_width=160).print(table)
+    typer.echo(
+        "[low, high]: the 90 % interval; —: no value (no GEV fit: too few rides; no reference "
+        "run; slip safety: only at the level the press fit is verified at, with a [strength] "
+        "table)"
+    )
