@@ -45,6 +45,15 @@ def test_campaign_run_set_is_a_set_of_cases_of_its_own(tmp_path):
     rows = [ln for ln in table.splitlines() if "dry->wet" in ln]
     assert len(rows) == 2 and any(TRANSIENT in r for r in rows)
     assert "--set: the overrides" in table
+    status = invoke("campaign", "status", "small", "--db", db, "--set", TRANSIENT, "--json")
+    assert json.loads(status.stdout) == {
+        "campaign": "small",
+        "cases": 2,
+        "done": 2,
+        "missing": 0,
+        "set": TRANSIENT,
+        "other_overrides": {"none": 2},
+    }
 
 
 def test_campaign_run_set_is_checked_like_simulate_set(tmp_path):

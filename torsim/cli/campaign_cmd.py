@@ -159,28 +159,65 @@ def _open(db: str | None, name: str):
 def status(
     name: str = typer.Argument(...),
     db: str = typer.Option(None, "--db", help=DB_HELP),
+    sets: list[str] = typer.Option(
+        None, "--set", help="the runs made with these campaign run --set overrides (default: none)"
+    ),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
-    """Runs stored for a campaign, by status, against the campaign's number of cases."""
-    from torsim.campaigns.spec import CampaignSpec, expand_cases
+    """Runs stored for a campaign, by status, against the campaign's number of cases; those
+    made with other --set overrides are counted apart."""
+    from collections import Counter
+
+    from torsim.campaigns.spec import (
+        CampaignSpec,
+        expand_cases,
+        override_finder,
+        overrides_text,
+        with_run_overrides,
+    )
     from torsim.model.parameters import validate
 
     store = _open(db, name)
-    counts = store.status(name)
-    stored = sum(counts.values())
-    spec = store.campaign_spec(name)
-    if (spec or {}).get("origin") == "measured":  # imported rides: no cases to run
-        total = stored
+    definition = store.campaign_spec(name)
+    runs = store.runs(name)
+    found = override_finder(definition)
+    texts = [overrides_text(found(_params(p))) for p in runs["params"]]
+    if (definition or {}).get("origin") == "measured":  # imported rides: no cases to run
+        wanted, total = "", len(runs)
     else:
-        source = f"campaign '{name}' in {store.url}"
-        spec = validate(CampaignSpec, spec, source)
-        total = len(expand_cases(spec, check_runnable=False))
-    data = {"campaign": name, "cases": total, **counts, "missing": max(total - stored, 0)}
+        spec = validate(CampaignSpec, definition, f"campaign '{name}' in {store.url}")
+        spec = with_run_overrides(spec, parse_sets(sets))
+        wanted, total = (
+            overrides_text(spec._overrides),
+            len(expand_cases(spec, check_runnable=False)),
+        )
+    mine = [t == wanted for t in texts]
+    counts = dict(Counter(runs["status"][mine]))
+    data = {"campaign": name, "cases": total, **counts, "missing": max(total - sum(mine), 0)}
+    if wanted:
+        data["set"] = wanted
+    others = Counter(t for t, m in zip(texts, mine, strict=True) if not m)
+    if others:  # runs of the same campaign with other overrides (or none)
+        data["other_overrides"] = {t or "none": n for t, n in sorted(others.items())}
     if as_json:
         print_json(data)
         return
     for key, value in data.items():
-        typer.echo(f"{key:10s} {value}")
+        if key != "other_overrides":
+            typer.echo(f"{key:10s} {value}")
+    for text, n in data.get("other_overrides", {}).items():
+        typer.echo(
+            f"also stored: {n} run(s) with --set {text}"
+            if text != "none"
+            else f"also stored: {n} run(s) without --set"
+        )
+
+
+def _params(stored) -> dict:
+    """A run's varied values as stored (``runs.params``: JSON text, or a dict)."""
+    import json
+
+    return json.loads(stored) if isinstance(stored, str) else stored or {}
 
 
 MU_HELP = (
@@ -201,7 +238,6 @@ def _mu_column(events, mu: str) -> str:
 def _events(db: str | None, names: list[str]):
     """The stored events of one or more campaigns, with a ``campaign`` column and an
     ``overrides`` one: the ``--set`` overrides of the event's run as typed ("" for none)."""
-    import json
 
     import pandas as pd
 
@@ -212,8 +248,7 @@ def _events(db: str | None, names: list[str]):
         store = _open(db, name)
         events = store.events(name)
         found = override_finder(store.campaign_spec(name))
-        params = [json.loads(p) if isinstance(p, str) else p or {} for p in events["params"]]
-        texts = [overrides_text(found(p)) for p in params]
+        texts = [overrides_text(found(_params(p))) for p in events["params"]]
         frames.append(events.assign(campaign=name, overrides=texts))
     return pd.concat(frames, ignore_index=True)
 
