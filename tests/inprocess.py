@@ -4,6 +4,7 @@ check on its result, and a digest of what a database holds."""
 from __future__ import annotations
 
 import hashlib
+import re
 import sqlite3
 from pathlib import Path
 
@@ -19,11 +20,19 @@ def invoke(*args: str):
     return RUNNER.invoke(app, [str(a) for a in args])
 
 
+# a plain progress line of torsim/cli/progress.py: "NAME: 3/8 cases, failed: 0, elapsed 0:02, …"
+PROGRESS_LINE = re.compile(r": \d+/\d+ \w+(, failed: \d+)?, elapsed \d")
+
+
 def error_lines(stderr: str) -> list[str]:
-    """The lines of stderr other than a progress bar's last frame. ``campaign run`` draws its
-    bar (a line of '━') before the campaign's cases are checked, so that line precedes the
-    error message of a campaign refused at that stage."""
-    return [ln for ln in stderr.splitlines() if ln.strip() and "━" not in ln]
+    """The lines of stderr other than progress: a bar's last frame (a line of '━') or a plain
+    progress line (stderr not a terminal), which a campaign refused after its start prints
+    before the error message."""
+    return [
+        ln
+        for ln in stderr.splitlines()
+        if ln.strip() and "━" not in ln and not PROGRESS_LINE.search(ln)
+    ]
 
 
 def assert_clean_error(result, *needles: str) -> str:
