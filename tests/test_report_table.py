@@ -55,10 +55,12 @@ def test_a_law_needs_four_events_and_r2_of_0_9():
     assert _law(linear_fit([-0.1], [0.1])) == MISSING  # no fit at all
 
 
-def test_study_table_fits_80_columns_without_cutting(capsys):
-    """``torsim study protection`` piped (rich then draws 80 columns): every header word,
-    unit and value is there whole — none ends in "…"."""
+def test_study_table_fits_80_columns_without_cutting(capsys, monkeypatch):
+    """``torsim study protection`` on 80 columns (piped output is given ``PIPE_WIDTH``, here
+    80): every header word, unit and value is there whole — none ends in "…"."""
     import pandas as pd
+
+    monkeypatch.setattr("torsim.cli.progress.PIPE_WIDTH", 80)
 
     from torsim.cli.study_cmd import _table
 

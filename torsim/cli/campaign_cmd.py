@@ -19,7 +19,7 @@ from torsim.cli.common import (
     parse_size,
     print_json,
 )
-from torsim.cli.progress import Progress, console
+from torsim.cli.progress import Progress, console, run_with_progress
 from torsim.errors import TorsimInputError
 
 app = typer.Typer(no_args_is_help=True)
@@ -85,7 +85,7 @@ def _run(
         spec = with_run_overrides(spec, parse_sets(sets))
     # pandas, Exudyn and SciPy once the definition is known to be good; the workers (forked)
     # find them imported
-    from torsim.campaigns.runner import local_workers, run_campaign
+    from torsim.campaigns.runner import local_workers
     from torsim.campaigns.spec import expand_cases
 
     cases = expand_cases(spec)  # every case checked before the database is opened or created
@@ -103,14 +103,13 @@ def _run(
 
     startup_done()  # the start is done: what it built is frozen, shared with the forked workers
     try:
-        report = run_campaign(
+        report = run_with_progress(
             spec,
             store,
+            progress,
             workers=workers,
             scheduler=scheduler,
             fresh=fresh,
-            on_start=progress.start,
-            on_result=progress.case_finished,
             cases=cases,
             worker_memory=memory,
             pool=pool,

@@ -13,7 +13,7 @@ from pathlib import Path
 import typer
 
 from torsim.cli.common import DB_HELP, clean_errors, output_dir
-from torsim.cli.progress import Progress, console
+from torsim.cli.progress import console, run_with_progress
 
 
 @clean_errors
@@ -65,7 +65,6 @@ def max_torque(
     vehicle = load_vehicle(prog.vehicle)  # its [strength] table: checked before anything runs
     err = console(stderr=True)
     if run:
-        from torsim.campaigns.runner import run_campaign
         from torsim.campaigns.spec import expand_cases
 
         blocks = programme_blocks(prog, rides)
@@ -75,17 +74,10 @@ def max_torque(
             (r, expand_cases(r)) for r in refs
         ]
         store = Store(db, create=True)
-        for spec, cases in jobs:
-            with Progress(spec.name) as progress:  # stderr: a bar, or lines when piped
-                report = run_campaign(
-                    spec,
-                    store,
-                    workers=workers,
-                    scheduler=scheduler,
-                    cases=cases,
-                    on_start=progress.start,
-                    on_result=progress.case_finished,
-                )
+        for spec, cases in jobs:  # progress on stderr: a bar, or lines when piped
+            report = run_with_progress(
+                spec, store, workers=workers, scheduler=scheduler, cases=cases
+            )
             if report.failed:
                 err.print(f"{spec.name}: {report.failed} case(s) failed", markup=False)
     else:

@@ -229,3 +229,17 @@ class Progress:
         self._task = self._bar.add_task(self.label, total=self.total, failed=0)
         self._bar.start()
         self._bar.refresh()
+
+
+def run_with_progress(spec, store, progress: Progress | None = None, **options):
+    """:func:`torsim.run_campaign` of ``spec`` into ``store`` (``options``: its keywords),
+    its progress on stderr: ``progress`` (default: a :class:`Progress` of the campaign's
+    name, ended with the run). Returns the runner's report."""
+    from torsim.campaigns.runner import run_campaign
+
+    with contextlib.ExitStack() as stack:
+        if progress is None:
+            progress = stack.enter_context(Progress(spec.name))
+        return run_campaign(
+            spec, store, on_start=progress.start, on_result=progress.case_finished, **options
+        )

@@ -13,7 +13,7 @@ import typer
 
 from torsim.cli import maxtorque_cmd
 from torsim.cli.common import DB_HELP, clean_errors, print_json
-from torsim.cli.progress import Progress, console
+from torsim.cli.progress import console, run_with_progress
 from torsim.errors import TorsimInputError
 
 app = typer.Typer(no_args_is_help=True)
@@ -27,18 +27,10 @@ def _run(name: str, db: str | None, workers: int | None, run: bool):
         raise TorsimInputError(f"must be at least 1, got {workers}", source="--workers")
     store = Store(db, create=run)
     if run:
-        from torsim.campaigns.runner import run_campaign
         from torsim.campaigns.spec import load_campaign
 
-        spec = load_campaign(name)
-        with Progress(name) as progress:  # stderr: a bar, or lines when piped
-            report = run_campaign(
-                spec,
-                store,
-                workers=workers,
-                on_start=progress.start,
-                on_result=progress.case_finished,
-            )
+        # progress on stderr: a bar, or lines when piped
+        report = run_with_progress(load_campaign(name), store, workers=workers)
         if report.failed:
             console(stderr=True).print(
                 f"{name}: {report.failed} case(s) failed (see torsim campaign status)", markup=False
@@ -47,7 +39,7 @@ def _run(name: str, db: str | None, workers: int | None, run: bool):
 
 
 def _table(title: str, frame, columns: dict[str, str]) -> None:
-    # Readable at 80 columns and when piped (rich then assumes 80): headers break at spaces
+    # Readable at 80 columns (piped: at its natural width, cli/progress.py): headers break at spaces
     # (labels carry their unit on a line of their own), no value is cut — a long word or
     # number folds onto the next line instead of ending in "…".
     from rich import box
