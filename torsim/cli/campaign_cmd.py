@@ -38,10 +38,14 @@ RUN_SET_HELP = (
 @clean_errors
 def run(
     campaign: str = typer.Argument(..., help="built-in campaign name or a campaign TOML file"),
-    db: str = typer.Option(None, "--db", help=DB_HELP),
-    sets: list[str] = typer.Option(None, "--set", help=RUN_SET_HELP),
-    workers: int = typer.Option(None, "--workers", help="local worker processes (default: cores)"),
-    scheduler: str = typer.Option(None, "--scheduler", help="Dask scheduler address"),
+    db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP),
+    sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=RUN_SET_HELP),
+    workers: int = typer.Option(
+        None, "--workers", metavar="N", help="local worker processes (default: cores)"
+    ),
+    scheduler: str = typer.Option(
+        None, "--scheduler", metavar="ADDRESS", help="Dask scheduler address"
+    ),
     fresh: bool = typer.Option(
         False,
         "--fresh",
@@ -157,9 +161,12 @@ def _open(db: str | None, name: str):
 @clean_errors
 def status(
     name: str = typer.Argument(...),
-    db: str = typer.Option(None, "--db", help=DB_HELP),
+    db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP),
     sets: list[str] = typer.Option(
-        None, "--set", help="the runs made with these campaign run --set overrides (default: none)"
+        None,
+        "--set",
+        metavar="KEY=VALUE",
+        help="the runs made with these campaign run --set overrides (default: none)",
     ),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
@@ -256,7 +263,7 @@ def _events(db: str | None, names: list[str]):
 @clean_errors
 def report(
     names: list[str] = typer.Argument(..., help="one campaign, or several to compare"),
-    db: str = typer.Option(None, "--db", help=DB_HELP),
+    db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP),
     mu: str = typer.Option("auto", "--mu", help=MU_HELP),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
@@ -397,7 +404,7 @@ def _number(value: float | None, spec: str) -> str:
 @clean_errors
 def plot(
     names: list[str] = typer.Argument(..., help="one campaign, or several to overlay"),
-    db: str = typer.Option(None, "--db", help=DB_HELP),
+    db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP),
     out: Path = typer.Option(Path("figures"), "--out", help="directory for the PNGs"),
     mu: str = typer.Option("auto", "--mu", help=MU_HELP),
 ) -> None:
@@ -472,7 +479,7 @@ def plot(
 @clean_errors
 def query(
     sql: str = typer.Argument(..., help="SQL (read-only)"),
-    db: str = typer.Option(None, "--db", help=DB_HELP),
+    db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP),
     fmt: str = typer.Option("table", "--format", help="table | csv | json"),
     timeout: float = typer.Option(30.0, "--timeout", help="time limit of the query [s]"),
 ) -> None:
@@ -501,7 +508,7 @@ def query(
 
 @db_app.command("upgrade")
 @clean_errors
-def upgrade(db: str = typer.Option(None, "--db", help=DB_HELP)) -> None:
+def upgrade(db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP)) -> None:
     """Upgrade the database's schema to this torsim's, in place, in one transaction.
 
     Nothing stored is changed; writing commands (campaign run, ride import) do the same when

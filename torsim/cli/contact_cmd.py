@@ -33,7 +33,9 @@ def curves(
     ),
     max_slip: float = typer.Option(5.0, "--max-slip", help="largest slip velocity [m/s]"),
     vehicle: str = typer.Option("br120", "--vehicle", help="vehicle name or TOML file"),
-    sets: list[str] = typer.Option(None, "--set", help="parameter override KEY=VALUE"),
+    sets: list[str] = typer.Option(
+        None, "--set", metavar="KEY=VALUE", help="parameter override KEY=VALUE"
+    ),
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
     plot: Path = typer.Option(None, "--plot", help="write the curves to this PNG"),
     csv: Path = typer.Option(None, "--csv", help="write the curves to this CSV"),

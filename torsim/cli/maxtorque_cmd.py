@@ -21,7 +21,7 @@ def max_torque(
     programme: str = typer.Option(
         "max_torque", "--programme", help="programme: a shipped name or a TOML file path"
     ),
-    db: str = typer.Option(None, "--db", help=DB_HELP),
+    db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP),
     rides: int = typer.Option(None, "--rides", help="rides per contact model (default: file's)"),
     seed: int = typer.Option(None, "--seed", help="seed of the draws (default: the file's)"),
     return_rides: float = typer.Option(
@@ -31,8 +31,12 @@ def max_torque(
     measured: str = typer.Option(
         None, "--measured", help="campaign of imported rides to set against the prediction"
     ),
-    workers: int = typer.Option(None, "--workers", help="local worker processes (default: cores)"),
-    scheduler: str = typer.Option(None, "--scheduler", help="Dask scheduler address"),
+    workers: int = typer.Option(
+        None, "--workers", metavar="N", help="local worker processes (default: cores)"
+    ),
+    scheduler: str = typer.Option(
+        None, "--scheduler", metavar="ADDRESS", help="Dask scheduler address"
+    ),
     run: bool = typer.Option(True, "--run/--no-run", help="run missing rides first"),
     json_out: bool = typer.Option(False, "--json", help="print the numbers as JSON"),
     out: Path = typer.Option(None, "--out", help="folder for max_torque.html and .json"),

@@ -28,8 +28,8 @@ def register(app: typer.Typer) -> None:
 
 @clean_errors
 def modal(
-    vehicle: str = typer.Option("br120", "--vehicle", help=VEHICLE_HELP),
-    sets: list[str] = typer.Option(None, "--set", help=SET_HELP),
+    vehicle: str = typer.Option("br120", "--vehicle", metavar="NAME|FILE", help=VEHICLE_HELP),
+    sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP),
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
     plot: Path = typer.Option(None, "--plot", help="write the mode shapes to this PNG"),
 ) -> None:
@@ -138,8 +138,8 @@ def identify(
     targets: str = typer.Option(
         ..., "--targets", help="measured non-zero eigenfrequencies [Hz], comma-separated"
     ),
-    vehicle: str = typer.Option("br120", "--vehicle", help=VEHICLE_HELP),
-    sets: list[str] = typer.Option(None, "--set", help=SET_HELP),
+    vehicle: str = typer.Option("br120", "--vehicle", metavar="NAME|FILE", help=VEHICLE_HELP),
+    sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP),
     starts: int = typer.Option(60, "--starts", help="multi-start count of the search"),
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
 ) -> None:

@@ -22,8 +22,8 @@ def import_(
     ),
     campaign: str = typer.Option(..., "--campaign", help="campaign the rides are stored in"),
     channels: Path = typer.Option(..., "--channels", help=MAP_HELP),
-    vehicle: str = typer.Option("br120", "--vehicle", help=VEHICLE_HELP),
-    db: str = typer.Option(None, "--db", help=DB_HELP),
+    vehicle: str = typer.Option("br120", "--vehicle", metavar="NAME|FILE", help=VEHICLE_HELP),
+    db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP),
     as_json: bool = typer.Option(
         False, "--json", help='print one JSON object (several files: {"rides": [one each]})'
     ),
@@ -101,7 +101,7 @@ def fit_adhesion(
         "(default dry); without one every sample is fitted",
     ),
     stride: float = typer.Option(5e-3, "--stride", help="one sample per this time [s]"),
-    vehicle: str = typer.Option("br120", "--vehicle", help=VEHICLE_HELP),
+    vehicle: str = typer.Option("br120", "--vehicle", metavar="NAME|FILE", help=VEHICLE_HELP),
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
 ) -> None:
     """Fit Polach's μ0, k_A, k_S, A, B to measured creep force over slip (a slip sweep).
@@ -185,8 +185,10 @@ def fit_adhesion(
 def example(
     out: Path = typer.Argument(..., help="folder for the ride file and its channel map"),
     scenario: str = typer.Option("wet_ride", "--scenario", help="scenario to simulate"),
-    vehicle: str = typer.Option("br120", "--vehicle", help=VEHICLE_HELP),
-    sets: list[str] = typer.Option(None, "--set", help="KEY=VALUE override; scenario.KEY too"),
+    vehicle: str = typer.Option("br120", "--vehicle", metavar="NAME|FILE", help=VEHICLE_HELP),
+    sets: list[str] = typer.Option(
+        None, "--set", metavar="KEY=VALUE", help="KEY=VALUE override; scenario.KEY too"
+    ),
     rate_hz: float = typer.Option(
         None,
         "--rate-hz",

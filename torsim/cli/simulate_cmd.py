@@ -50,8 +50,10 @@ def run_with_progress(sim, label: str, quiet: bool = False):
 @clean_errors
 def simulate(
     scenario: str = typer.Argument(..., help="built-in scenario name or a scenario TOML file"),
-    vehicle: str = typer.Option("br120", "--vehicle", help=VEHICLE_HELP),
-    sets: list[str] = typer.Option(None, "--set", help=SET_HELP + "; scenario.KEY=VALUE too"),
+    vehicle: str = typer.Option("br120", "--vehicle", metavar="NAME|FILE", help=VEHICLE_HELP),
+    sets: list[str] = typer.Option(
+        None, "--set", metavar="KEY=VALUE", help=SET_HELP + "; scenario.KEY=VALUE too"
+    ),
     out: Path = typer.Option(None, "--out", help="directory for time series and figures"),
     csv: bool = typer.Option(False, "--csv", help="also write the time series as CSV"),
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),

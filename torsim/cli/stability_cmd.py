@@ -80,8 +80,8 @@ def _critical_png(plot: Path) -> Path:
 
 @clean_errors
 def stability(
-    vehicle: str = typer.Option("br120", "--vehicle", help=VEHICLE_HELP),
-    sets: list[str] = typer.Option(None, "--set", help=SET_HELP),
+    vehicle: str = typer.Option("br120", "--vehicle", metavar="NAME|FILE", help=VEHICLE_HELP),
+    sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP),
     condition: str = typer.Option(None, "--condition", help="adhesion condition name or TOML"),
     speeds: str = typer.Option(
         "10,20,40,60", "--speeds", help="vehicle speeds [km/h], comma-separated"

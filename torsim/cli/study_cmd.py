@@ -74,8 +74,10 @@ def _fmt(value) -> str:
 @app.command("working-point")
 @clean_errors
 def working_point(
-    db: str = typer.Option(None, "--db", help=DB_HELP),
-    workers: int = typer.Option(None, "--workers", help="local worker processes (default: cores)"),
+    db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP),
+    workers: int = typer.Option(
+        None, "--workers", metavar="N", help="local worker processes (default: cores)"
+    ),
     run: bool = typer.Option(True, "--run/--no-run", help="run missing cases first"),
     json_out: bool = typer.Option(False, "--json", help="print JSON"),
     out: Path = typer.Option(None, "--out", help="folder for the figure working_point.png"),
@@ -130,8 +132,10 @@ def working_point(
 @app.command("protection")
 @clean_errors
 def protection(
-    db: str = typer.Option(None, "--db", help=DB_HELP),
-    workers: int = typer.Option(None, "--workers", help="local worker processes (default: cores)"),
+    db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP),
+    workers: int = typer.Option(
+        None, "--workers", metavar="N", help="local worker processes (default: cores)"
+    ),
     run: bool = typer.Option(True, "--run/--no-run", help="run missing cases first"),
     json_out: bool = typer.Option(False, "--json", help="print JSON"),
     out: Path = typer.Option(None, "--out", help="folder for the figure protection.png"),
