@@ -636,8 +636,9 @@ def _context():
     """Worker start method. On Linux, fork: workers start at once with torsim already imported
     (measured on 2 cores, adhesion_drop: 2 workers 2.1× faster than 1 with fork, 1.4–1.5× with
     forkserver, ~1.3× with spawn, whose imports cost about a second per worker). The parent
-    holds no Exudyn system and no other thread when the pool forks (the CLI's progress bar does
-    not auto-refresh). Elsewhere spawn, the safe default."""
+    holds no Exudyn system when the pool forks, and no thread that holds a lock then (the CLI's
+    progress ticker writes only under a lock a fork takes first: torsim/cli/progress.py).
+    Elsewhere spawn, the safe default."""
     if sys.platform.startswith("linux"):
         return multiprocessing.get_context("fork")
     return multiprocessing.get_context("spawn")
