@@ -199,6 +199,25 @@ def test_import_stores_once_with_origin_and_hash(files, tmp_path, wet_ride):
     assert speed == pytest.approx(20.0, abs=0.05)
 
 
+def test_import_of_several_files_stores_each_with_progress(files, tmp_path):
+    """``ride import A B``: one run each, progress lines on stderr (not a terminal), and --json
+    one object with a ride each."""
+    from .inprocess import invoke
+
+    db, rides = tmp_path / "rides.db", [files / "wet.mf4", files / "wet.csv"]
+    args = ("ride", "import", *rides, "--campaign", "m", "--channels", files / "wet.toml")
+    result = invoke(*args, "--db", db, "--json")
+    assert result.exit_code == 0, result.stderr
+    out = json.loads(result.stdout)["rides"]
+    assert [r["stored"] for r in out] == [True, True] and out[0]["run_id"] != out[1]["run_id"]
+    lines = result.stderr.splitlines()
+    assert lines[0].startswith("ride import m: 0/2 files, elapsed")
+    assert lines[-1].startswith("ride import m: 2/2 files,") and lines[-1].endswith("finished")
+    again = invoke(*args, "--db", db)  # both stored already: said per file
+    assert again.exit_code == 0, again.stderr
+    assert again.stdout.count("not stored again") == 2
+
+
 def test_import_refuses_a_simulated_campaign(files, tmp_path, br120_module):
     db = str(tmp_path / "mixed.db")
     store = Store(db)
