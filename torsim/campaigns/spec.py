@@ -159,6 +159,11 @@ class CampaignSpec(_Strict):
                 raise ValueError(f"key '{key}' must start with 'vehicle.' or 'scenario.'")
         return self
 
+    @property
+    def overrides(self) -> dict[str, Any]:
+        """A run's ``--set`` overrides of every case (:func:`with_run_overrides`; {} if none)."""
+        return dict(self._overrides)
+
     def varied_keys(self) -> frozenset[str]:
         """The dotted keys the cases vary (the grid's, or those of the explicit cases)."""
         return frozenset(self.grid) | {k for c in self.cases for k in c}

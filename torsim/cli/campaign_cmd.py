@@ -99,7 +99,7 @@ def _run(
     from torsim.db.store import Store
 
     store = Store(db)
-    label = " ".join([spec.name, *(["--set", overrides_text(spec._overrides)] if sets else [])])
+    label = " ".join([spec.name, *(["--set", overrides_text(spec.overrides)] if sets else [])])
     # started once the campaign is checked (definition, scheduler), so a refusal is one line
     progress = stack.enter_context(Progress(label))
     if store.upgraded_from is not None:
@@ -194,7 +194,7 @@ def status(
         spec = validate(CampaignSpec, definition, f"campaign '{name}' in {store.url}")
         spec = with_run_overrides(spec, parse_sets(sets))
         wanted, total = (
-            overrides_text(spec._overrides),
+            overrides_text(spec.overrides),
             len(expand_cases(spec, check_runnable=False)),
         )
     mine = [t == wanted for t in texts]
