@@ -166,7 +166,7 @@ class CampaignSpec(_Strict):
 
     def varied_keys(self) -> frozenset[str]:
         """The dotted keys the cases vary (the grid's, or those of the explicit cases)."""
-        return frozenset(self.grid) | {k for c in self.cases for k in c}
+        return _varied_keys(self.grid, self.cases)
 
     def case_overrides(self) -> list[dict[str, Any]]:
         """The varied values of every case, in order (dotted keys)."""
@@ -328,8 +328,13 @@ def override_finder(definition: dict | None) -> Callable[[dict[str, Any]], dict[
     has none."""
     if not definition or definition.get("origin") == "measured":
         return lambda params: {}
-    varied = CampaignSpec.model_validate(definition).varied_keys()
+    # from the stored dict as it is: a definition stored by an older torsim need not validate
+    varied = _varied_keys(definition.get("grid") or {}, definition.get("cases") or [])
     return lambda params: {k: v for k, v in params.items() if k not in varied}
+
+
+def _varied_keys(grid: dict, cases: list[dict]) -> frozenset[str]:
+    return frozenset(grid) | {k for c in cases for k in c}
 
 
 def overrides_text(overrides: dict[str, Any]) -> str:
