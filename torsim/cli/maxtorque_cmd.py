@@ -8,12 +8,12 @@ writes ``max_torque.html`` (self-contained) and ``max_torque.json`` into ``--out
 
 from __future__ import annotations
 
-from functools import partial
 from pathlib import Path
 
 import typer
 
 from torsim.cli.common import DB_HELP, clean_errors, output_dir
+from torsim.cli.progress import console, run_with_progress
 
 
 @clean_errors
@@ -21,7 +21,7 @@ def max_torque(
     programme: str = typer.Option(
         "max_torque", "--programme", help="programme: a shipped name or a TOML file path"
     ),
-    db: str = typer.Option(None, "--db", help=DB_HELP),
+    db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP),
     rides: int = typer.Option(None, "--rides", help="rides per contact model (default: file's)"),
     seed: int = typer.Option(None, "--seed", help="seed of the draws (default: the file's)"),
     return_rides: float = typer.Option(
@@ -31,8 +31,12 @@ def max_torque(
     measured: str = typer.Option(
         None, "--measured", help="campaign of imported rides to set against the prediction"
     ),
-    workers: int = typer.Option(None, "--workers", help="local worker processes (default: cores)"),
-    scheduler: str = typer.Option(None, "--scheduler", help="Dask scheduler address"),
+    workers: int = typer.Option(
+        None, "--workers", metavar="N", help="local worker processes (default: cores)"
+    ),
+    scheduler: str = typer.Option(
+        None, "--scheduler", metavar="ADDRESS", help="Dask scheduler address"
+    ),
     run: bool = typer.Option(True, "--run/--no-run", help="run missing rides first"),
     json_out: bool = typer.Option(False, "--json", help="print the numbers as JSON"),
     out: Path = typer.Option(None, "--out", help="folder for max_torque.html and .json"),
@@ -54,8 +58,6 @@ def max_torque(
         raise TorsimInputError(f"must be at least 1, got {workers}", source="--workers")
     out = output_dir(out, "--out")
 
-    from rich.console import Console
-
     from torsim.config.parameters import load_vehicle
     from torsim.db.store import Store
     from torsim.studies.maxtorque import reference_spec, study, to_json
@@ -65,9 +67,8 @@ def max_torque(
     if seed is not None:
         prog = with_seed(prog, seed)
     vehicle = load_vehicle(prog.vehicle)  # its [strength] table: checked before anything runs
-    console = Console(stderr=True)
+    err = console(stderr=True)
     if run:
-        from torsim.campaigns.runner import run_campaign
         from torsim.campaigns.spec import expand_cases
 
         blocks = programme_blocks(prog, rides)
@@ -77,21 +78,12 @@ def max_torque(
             (r, expand_cases(r)) for r in refs
         ]
         store = Store(db, create=True)
-
-        def say_start(name: str, todo: int, skipped: int) -> None:
-            console.print(f"{name}: {todo} case(s) to run, {skipped} stored")
-
-        for spec, cases in jobs:
-            report = run_campaign(
-                spec,
-                store,
-                workers=workers,
-                scheduler=scheduler,
-                cases=cases,
-                on_start=partial(say_start, spec.name),
+        for spec, cases in jobs:  # progress on stderr: a bar, or lines when piped
+            report = run_with_progress(
+                spec, store, workers=workers, scheduler=scheduler, cases=cases
             )
             if report.failed:
-                console.print(f"{spec.name}: {report.failed} case(s) failed")
+                err.print(f"{spec.name}: {report.failed} case(s) failed", markup=False)
     else:
         store = Store(db, create=False)
     numbers = study(prog, store, vehicle, rides, return_rides, 0.9, bootstrap, measured)
@@ -102,7 +94,7 @@ def max_torque(
         out.mkdir(exist_ok=True)
         (out / "max_torque.json").write_text(text, encoding="utf-8")
         (out / "max_torque.html").write_text(render(numbers), encoding="utf-8")
-        console.print(f"wrote {out / 'max_torque.html'} and {out / 'max_torque.json'}")
+        err.print(f"wrote {out / 'max_torque.html'} and {out / 'max_torque.json'}", markup=False)
     if json_out:
         typer.echo(text)
         return
@@ -110,7 +102,7 @@ def max_torque(
 
 
 def _print_summary(numbers: dict) -> None:
-    from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     rr = numbers["return_rides"]
@@ -120,7 +112,7 @@ def _print_summary(numbers: dict) -> None:
     )
     for label in [
         "model",
-        "level",
+        "level [km/h]",
         "rides",
         "total GEV [kNm]",
         "largest [kNm]",
@@ -130,7 +122,7 @@ def _print_summary(numbers: dict) -> None:
         "Vogel max [kNm]",
         "slip safety [-]",
     ]:
-        table.add_column(label, justify="right")
+        table.add_column(escape(label), justify="right")  # "[kNm]" is no markup
 
     def k(x):
         return "—" if x is None else f"{x / 1e3:.1f}"
@@ -160,4 +152,9 @@ def _print_summary(numbers: dict) -> None:
                 k(g["largest_vogel_nm"]),
                 safety,
             )
-    Console(width=max(Console().width, 160)).print(table)
+    console(min_width=160).print(table)
+    typer.echo(
+        "[low, high]: the 90 % interval; —: no value (no GEV fit: too few rides; no reference "
+        "run; slip safety: only at the level the press fit is verified at, with a [strength] "
+        "table)"
+    )

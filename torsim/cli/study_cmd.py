@@ -13,6 +13,7 @@ import typer
 
 from torsim.cli import maxtorque_cmd
 from torsim.cli.common import DB_HELP, clean_errors, print_json
+from torsim.cli.progress import console, run_with_progress
 from torsim.errors import TorsimInputError
 
 app = typer.Typer(no_args_is_help=True)
@@ -20,38 +21,28 @@ app.command("max-torque")(maxtorque_cmd.max_torque)  # torsim/cli/maxtorque_cmd.
 
 
 def _run(name: str, db: str | None, workers: int | None, run: bool):
-    from rich.console import Console
-
     from torsim.db.store import Store
 
     if workers is not None and workers < 1:
         raise TorsimInputError(f"must be at least 1, got {workers}", source="--workers")
     store = Store(db, create=run)
     if run:
-        from torsim.campaigns.runner import run_campaign
         from torsim.campaigns.spec import load_campaign
 
-        console = Console(stderr=True)
-        spec = load_campaign(name)
-        report = run_campaign(
-            spec,
-            store,
-            workers=workers,
-            on_start=lambda todo, skipped: console.print(
-                f"{name}: {todo} case(s) to run, {skipped} stored"
-            ),
-        )
+        # progress on stderr: a bar, or lines when piped
+        report = run_with_progress(load_campaign(name), store, workers=workers)
         if report.failed:
-            console.print(f"{name}: {report.failed} case(s) failed (see torsim campaign status)")
+            console(stderr=True).print(
+                f"{name}: {report.failed} case(s) failed (see torsim campaign status)", markup=False
+            )
     return store
 
 
 def _table(title: str, frame, columns: dict[str, str]) -> None:
-    # Readable at 80 columns and when piped (rich then assumes 80): headers break at spaces
+    # Readable at 80 columns (piped: at its natural width, cli/progress.py): headers break at spaces
     # (labels carry their unit on a line of their own), no value is cut — a long word or
     # number folds onto the next line instead of ending in "…".
     from rich import box
-    from rich.console import Console
     from rich.markup import escape
     from rich.table import Table
 
@@ -69,7 +60,7 @@ def _table(title: str, frame, columns: dict[str, str]) -> None:
         )
     for r in rows:
         table.add_row(*r)
-    Console().print(table)
+    console().print(table)
 
 
 def _fmt(value) -> str:
@@ -83,8 +74,10 @@ def _fmt(value) -> str:
 @app.command("working-point")
 @clean_errors
 def working_point(
-    db: str = typer.Option(None, "--db", help=DB_HELP),
-    workers: int = typer.Option(None, "--workers", help="local worker processes (default: cores)"),
+    db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP),
+    workers: int = typer.Option(
+        None, "--workers", metavar="N", help="local worker processes (default: cores)"
+    ),
     run: bool = typer.Option(True, "--run/--no-run", help="run missing cases first"),
     json_out: bool = typer.Option(False, "--json", help="print JSON"),
     out: Path = typer.Option(None, "--out", help="folder for the figure working_point.png"),
@@ -139,8 +132,10 @@ def working_point(
 @app.command("protection")
 @clean_errors
 def protection(
-    db: str = typer.Option(None, "--db", help=DB_HELP),
-    workers: int = typer.Option(None, "--workers", help="local worker processes (default: cores)"),
+    db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP),
+    workers: int = typer.Option(
+        None, "--workers", metavar="N", help="local worker processes (default: cores)"
+    ),
     run: bool = typer.Option(True, "--run/--no-run", help="run missing cases first"),
     json_out: bool = typer.Option(False, "--json", help="print JSON"),
     out: Path = typer.Option(None, "--out", help="folder for the figure protection.png"),
