@@ -19,6 +19,7 @@ import pytest
 from tests.inprocess import assert_clean_error, invoke
 
 BR120 = Path(__file__).resolve().parents[1] / "torsim" / "model" / "data" / "br120.toml"
+SECTIONS = ("wheel_seat", "body")
 
 PROGRAMME = """
 name = "tiny"
@@ -242,3 +243,54 @@ def test_measured_rides_are_set_against_the_prediction(first_study, tmp_path):
                "--measured", "nothing"),
         "--measured", "nothing",
     )  # fmt: skip
+
+
+def test_every_failing_check_is_marked_in_terminal_json_and_html(first_study, tmp_path):
+    """The stored rides under the hollow-axle vehicle (only [strength] differs: the same
+    rides): the body's utilisation is EN 13103's σ over 166 MPa, and each row whose check
+    fails — utilisation > 1 or slip safety < 1.5 — is marked in all three outputs."""
+    from tests.hollow_axle import write_hollow_vehicle
+    from torsim.strength import torsion_stress
+
+    _, db, plain, _ = first_study
+    rl = plain["models"]["steady"]["groups"]["60"]["total"]["gev"]["return_level"]
+    # the body's limit between σ at the estimate and at the upper end: a row on each side
+    mid = torsion_stress(0.5 * (rl["estimate"] + rl["high"]), 0.2, 0.065) / 1e6
+    prog = _programme(tmp_path, write_hollow_vehicle(tmp_path / "hollow.toml", body_mpa=mid))
+    numbers = _study(prog, db, "--no-run")
+    terminal = invoke("study", "max-torque", "--programme", prog, "--db", db, "--no-run",
+                      "--bootstrap", "200", "--out", tmp_path / "report")  # fmt: skip
+    assert terminal.exit_code == 0, terminal.stderr
+    html = (tmp_path / "report" / "max_torque.html").read_text(encoding="utf-8")
+    lines = terminal.stdout.splitlines()
+    for model in ("steady", "transient"):
+        ver = numbers["models"][model]["verification"]
+        body = ver["sections"]["body"]["torques"]
+        for row in body.values():
+            assert row["equivalent_pa"] == pytest.approx(
+                torsion_stress(row["torque_nm"], 0.2, 0.065)
+            )
+            assert row["utilisation"] == pytest.approx(row["equivalent_pa"] / (mid * 1e6))
+        failing = {
+            label
+            for label, pf in ver["press_fit"]["torques"].items()
+            if pf["slip_safety"] < 1.5
+            or any(ver["sections"][s]["torques"][label]["utilisation"] > 1 for s in SECTIONS)
+        }
+        assert ver["passes"] is (not failing)
+        assert {f.split(":")[0] for f in ver["failures"]} == failing
+        assert ver["uncertain_inputs"] == ["wheel_seat", "press_fit"]  # br120's [U] values
+        title = next(i for i, x in enumerate(lines) if f"{model}: axle and press fit" in x)
+        end = next(i for i in range(title, len(lines)) if "σ: EN 13103" in lines[i])
+        block = lines[title:end]
+        for label in ver["press_fit"]["torques"]:
+            name = label.replace("_", " ")
+            (line,) = [x for x in block if "│" in x and x.split("│")[1].strip() == name]
+            assert ("FAILS" in line) is (label in failing), line
+        head = " ".join(lines[title : title + 3])
+        assert ("FAILS" if failing else "PASSES") in head and "[U]" in head
+        verdict = "<b class='fail'>FAILS</b>" if failing else "<b class='pass'>PASSES</b>"
+        assert f"<p class='verdict'>{model}: {verdict}" in html
+    steady = numbers["models"]["steady"]["verification"]["sections"]["body"]["torques"]
+    assert steady["return_level"]["passes"] and not steady["return_level_high"]["passes"]
+    assert "typical/uncertain [U] inputs" in html

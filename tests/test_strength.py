@@ -101,7 +101,8 @@ def test_verification_reports_no_limit_without_one_and_safety_with_interval():
     assert out["sections"]["wheel_seat"]["limit"] is None
     assert out["sections"]["wheel_seat"]["torques"]["high"]["utilisation"] is None
     util = out["sections"]["body"]["torques"]["high"]["utilisation"]
-    assert util == pytest.approx(shear_stress(3000.0, 0.1, 0.03) / 100e6, rel=1e-12)
+    # EN 13103's σ (torsion alone: 2τ), never τ, against the permissible stress
+    assert util == pytest.approx(2 * shear_stress(3000.0, 0.1, 0.03) / 100e6, rel=1e-12)
     s = {k: v["slip_safety"] for k, v in out["press_fit"]["torques"].items()}
     assert s["high"] < s["estimate"] < s["low"]
     assert s["estimate"] == pytest.approx(holding_torque(_fit()) / 2500.0, rel=1e-12)
@@ -113,3 +114,77 @@ def test_br120_strength_section_loads_without_changing_the_case_hash():
     vehicle = load_vehicle("br120")
     assert vehicle.strength is not None and vehicle.strength.press_fit.friction > 0
     assert "strength" not in vehicle.model_dump(mode="json")  # no part of a case's tree
+
+
+def _hollow_axle() -> AxleStrength:
+    """The acceptance vehicle's axle: hollow body d = 200 mm, d_i = 65 mm, permissible 166 MPa;
+    solid wheel seat d = 230 mm, 120 MPa; required slip safety 1.5."""
+    mpa = {"unit": "MPa", "source": "drawing X"}
+    return AxleStrength.model_validate(
+        {
+            "wheel_seat": {
+                "diameter": 0.23,
+                "source": "t",
+                "permissible_stress": {"value": 120.0, **mpa},
+            },
+            "body": {
+                "diameter": 0.2,
+                "bore": 0.065,
+                "source": "t",
+                "permissible_stress": {"value": 166.0, **mpa},
+            },
+            "press_fit": _fit(
+                required_safety={"value": 1.5, "unit": "-", "source": "spec Y"}
+            ).model_dump(),
+        }
+    )
+
+
+def test_utilisation_compares_en13103_sigma_not_tau_and_marks_the_failing_row():
+    # 134 kNm on the hollow body: σ = 32 M d/(π(d⁴ − d_i⁴)) = 172.7 MPa > 166 MPa, τ = σ/2
+    out = verification(_hollow_axle(), {"estimate": 100e3, "high": 134e3})
+    body = out["sections"]["body"]["torques"]
+    sigma = 32 * 134e3 * 0.2 / (math.pi * (0.2**4 - 0.065**4))
+    assert sigma == pytest.approx(172.7e6, rel=1e-3)
+    high = body["high"]
+    assert high["equivalent_pa"] == pytest.approx(sigma, rel=1e-12)
+    assert high["shear_pa"] == pytest.approx(sigma / 2, rel=1e-12)  # beside, labelled shear
+    assert high["governing"] == "torsion alone"  # no load case at the body
+    assert high["utilisation"] == pytest.approx(sigma / 166e6, rel=1e-12) and not high["passes"]
+    assert body["estimate"]["passes"]  # 128.9 MPa
+    assert not out["passes"]
+    assert any(f.startswith("high: body") and "166.0 MPa" in f for f in out["failures"])
+    # the press fit holds 3750 π/2 Nm: at both torques far below 1.5 (and below 1)
+    assert all(not r["passes"] for r in out["press_fit"]["torques"].values())
+    assert out["uncertain_inputs"] == []
+
+
+def test_a_load_case_governs_where_its_resultant_is_larger_and_u_inputs_are_named():
+    data = _hollow_axle().model_dump()
+    data["load_cases"] = [
+        {"name": "lc", "section": "body", "bending_x": 50e3, "bending_z": 0.0,
+         "source": "[U] illustrative"}
+    ]  # fmt: skip
+    strength = AxleStrength.model_validate(data)
+    row = verification(strength, {"m": 40e3})["sections"]["body"]["torques"]["m"]
+    assert row["governing"] == "lc"
+    assert row["equivalent_pa"] == pytest.approx(
+        combined_stress(40e3, 50e3, 0.0, 0.2, 0.065), rel=1e-12
+    )
+    assert verification(strength, {"m": 40e3})["uncertain_inputs"] == ["body"]
+
+
+def test_slip_below_one_fails_where_no_required_safety_is_given():
+    strength = AxleStrength.model_validate(
+        {
+            "wheel_seat": {"diameter": 0.1, "source": "t"},
+            "body": {"diameter": 0.1, "source": "t"},
+            "press_fit": _fit().model_dump(),
+        }
+    )
+    m_hold = holding_torque(_fit())
+    out = verification(strength, {"below": 0.9 * m_hold, "above": 1.1 * m_hold})
+    rows = out["press_fit"]["torques"]
+    assert rows["below"]["passes"] and not rows["above"]["passes"]
+    assert out["failures"] == [f"above: {rows['above']['reason']}"]
+    assert out["sections"]["body"]["torques"]["above"]["passes"] is None  # no limit: unchecked

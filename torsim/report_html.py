@@ -256,41 +256,54 @@ def fig_strength(numbers: dict) -> str | None:
     ver = {m: d["verification"] for m, d in numbers["models"].items() if d["verification"]}
     if not ver:
         return None
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 3.4))
-    labels, width = [], 0.8 / len(ver)
-    for c, (model, v) in enumerate(ver.items()):
-        bars, lo, hi, names = [], [], [], []
-        for sec in ("wheel_seat", "body"):
-            t = v["sections"][sec]["torques"]
-            bars.append(t["return_level"]["shear_pa"] / MPA)
-            lo.append(t["return_level_low"]["shear_pa"] / MPA)
-            hi.append(t["return_level_high"]["shear_pa"] / MPA)
-            names.append(f"τ {sec}")
-            for n_case, (case, sigma) in enumerate(t["return_level"]["combined_pa"].items()):
-                bars.append(sigma / MPA)
-                lo.append(t["return_level_low"]["combined_pa"][case] / MPA)
-                hi.append(t["return_level_high"]["combined_pa"][case] / MPA)
-                names.append(f"σ {sec}\nload case {n_case + 1}")
-        x = np.arange(len(bars)) + c * width
-        b = np.array(bars)
-        ax1.bar(
-            x,
-            b,
-            width,
-            yerr=[b - np.array(lo), np.array(hi) - b],
-            capsize=3,
-            color=f"C{c}",
-            label=model,
-        )
-        labels = names
-        for sec in ("wheel_seat", "body"):
-            lim = v["sections"][sec]["limit"]
-            if lim and lim["unit"] != "-":
-                from torsim.strength import STRESS_UNITS
+    from torsim.strength import STRESS_UNITS
 
-                ax1.axhline(
-                    lim["value"] * STRESS_UNITS[lim["unit"]] / MPA, color="k", ls="--", lw=1
-                )
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 3.4))
+    sections = ("wheel_seat", "body")
+    width = 0.8 / len(ver)
+    for c, (model, v) in enumerate(ver.items()):
+        rows = [v["sections"][sec]["torques"] for sec in sections]
+        b = np.array([t["return_level"]["equivalent_pa"] for t in rows]) / MPA
+        lo = np.array([t["return_level_low"]["equivalent_pa"] for t in rows]) / MPA
+        hi = np.array([t["return_level_high"]["equivalent_pa"] for t in rows]) / MPA
+        x = np.arange(len(sections)) + c * width
+        ax1.bar(x, b, width, yerr=[b - lo, hi - b], capsize=3, color=f"C{c}", label=model)
+        ax1.plot(
+            x,
+            [t["largest_simulated"]["equivalent_pa"] / MPA for t in rows],
+            "x",
+            color="k",
+            ms=7,
+            label="at the largest simulated" if c == 0 else None,
+        )
+    for j, sec in enumerate(sections):
+        lim = next(iter(ver.values()))["sections"][sec]["limit"]
+        if lim and lim["unit"] != "-":
+            ax1.hlines(
+                lim["value"] * STRESS_UNITS[lim["unit"]] / MPA,
+                j - width / 2 - 0.05,
+                j + 0.8 - width / 2 + 0.05,
+                color="k",
+                ls="--",
+                lw=1,
+                label="permissible σ" if j == 0 else None,
+            )
+    labels = ["wheel seat", "axle body"]
+    ax1.set_xticks(np.arange(len(labels)) + 0.4 - width / 2, labels, fontsize=8)
+    ax1.set_ylabel("equivalent stress σ (EN 13103) [MPa]", fontsize=8)
+    ax1.set_title("Axle σ at the return level (bars: its interval)", fontsize=9)
+    has_limit = any(v["sections"][s]["limit"] for v in ver.values() for s in ("wheel_seat", "body"))
+    if not has_limit:
+        ax1.text(
+            0.02,
+            0.92,
+            "no permissible stress given",
+            transform=ax1.transAxes,
+            fontsize=8,
+            color="C3",
+        )
+    ax1.legend(fontsize=7)
+    for c, (model, v) in enumerate(ver.items()):
         s = v["press_fit"]["torques"]
         est = s["return_level"]["slip_safety"]
         ax2.errorbar(
@@ -313,20 +326,6 @@ def fig_strength(numbers: dict) -> str | None:
             ms=8,
             label=f"{model}: at the largest simulated",
         )
-    ax1.set_xticks(np.arange(len(labels)) + 0.4 - width / 2, labels, fontsize=7)
-    ax1.set_ylabel("stress [MPa]", fontsize=8)
-    ax1.set_title("Axle stresses at the return level (bars: interval)", fontsize=9)
-    has_limit = any(v["sections"][s]["limit"] for v in ver.values() for s in ("wheel_seat", "body"))
-    if not has_limit:
-        ax1.text(
-            0.02,
-            0.92,
-            "no permissible stress given",
-            transform=ax1.transAxes,
-            fontsize=8,
-            color="C3",
-        )
-    ax1.legend(fontsize=7)
     ax2.axhline(1.0, color="C3", lw=1, label="slip (S = 1)")
     req = next(iter(ver.values()))["press_fit"]["required_safety"]
     if req:
@@ -360,6 +359,8 @@ td,th{border:1px solid #bbb;padding:3px 7px;text-align:right}
 th{background:#eee}td:first-child,th:first-child{text-align:left}
 img{max-width:100%;border:1px solid #ddd;margin:6px 0}
 .note{font-size:13px;color:#444;max-width:1000px}.warn{color:#a40}
+.fail{color:#fff;background:#b00;padding:0 4px}.pass{color:#060}
+.verdict{font-size:15px;border-left:5px solid #888;padding:4px 10px;background:#fafafa}
 code{background:#f4f4f4;padding:0 3px}
 """
 
@@ -597,6 +598,30 @@ def _rainflow_section(numbers: dict) -> str:
     )
 
 
+def _verdict(v: dict) -> str:
+    """The verdict line of one model's verification: passes or fails (with every failing
+    row's reason), and beside it which inputs are typical/uncertain [U] values."""
+    e = html.escape
+    if v["passes"]:
+        text = "<b class='pass'>PASSES</b>: every row's utilisation ≤ 1 and slip safety met"
+    else:
+        reasons = "".join(f"<li>{e(r)}</li>" for r in v["failures"])
+        text = f"<b class='fail'>FAILS</b> ({len(v['failures'])} row(s)):<ul>{reasons}</ul>"
+    if v["uncertain_inputs"]:
+        text += (
+            " <span class='warn'>— this verdict rests on typical/uncertain [U] inputs ("
+            + e(", ".join(v["uncertain_inputs"]))
+            + "): replace them by the drawing's before signing it.</span>"
+        )
+    return text
+
+
+def _utilisation_cell(row: dict) -> str:
+    """A section row's σ/σ_perm, marked where it fails; "no limit" where none is given."""
+    text = "no limit" if row["utilisation"] is None else _f(row["utilisation"], "{:.2f}")
+    return f"<b class='fail'>{text}</b>" if row["passes"] is False else text
+
+
 def _strength_section(numbers: dict) -> str:
     e = html.escape
     inputs = numbers["strength_inputs"]
@@ -605,19 +630,27 @@ def _strength_section(numbers: dict) -> str:
             "<h2>3. Axle and press fit</h2><p class='warn'>The vehicle has no [strength] "
             "table: no verification.</p>"
         )
-    rows = []
+    rows, verdicts = [], []
     for model, data in numbers["models"].items():
         v = data["verification"]
         if not v:
             continue
+        verdicts.append(f"<p class='verdict'>{e(model)}: {_verdict(v)}</p>")
         for label in ("return_level_low", "return_level", "return_level_high", "largest_simulated"):
             ws, bd = (
                 v["sections"]["wheel_seat"]["torques"][label],
                 v["sections"]["body"]["torques"][label],
             )
-            comb = ", ".join(f"{_f(s / MPA, '{:.1f}')}" for s in ws["combined_pa"].values())
             pf = v["press_fit"]["torques"][label]
-            util = [u for u in (ws["utilisation"], bd["utilisation"]) if u is not None]
+            checks = [c for c in (ws, bd, pf) if c["passes"] is not None]
+            fails = [c["reason"] for c in checks if not c["passes"]]
+            row_verdict = (
+                "<b class='fail'>FAILS</b>: " + e("; ".join(fails))
+                if fails
+                else ("passes" if checks else "not checked")
+            )
+
+            safety = _f(pf["slip_safety"], "{:.2f}")
             rows.append(
                 [
                     e(model),
@@ -626,29 +659,35 @@ def _strength_section(numbers: dict) -> str:
                     _k(ws["torque_nm"]),
                     _f(ws["shear_pa"] / MPA, "{:.1f}"),
                     _f(bd["shear_pa"] / MPA, "{:.1f}"),
-                    comb or "—",
-                    _f(max(util), "{:.2f}") if util else "no limit given",
-                    _f(pf["slip_safety"], "{:.2f}"),
+                    f"{_f(ws['equivalent_pa'] / MPA, '{:.1f}')} ({e(ws['governing'])})",
+                    f"{_f(bd['equivalent_pa'] / MPA, '{:.1f}')} ({e(bd['governing'])})",
+                    _utilisation_cell(ws),
+                    _utilisation_cell(bd),
+                    f"<b class='fail'>{safety}</b>" if not pf["passes"] else safety,
+                    row_verdict,
                 ]
             )
     pf_any = next(
         (d["verification"] for d in numbers["models"].values() if d["verification"]), None
     )
-    head = ""
-    if pf_any:
-        p = pf_any["press_fit"]
-        req = p["required_safety"]
-        head = (
-            f"<p class='note'>Press fit: Lamé pressure p = "
-            f"{p['pressure_pa'] / MPA:.1f} MPa, holding torque M_hold = "
-            f"{p['holding_torque_nm'] / KNM:.1f} kNm; required slip safety: "
-            + (
-                f"{req['value']:g} ({e(req['source'])})"
-                if req
-                else "<span class='warn'>none given</span>"
-            )
-            + ".</p>"
+    if pf_any is None:
+        return (
+            "<h2>3. Axle and press fit</h2><p class='warn'>Not verified: no speed level has a "
+            "return level (each needs ≥ 10 rides with some spread; see section 1).</p>"
         )
+    p = pf_any["press_fit"]
+    req = p["required_safety"]
+    head = (
+        f"<p class='note'>Press fit: Lamé pressure p = "
+        f"{p['pressure_pa'] / MPA:.1f} MPa, holding torque M_hold = "
+        f"{p['holding_torque_nm'] / KNM:.1f} kNm; required slip safety: "
+        + (
+            f"{req['value']:g} ({e(req['source'])})"
+            if req
+            else "<span class='warn'>none given — checked against 1 (the wheel slips)</span>"
+        )
+        + ".</p>"
+    )
     lim = []
     for sec in ("wheel_seat", "body"):
         li = inputs[sec].get("permissible_stress")
@@ -663,6 +702,7 @@ def _strength_section(numbers: dict) -> str:
     fig = fig_strength(numbers)
     return (
         "<h2>3. Axle and press fit at the predicted maximum</h2>"
+        + "".join(verdicts)
         + head
         + f"<p class='note'>Limits — {'; '.join(lim)}. torsim invents no limit.</p>"
         + _table(
@@ -671,19 +711,28 @@ def _strength_section(numbers: dict) -> str:
                 "worst level",
                 "torque",
                 "M_t [kNm]",
-                "τ wheel seat [MPa]",
-                "τ body [MPa]",
-                "σ combined, wheel seat [MPa]",
-                "utilisation",
+                "shear τ, wheel seat [MPa]",
+                "shear τ, body [MPa]",
+                "σ wheel seat [MPa]",
+                "σ body [MPa]",
+                "utilisation seat σ/σ_perm",
+                "utilisation body σ/σ_perm",
                 "slip safety [-]",
+                "check",
             ],
             rows,
         )
-        + "<p class='note'>τ = K·16 M_t d/(π(d⁴ − d_i⁴)); σ = K·32 M_R d/(π(d⁴ − d_i⁴)), "
-        "M_R = √(M_x² + M_y² + M_z²) (EN 13103-1/13104 as quoted in the literature — check "
-        "against the standard); p after Lamé, M_hold = (π/2) μ p d² L, S = M_hold/M_t. Both "
-        "wheels' press fits carry the axle torque in this quarter model.</p>"
-        + (f'<img alt="strength" src="{fig}">' if fig else "")
+        + "<p class='note'>σ is EN 13103-1's equivalent stress, the one compared with the "
+        "permissible stress: σ = K·32 M_R d/(π(d⁴ − d_i⁴)), M_R = √(M_x² + M_y² + M_z²) with "
+        "the torsion M_y = M_t and the bending moments of each load case given for the "
+        "section, the largest of them and of torsion alone (M_R = M_t, σ = 2τ) — in brackets "
+        "which governs (EN 13103-1/13104 as quoted in the literature — check against the "
+        "standard). The shear stress τ = K·16 M_t d/(π(d⁴ − d_i⁴)) is given beside, for "
+        "reference only: it is not compared with a limit. p after Lamé, M_hold = (π/2) μ p "
+        "d² L, S = M_hold/M_t, checked against the required value (1 where none is given). "
+        "Rows: the worst speed level's return level (its interval's ends and estimate) and the "
+        "largest simulated ride. Both wheels' press fits carry the axle torque in this "
+        "quarter model.</p>" + (f'<img alt="strength" src="{fig}">' if fig else "")
     )
 
 

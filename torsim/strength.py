@@ -11,7 +11,8 @@ Formulas (SI units: m, Nm, Pa):
 * **Torsional shear stress** of a circular axle section, outer diameter d, bore d_i (0: solid)
   — elementary torsion of a circular tube, τ = M_t r / I_p with I_p = π (d⁴ − d_i⁴)/32:
   τ = 16 M_t d / (π (d⁴ − d_i⁴)). A hollow axle's τ exceeds a solid one's of the same d by
-  d⁴ / (d⁴ − d_i⁴).
+  d⁴ / (d⁴ − d_i⁴). τ is reported beside the check, labelled as a shear stress; it is never
+  compared with a permissible stress (EN 13103-1's limits are for the normal stress σ below).
 * **Combined stress** with the bending moments of a load case. EN 13103-1 / EN 13104 (axles
   with external journals) combine the two bending moments M_x, M_z of a section and the
   torsional moment M_y into a resultant M_R = √(M_x² + M_y² + M_z²) and take the stress
@@ -21,6 +22,12 @@ Formulas (SI units: m, Nm, Pa):
   itself was not available here — check it against your copy. K and the permissible stresses
   (EA1N/EA1T/EA4T, per section) are the standard's and the user's inputs; K defaults to 1
   (nominal stress), which the report says.
+* **The check** (always this one, with or without load cases): the equivalent stress of a
+  section is the largest σ of torsion alone — M_R = M_t, σ = 32 M_t d / (π (d⁴ − d_i⁴)) = 2τ —
+  and of each load case given for it; its utilisation σ / σ_perm must not exceed 1. A press fit
+  passes where S = M_hold / M_t reaches the required slip safety, or 1 where none is given (below
+  1 the wheel turns on its seat). A verdict resting on an input whose source is marked ``[U]``
+  (a typical or uncertain value) says so (:func:`verification`'s ``uncertain_inputs``).
 * **Press fit** (Lamé, thick-walled cylinders; e.g. Shigley's Mechanical Engineering Design,
   "Press and shrink fits"): the interface pressure of a hub (outer diameter D, modulus E_o,
   Poisson ν_o) on a shaft seat (diameter d, bore d_i, E_i, ν_i) with diametral interference δ:
@@ -183,33 +190,96 @@ def holding_torque(fit: PressFit) -> float:
     )
 
 
-def verification(strength: AxleStrength, torques: dict[str, float]) -> dict:
-    """Stresses and safeties for each named torque (e.g. ``{"estimate": …, "low": …,
-    "high": …}`` of a return level, or the largest simulated) [Nm].
+def torsion_stress(torque: float, diameter: float, bore: float = 0.0) -> float:
+    """σ = 32 M_t d / (π (d⁴ − d_i⁴)) [Pa]: EN 13103-1's stress of a section under torsion
+    alone (the resultant moment M_R = M_t), twice the shear stress τ of :func:`shear_stress`.
+    This, not τ, is what a permissible stress of the standard is compared with."""
+    return combined_stress(torque, 0.0, 0.0, diameter, bore)
 
-    Returns ``sections`` (per section and torque: τ [Pa], the limit if one is given, and per
-    load case the combined σ), ``press_fit`` (p [Pa], M_hold [Nm], per torque the slip safety
-    and whether it meets a required safety if one is given)."""
+
+def uncertain(source: str) -> bool:
+    """Whether an input's ``source`` marks it as a typical or uncertain value ("[U]")."""
+    return "[U]" in source
+
+
+def _section_row(sec: AxleSection, name: str, m: float, cases: list[LoadCase]) -> dict:
+    """One torque's stresses and check at one section: τ beside, the equivalent σ (largest of
+    torsion alone and each load case's resultant) against the permissible stress."""
+    k = sec.stress_concentration
+    combined = {
+        lc.name: combined_stress(m, lc.bending_x, lc.bending_z, sec.diameter, sec.bore, k)
+        for lc in cases
+    }
+    torsion = k * torsion_stress(m, sec.diameter, sec.bore)
+    governing, equivalent = max([("torsion alone", torsion), *combined.items()], key=lambda c: c[1])
+    limit = sec.permissible_stress
+    util = equivalent / limit.si() if limit else None
+    if util is None:
+        passes, reason = None, "no permissible stress given: not checked"
+    elif util > 1.0:
+        passes = False
+        reason = (
+            f"{name}: σ = {equivalent / 1e6:.1f} MPa ({governing}) exceeds the permissible "
+            f"{limit.si() / 1e6:.1f} MPa (utilisation {util:.2f} > 1)"
+        )
+    else:
+        passes, reason = True, f"utilisation {util:.2f} ≤ 1"
+    return {
+        "torque_nm": m,
+        "shear_pa": k * shear_stress(m, sec.diameter, sec.bore),
+        "torsion_pa": torsion,
+        "combined_pa": combined,
+        "equivalent_pa": equivalent,
+        "governing": governing,
+        "utilisation": util,
+        "passes": passes,
+        "reason": reason,
+    }
+
+
+def _slip_row(m_hold: float, m: float, required: Limit | None) -> dict:
+    """One torque's slip safety S = M_hold / M_t against the required value (1 where none is
+    given: below it the wheel turns on its seat)."""
+    safety = m_hold / abs(m) if m else math.inf
+    need = required.value if required else 1.0
+    what = "the required" if required else "1 (no required safety given: the wheel slips)"
+    passes = safety >= need
+    reason = (
+        f"slip safety {safety:.2f} ≥ {need:g}"
+        if passes
+        else f"press fit: slip safety {safety:.2f} below {what} {need:g}"
+    )
+    return {
+        "torque_nm": m,
+        "slip_safety": safety,
+        "meets_required": (safety >= required.value) if required and m else None,
+        "passes": passes,
+        "reason": reason,
+    }
+
+
+def verification(strength: AxleStrength, torques: dict[str, float]) -> dict:
+    """Stresses, safeties and the verdict for each named torque (e.g. ``{"estimate": …,
+    "low": …, "high": …}`` of a return level, or the largest simulated) [Nm].
+
+    Returns ``sections`` (per section and torque: τ [Pa] labelled as shear, the torsion-alone σ
+    and per load case the combined σ [Pa], the governing equivalent σ, its utilisation over the
+    permissible stress and ``passes``/``reason``), ``press_fit`` (p [Pa], M_hold [Nm], per
+    torque the slip safety and ``passes``/``reason``), and the verdict: ``passes`` (False if any
+    row fails), ``failures`` (each failing row's reason, labelled by torque) and
+    ``uncertain_inputs`` (the parts whose source is marked [U]: a verdict resting on them is a
+    verdict on typical values, not on the vehicle's)."""
     sections = {}
+    failures: list[str] = []
+    uncertain_inputs: list[str] = []
     for name, sec in (("wheel_seat", strength.wheel_seat), ("body", strength.body)):
+        cases = [lc for lc in strength.load_cases if lc.section == name]
+        rows = {label: _section_row(sec, name, m, cases) for label, m in torques.items()}
+        failures += [f"{label}: {r['reason']}" for label, r in rows.items() if r["passes"] is False]
         limit = sec.permissible_stress
-        rows = {}
-        for label, m in torques.items():
-            tau = sec.stress_concentration * shear_stress(m, sec.diameter, sec.bore)
-            cases = {
-                lc.name: combined_stress(
-                    m, lc.bending_x, lc.bending_z, sec.diameter, sec.bore, sec.stress_concentration
-                )
-                for lc in strength.load_cases
-                if lc.section == name
-            }
-            worst = max([tau, *cases.values()])
-            rows[label] = {
-                "torque_nm": m,
-                "shear_pa": tau,
-                "combined_pa": cases,
-                "utilisation": worst / limit.si() if limit else None,
-            }
+        sources = [sec.source, *(lc.source for lc in cases), *([limit.source] if limit else [])]
+        if any(uncertain(s) for s in sources):
+            uncertain_inputs.append(name)
         sections[name] = {
             "diameter_m": sec.diameter,
             "bore_m": sec.bore,
@@ -221,14 +291,10 @@ def verification(strength: AxleStrength, torques: dict[str, float]) -> dict:
     fit = strength.press_fit
     m_hold = holding_torque(fit)
     required = fit.required_safety
-    safeties = {
-        label: {
-            "torque_nm": m,
-            "slip_safety": m_hold / abs(m) if m else math.inf,
-            "meets_required": (m_hold / abs(m) >= required.value) if required and m else None,
-        }
-        for label, m in torques.items()
-    }
+    safeties = {label: _slip_row(m_hold, m, required) for label, m in torques.items()}
+    failures += [f"{label}: {r['reason']}" for label, r in safeties.items() if not r["passes"]]
+    if uncertain(fit.source) or (required is not None and uncertain(required.source)):
+        uncertain_inputs.append("press_fit")
     return {
         "sections": sections,
         "press_fit": {
@@ -237,4 +303,7 @@ def verification(strength: AxleStrength, torques: dict[str, float]) -> dict:
             "required_safety": required.model_dump() if required else None,
             "torques": safeties,
         },
+        "passes": not failures,
+        "failures": failures,
+        "uncertain_inputs": uncertain_inputs,
     }

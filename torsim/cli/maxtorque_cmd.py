@@ -148,6 +148,8 @@ def _print_summary(numbers: dict) -> None:
                     f"[{s['return_level_high']['slip_safety']:.2f}, "
                     f"{s['return_level_low']['slip_safety']:.2f}]"
                 )
+                if not all(r["passes"] for r in s.values()):
+                    safety += " FAILS"
             table.add_row(
                 model,
                 group,
@@ -160,4 +162,57 @@ def _print_summary(numbers: dict) -> None:
                 k(g["largest_vogel_nm"]),
                 safety,
             )
-    Console(width=max(Console().width, 160)).print(table)
+    console = Console(width=max(Console().width, 160))
+    console.print(table)
+    for model, data in numbers["models"].items():
+        if data["verification"]:
+            console.print(_strength_table(model, data["verification"]))
+
+
+def _strength_table(model: str, ver: dict):
+    """Axle and press fit at the worst level's return level and the largest ride: shear τ
+    beside, EN 13103's σ and its utilisation checked, slip safety checked; every failing row
+    marked FAILS with its reason, the verdict (and its [U] inputs) in the caption."""
+    from rich.table import Table
+
+    verdict = "PASSES" if ver["passes"] else f"FAILS ({len(ver['failures'])} row(s))"
+    if ver["uncertain_inputs"]:
+        verdict += " — rests on typical/uncertain [U] inputs: " + ", ".join(ver["uncertain_inputs"])
+    table = Table(
+        title=f"{model}: axle and press fit at {ver['level_kmh']} km/h — {verdict}",
+        caption="σ: EN 13103 equivalent stress (torsion with each load case's bending), "
+        "checked against the permissible σ; τ: shear stress, for reference only",
+    )
+    for label in [
+        "torque",
+        "M_t [kNm]",
+        "τ seat [MPa]",
+        "τ body [MPa]",
+        "σ seat [MPa]",
+        "σ body [MPa]",
+        "util. seat [-]",
+        "util. body [-]",
+        "slip safety [-]",
+        "check",
+    ]:
+        table.add_column(label, justify="right", no_wrap=label != "check")
+    sec, fit = ver["sections"], ver["press_fit"]["torques"]
+    for label, pf in fit.items():
+        ws, bd = sec["wheel_seat"]["torques"][label], sec["body"]["torques"][label]
+        fails = [
+            tag for tag, r in (("seat σ", ws), ("body σ", bd), ("slip", pf)) if r["passes"] is False
+        ]
+        table.add_row(
+            label.replace("_", " "),
+            f"{pf['torque_nm'] / 1e3:.1f}",
+            f"{ws['shear_pa'] / 1e6:.1f}",
+            f"{bd['shear_pa'] / 1e6:.1f}",
+            f"{ws['equivalent_pa'] / 1e6:.1f}",
+            f"{bd['equivalent_pa'] / 1e6:.1f}",
+            "no limit" if ws["utilisation"] is None else f"{ws['utilisation']:.2f}",
+            "no limit" if bd["utilisation"] is None else f"{bd['utilisation']:.2f}",
+            f"{pf['slip_safety']:.2f}",
+            f"FAILS ({', '.join(fails)})" if fails else "passes",
+            style="bold red" if fails else None,
+        )
+    return table
