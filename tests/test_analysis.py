@@ -246,8 +246,9 @@ def _fit_lines(fig):
 
 
 def law_events() -> pd.DataFrame:
-    """Four drops on a known law, |dμ| = 0.8 s/m · dv_s + 0.005 and M_t = 2e6 Nm/s · dt_max +
-    1e4 Nm, and one that arrives on a swinging axle (not fitted)."""
+    """Four drops on a known law, |dμ| = 0.8 s/m · dv_s + 0.005 and the dynamic torque of the
+    first maximum M_t − M_t,before = 2e6 Nm/s · dt_max + 1e4 Nm − 3e3 Nm, and one that arrives
+    on a swinging axle (not fitted)."""
     dv = np.array([0.05, 0.10, 0.15, 0.20])
     dt = np.array([0.018, 0.019, 0.020, 0.021])
     rows = [
@@ -261,6 +262,8 @@ def law_events() -> pd.DataFrame:
             "d_mu": -(0.8 * x + 0.005),
             "dt_max": t,
             "mt_first_max": 2e6 * t + 1e4,
+            "mt_before": 3e3,
+            "time_s": 0.25,
             "frequency_hz": 50.8,
             "mode": 3,
             "mt_abs_max": 5e4,
@@ -272,6 +275,32 @@ def law_events() -> pd.DataFrame:
     ]
     rows.append({**rows[0], "d_vs": 0.4, "d_mu": -0.1, "amplitude_before_nm": 5e4})
     return pd.DataFrame(rows)
+
+
+def test_fig15_plots_each_axle_event_once_one_and_both_rails_apart(figures, tmp_path):
+    """A change on both rails is one axle event (its rows of the left and right wheel carry
+    the same axle torque): drawn once, in the both-rails panel; y is M_t at the first maximum
+    − M_t before, in kNm."""
+    from torsim import plots
+
+    one = law_events().iloc[:4]
+    both = one.assign(rails="both", dt_max=0.042, time_s=[0.25, 1.5, 2.5, 3.5], run_id=7)
+    events = pd.concat([one.assign(run_id=7), both, both.assign(wheel="right")], ignore_index=True)
+    assert len(plots.axle_events(events)) == 8
+    plots.plot_mt_over_dtmax(events, tmp_path / "f.png")
+    (fig,) = figures
+    left, right = fig.axes
+
+    def points(ax):
+        return sorted(
+            y for ln in ax.get_lines() if ln.get_marker() in plots.MARKERS for y in ln.get_ydata()
+        )  # fmt: skip  (the events' markers, not the cluster's error-bar caps)
+
+    dynamic = sorted((both["mt_first_max"] - both["mt_before"]) / 1e3)
+    assert points(right) == pytest.approx(dynamic)  # four events, not eight
+    assert len(points(left)) == 4
+    assert "both rails" in right.get_title() and "one rail" in left.get_title()
+    assert "M_t − M_t,before [kNm]" in left.get_ylabel()
 
 
 def test_campaign_figures_draw_the_report_fits(figures, tmp_path):
@@ -287,8 +316,8 @@ def test_campaign_figures_draw_the_report_fits(figures, tmp_path):
     ((x15, y15),) = _fit_lines(figures[1])
     np.testing.assert_allclose(y14, 0.8 * x14 + 0.005, rtol=1e-9)
     np.testing.assert_allclose(x14[[0, -1]], [0.05, 0.20])  # over the fitted events only
-    # Fig. 15 in ms and kNm: 2e6 Nm/s = 2 kNm/ms, 1e4 Nm = 10 kNm
-    np.testing.assert_allclose(y15, 2.0 * x15 + 10.0, rtol=1e-9)
+    # Fig. 15 in ms and kNm, y the dynamic torque: 2e6 Nm/s = 2 kNm/ms, 1e4 − 3e3 Nm = 7 kNm
+    np.testing.assert_allclose(y15, 2.0 * x15 + 7.0, rtol=1e-9)
     # given the caller's report, the figure draws its fits, not a regression of its own
     groups = group_report(events, None, ("campaign", *GROUP_KEYS))
     groups[0]["d_mu_over_d_vs"] = {"slope": 2.0, "intercept": 0.0, "r2": 1.0, "n": 4}

@@ -580,13 +580,14 @@ GROUP_KEYS = ("speed_kmh", "change", "rails", "wheel")
 
 def drop_summary(events: pd.DataFrame, mu: str = "d_mu") -> dict:
     """Every adhesion drop (``change`` 'dry->wet') of ``events`` in one fit, whatever its group
-    (the article's Section 4 study is one group): |dμ| over dv_s [s/m] and M_t at the first
-    maximum over dt_max [Nm/s] (:func:`linear_fit`), dt_max's mean and standard deviation [s]
-    and the number of drops. ``mu``: the dμ column (see :func:`mu_column`)."""
+    (the article's Section 4 study is one group): |dμ| over dv_s [s/m] and the dynamic torque
+    of the first maximum (M_t there − M_t before) over dt_max [Nm/s] (:func:`linear_fit`),
+    dt_max's mean and standard deviation [s] and the number of drops. ``mu``: the dμ column
+    (see :func:`mu_column`)."""
     drops = events[events["change"] == "dry->wet"]
     return {
         "d_mu_over_d_vs": linear_fit(drops["d_vs"], drops[mu].abs()),
-        "mt_over_dt_max": linear_fit(drops["dt_max"], drops["mt_first_max"]),
+        "mt_over_dt_max": linear_fit(drops["dt_max"], drops["mt_first_max"] - drops["mt_before"]),
         "dt_max_mean_s": float(drops["dt_max"].mean()) if len(drops) else None,
         "dt_max_std_s": float(drops["dt_max"].std()) if len(drops) > 1 else None,
         "events": int(len(drops)),
@@ -621,7 +622,8 @@ def group_report(
 ) -> list[dict]:
     """Per group of ``keys`` (default: speed level, kind of change, rails changed, wheel;
     put ``campaign`` or ``origin`` in front to compare campaigns or measured rides): the
-    fits of |dμ| over dv_s [s/m] and of M_t at the first maximum over dt_max [Nm/s] over the
+    fits of |dμ| over dv_s [s/m] and of the dynamic torque at the first maximum (M_t there −
+    M_t before, article Fig. 15) over dt_max [Nm/s] over the
     qualifying events (``selection``), their dt_max [s], frequency [Hz] and mode, and over *all*
     events of the group the peak dynamic torque [Nm] and how many arrived on a swinging axle.
     ``events``: the database's ``events`` columns plus ``speed_kmh``; ``mu``: the dμ column the
@@ -646,7 +648,7 @@ def group_report(
                 "n_events": int(len(group)),
                 "n_fit": int(len(fit)),
                 "d_mu_over_d_vs": linear_fit(fit["d_vs"], d_mu),
-                "mt_over_dt_max": linear_fit(dt, fit["mt_first_max"]),
+                "mt_over_dt_max": linear_fit(dt, fit["mt_first_max"] - fit["mt_before"]),
                 "d_mu_abs_range": [float(d_mu.min()), float(d_mu.max())] if len(fit) else None,
                 "dt_max_mean_s": float(dt.mean()) if dt.notna().any() else None,
                 "dt_max_std_s": float(dt.std()) if dt.notna().sum() > 1 else None,

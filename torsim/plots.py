@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import matplotlib
@@ -351,25 +352,46 @@ def plot_dmu_over_dvs(
 
 
 # a group whose swing-up times spread less than this has no law M_t(dt_max) to fit: its
-# events are one cluster (dt_max is the wheelset mode's quarter period, ~19 ms on the class 120)
+# events are one cluster (dt_max is set by a mode of the drive train, not by the drop)
 CLUSTER_SPREAD_S = 0.5e-3
 
 
+def axle_events(frame):
+    """One row per axle event: a change on both rails at one instant is one event of the axle
+    (its torque, dt_max and first maximum are the axle's, identical in the rows of both
+    wheels), kept as the left (indirectly driven) wheel's row; one-rail events as they are."""
+    keys = [c for c in ("campaign", "run_id", "wheelset", "time_s") if c in frame]
+    order = frame.assign(_right=frame["wheel"] != "left").sort_values("_right", kind="stable")
+    both = order[order["rails"] == "both"].drop_duplicates(keys)
+    return frame.loc[sorted([*frame.index[frame["rails"] != "both"], *both.index])]
+
+
 def plot_mt_over_dtmax(frame, path: Path, selection=None, title: str = "", groups=None) -> Path:
-    """Total axle torque at the first relative maximum over the swing-up time (article Fig. 15)
-    for the adhesion drops, grouped and marked as in :func:`plot_dmu_over_dvs`. A group whose
-    dt_max spreads by more than ``CLUSTER_SPREAD_S`` gets its fit line (``analysis.
-    group_report``); one whose dt_max is a single value up to that spread — the usual case: the
-    swing-up time is the mode's, whatever the drop — is drawn as a cluster, its mean with
-    ± one standard deviation in both directions, and no line (a straight line through a
-    0.1 ms spread has no meaning)."""
+    """The dynamic torque of the first relative maximum over the swing-up time (article
+    Fig. 15) for the adhesion drops: y = M_t at the first maximum − M_t before the change (the
+    20 ms mean), so negative where the first maximum stays below the level before; one panel
+    for changes on one rail, one for both rails (each axle event once, :func:`axle_events`);
+    coloured by speed level, filled: the events the law is about (``analysis.EventSelection``),
+    hollow: the others. A group whose dt_max spreads by more than ``CLUSTER_SPREAD_S`` gets its
+    fit line (``analysis.group_report``); one whose dt_max is a single value up to that spread —
+    the usual case: the swing-up time is a mode's (one-rail: ≈ one period of the wheelset mode,
+    50.8 Hz; both rails: ≈ one period of the 21.3 Hz drive mode, docs/analysis.md) — is drawn as
+    a cluster, its mean with ± one standard deviation, and no line."""
     fits = _drop_fits(frame, selection, "d_mu", groups)  # no dμ in this figure
-    fig, ax = plt.subplots(figsize=(8.5, 5.5))
-    xs, ys = [], []
-    for label, colour, marker, rows, ok, g in _groups(_drops(frame), selection, fits):
+    drops = axle_events(_drops(frame))
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.5), sharey=True)
+    panel = {"one": axes[0], "both": axes[1]}
+    xs: dict = {"one": [], "both": []}
+    ys = []
+    # one pass over every group: a speed level has one colour in both panels
+    for label, colour, marker, rows, ok, g in _groups(drops, selection, fits):
+        rails = rows["rails"].iloc[0]
+        ax = panel[rails]
         dt = rows["dt_max"].to_numpy(float) * 1e3
-        mt = rows["mt_first_max"].to_numpy(float) / 1e3
+        mt = (rows["mt_first_max"] - rows["mt_before"]).to_numpy(float) / 1e3
         ok = ok & np.isfinite(dt)
+        if rails == "both":  # one axle event, not a wheel's
+            label = re.sub(r", \w+ wheel, both rails", "", label)
         mean, std = g.get("dt_max_mean_s"), g.get("dt_max_std_s")
         spread = "—" if mean is None else f"{mean * 1e3:.1f} ± {(std or 0.0) * 1e3:.1f} ms"
         cluster = ok.sum() > 0 and (std or 0.0) < CLUSTER_SPREAD_S
@@ -384,22 +406,38 @@ def plot_mt_over_dtmax(frame, path: Path, selection=None, title: str = "", group
                 capsize=4,
                 lw=1.5,
             )
-            label += f", cluster: {spread}, M_t {mt[ok].min():.1f}–{mt[ok].max():.1f} kNm"
+            label += f", cluster {spread}, {mt[ok].min():.1f} … {mt[ok].max():.1f} kNm"
         else:
             label += f", {spread}"
         _scatter_with_fit(ax, dt, mt, ok, colour, marker, label, "kNm/ms", fit, 1e3, 1e-3)
-        xs.append(dt[ok])
+        xs[rails].append(dt[ok])
         ys.append(mt[ok])
-    _zoom(ax, xs, ys)
-    return _finish(
-        fig,
-        ax,
-        path,
-        "swing-up time to the first relative maximum dt_max [ms]",
-        "total axle torque at the first maximum M_t [kNm]",
-        title or "Adhesion drops: M_t over dt_max (hollow: superposed or not at the limit)",
-        7,
+    for rails, ax in panel.items():
+        x = np.concatenate(xs[rails]) if xs[rails] else np.array([])
+        x = x[np.isfinite(x)]
+        if len(x):
+            ax.set_xlim(0.0, 1.15 * x.max())
+        ax.axhline(0.0, color="0.3", lw=0.8)
+        ax.set_xlabel("swing-up time to the first relative maximum dt_max [ms]")
+        ax.set_title(f"change on {'one rail' if rails == 'one' else 'both rails'}", fontsize=10)
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7, loc="lower left")
+        else:
+            ax.text(0.5, 0.5, "no such event", ha="center", transform=ax.transAxes)
+    y = np.concatenate(ys) if ys else np.array([])
+    y = y[np.isfinite(y)]
+    if len(y):
+        pad = 0.15 * max(np.ptp(y), np.abs(y).max(), 0.1)
+        axes[0].set_ylim(min(0.0, y.min()) - pad, max(0.0, y.max()) + pad)
+    axes[0].set_ylabel("dynamic torque at the first maximum, M_t − M_t,before [kNm]")
+    fig.suptitle(
+        title
+        or "Adhesion drops: dynamic torque of the first relative maximum over dt_max "
+        "(hollow: superposed or not at the limit)",
+        fontsize=11,
     )
+    return _save(fig, path)
 
 
 def plot_peak_torque_over_speed(events, path: Path, title: str = "") -> Path:
