@@ -623,9 +623,9 @@ def group_report(
     """Per group of ``keys`` (default: speed level, kind of change, rails changed, wheel;
     put ``campaign`` or ``origin`` in front to compare campaigns or measured rides): the
     fits of |dμ| over dv_s [s/m] and of the dynamic torque at the first maximum (M_t there −
-    M_t before, article Fig. 15) over dt_max [Nm/s] over the
-    qualifying events (``selection``), their dt_max [s], frequency [Hz] and mode, and over *all*
-    events of the group the peak dynamic torque [Nm] and how many arrived on a swinging axle.
+    M_t before, article Fig. 15) over dt_max [Nm/s] over the qualifying events
+    (``selection``), their dt_max [s], frequency [Hz] and mode, and over *all* events of the
+    group the peak total torque (largest |M_t|) [Nm] and how many arrived on a swinging axle.
     ``events``: the database's ``events`` columns plus ``speed_kmh``; ``mu``: the dμ column the
     fits use, ``d_mu`` (the rail's available μ, article Fig. 14) or ``d_mu_transmitted`` (μ =
     F/Q as the wheel feels it: what a measured ride has; see :func:`mu_column`)."""

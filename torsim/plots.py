@@ -601,7 +601,7 @@ def plot_working_point(table, curves, per_speed: dict, path: Path, title: str = 
 
 
 def plot_protection(table, path: Path, title: str = "") -> Path:
-    """The second open question: per speed level and protection setting the peak dynamic torque
+    """The second open question: per speed level and protection setting the peak total torque
     (top) and the traction over the event windows (bottom) — campaign ``protection``."""
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
     settings = list(dict.fromkeys(table["setting"]))

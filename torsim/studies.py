@@ -10,7 +10,7 @@ The article's two open questions (Section 5), answered from the database:
   mode beside the stability map's prediction at the same slip (torsim/stability.py, with the
   rotation-speed P controller and the held speed the runs have).
 * :func:`protection_table` — campaign ``protection``: can the drive control prevent it? Per
-  speed level and protection setting, the peak dynamic torque, its reduction against the
+  speed level and protection setting, the peak total torque, its reduction against the
   unprotected rides, and the traction (mean tangential force) it costs.
 
 Both read only the database (and, for the map, the campaign's stored definition), so a
@@ -146,7 +146,7 @@ def protection_setting(params: dict) -> str:
 
 
 def protection_table(store, name: str = "protection") -> pd.DataFrame:
-    """Per speed level and protection setting: rides, events, the peak dynamic torque
+    """Per speed level and protection setting: rides, events, the peak total torque
     (largest |M_t| of any event window) [Nm] and its reduction against the unprotected rides
     [-], the traction — the mean tangential force of the axle over all event windows, weighted
     by their lengths [N] — and its loss against the unprotected rides [-] (negative: the
