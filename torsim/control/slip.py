@@ -8,12 +8,27 @@ Structure (sampled every ``control.sample_time``, default 1 ms):
 
 1. **Acceleration adaption.** ``a`` stands for the *vehicle* acceleration [m/s²]. It is estimated
    from the change of the measured rotor speed: a_meas = r·(ω_k − ω_{k−1})/T_s, smoothed by a
-   first-order filter with time constant ``control.accel_filter_time`` (0.2 s). The filter runs
-   only in the a₁ branch, while the wheels are taken to adhere; its value is stored together
-   with each new torque peak, and during the a₀ branch that stored value is used as ``a``
-   (the filter restarts from it on the switch back). Reason: a slipping wheel's acceleration is
-   not the vehicle's; an estimate that follows it makes the torque run away or collapse
-   (measured on the class 120 chain). The set values are a₁,₀ = a ± Δa (eq. 9).
+   first-order filter with time constant ``control.accel_filter_time`` (0.2 s), and the filtered
+   value is **clamped to ± a_lim, a_lim = traction force / train mass** (``scenario.
+   traction_force`` / ``train.mass``: the largest acceleration the driver's set value can give
+   the train; ``accel_limit``, set by :func:`schwartz_factory`). The filter runs at **every
+   sample, in both branches**. In the a₁ branch the set value uses this estimate, a₁ = a + Δa;
+   its value is stored together with each new torque peak, and in the a₀ branch the stored value
+   is used, a₀ = a_stored − Δa (eq. 9), while the filter goes on following the rotor; on the
+   switch back to a₁ the filter's present value is used (it does not restart from the stored
+   one). Why: ``a`` is meant to be the vehicle's acceleration, and a slipping wheel's is not —
+   past the adhesion maximum the rotor accelerates at several m/s², while the vehicle cannot
+   accelerate faster than its traction over its mass; the clamp keeps the estimate within what
+   the vehicle can do. The filter runs in a₀ too so that the estimate stays continuous over the
+   switches. What each choice does, measured on the class 120 chain (wet_ride, left rail at
+   wetness 0.5; switches of the logic, peak |M_t|): at 20 km/h and one wet section 12 switches,
+   48.7 kNm as coded; clamp lifted 6 switches, 42.3 kNm; filter frozen in a₀ and restarted from
+   the stored value (this docstring's former reading) 8 switches, 56.0 kNm (+15 %). At 10 km/h
+   over wet_intervals' two sections (a limit cycle right of the maximum, 21.8 s) 1590 switches,
+   170.7 kNm as coded; clamp lifted 810, 165.9 kNm; filter frozen 514, 209.1 kNm (+22 %). The
+   clamp changes the peaks by < 15 % here; the filter's branch is the larger choice. Both are
+   reconstruction choices (the article gives no block diagram), pinned by
+   tests/test_slip_control.py.
 2. **Rotation-speed controller.** The speed set value ω_set [rad/s, wheel side] integrates
    a₁ or a₀ (divided by r); the P element gives M_set = k_P · (ω_set − ω). **k_P is read on the
    wheel side** (Nm wheel torque per rad/s wheel speed): read on the motor side, k_P·i² ≈ 3.1e5
