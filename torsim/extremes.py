@@ -324,3 +324,153 @@ def return_level_curve(
         "points_period": (n + 1) / (n + 1 - np.arange(1, n + 1)),  # Weibull plotting positions
         "points": x,
     }
+
+
+XI_BOUNDS = (-0.95, 1.0)  # the shape's range of the likelihood fits (below −1 it is irregular)
+_GOLDEN = 0.5 * (math.sqrt(5.0) - 1.0)
+
+
+def gev_nll(x, mu, sigma, xi) -> np.ndarray:
+    """GEV negative log-likelihood (Coles eqs. 3.7, 3.9 for ξ → 0) of each sample (rows of
+    ``x``, shape (B, n)) at its parameters (shape (B,)); inf outside the support."""
+    x = np.atleast_2d(np.asarray(x, float))
+    mu, sigma, xi = (np.asarray(v, float)[..., None] for v in (mu, sigma, xi))
+    n = x.shape[-1]
+    with np.errstate(all="ignore"):
+        s = (x - mu) / sigma
+        t = 1.0 + xi * s
+        inside = np.all(t > 0, axis=-1) & (sigma[..., 0] > 0)
+        small = np.abs(xi) < 1e-6
+        k = np.where(small, 1.0, xi)
+        tt = np.where(t > 0, t, 1.0)
+        gev = (1.0 + 1.0 / k) * np.log(tt) + tt ** (-1.0 / k)
+        gumbel = s + np.exp(-s)
+        total = n * np.log(sigma[..., 0]) + np.where(small, gumbel, gev).sum(axis=-1)
+    return np.where(inside, np.nan_to_num(total, nan=np.inf), np.inf)
+
+
+def _golden_min(f, a, b, iterations: int):
+    """Vectorised golden-section search: the minimum of f over [a, b] per element (arrays of
+    one shape; f maps such an array to values), assuming one minimum in each interval.
+    Returns (argmin, min)."""
+    c, d = b - _GOLDEN * (b - a), a + _GOLDEN * (b - a)
+    fc, fd = f(c), f(d)
+    for _ in range(iterations):
+        left = fc < fd  # the minimum lies in [a, d]
+        a, b = np.where(left, a, c), np.where(left, d, b)
+        c_new = np.where(left, b - _GOLDEN * (b - a), d)
+        d_new = np.where(left, c, a + _GOLDEN * (b - a))
+        fp = f(np.where(left, c_new, d_new))
+        fc, fd = np.where(left, fp, fd), np.where(left, fc, fp)
+        c, d = c_new, d_new
+    best = fc < fd
+    return np.where(best, c, d), np.minimum(fc, fd)
+
+
+def profile_nll(x, level, y_p: float, iterations: int = 16):
+    """The profile negative log-likelihood of the return level z (``level``, shape (B,)) of
+    each sample (rows of ``x``): the GEV's nll minimised over σ and ξ ∈ ``XI_BOUNDS`` with
+    μ = z − σ (y_p^−ξ − 1)/ξ (Coles eq. 3.4 solved for μ; y_p = −ln p). Nested vectorised
+    golden-section searches, σ on a log scale from the support's lower bound. Returns
+    (nll, ξ at the minimum)."""
+    x = np.atleast_2d(np.asarray(x, float))
+    z = np.asarray(level, float)
+    lo, hi = x.min(axis=-1), x.max(axis=-1)
+    spread = x.std(axis=-1) + 1e-12
+
+    def over_sigma(xi):
+        with np.errstate(all="ignore"):
+            c = np.where(np.abs(xi) < 1e-6, -math.log(y_p), (y_p**-xi - 1.0) / xi)
+            # support: every x inside it needs σ above this (module docstring's t > 0)
+            floor = np.where(xi > 0, xi * (z - lo), -xi * (hi - z)) / y_p**-xi
+        floor = np.maximum(floor, 0.0)
+        a = np.log(np.maximum(floor * (1 + 1e-9), 1e-3 * spread))
+        b = np.log(np.maximum(floor, 0.0) + 20.0 * spread)
+
+        def f(log_sigma):
+            sigma = np.exp(log_sigma)
+            return gev_nll(x, z - sigma * c, sigma, xi)
+
+        return _golden_min(f, a, b, iterations)[1]
+
+    shape = z.shape
+    xi, nll = _golden_min(
+        over_sigma, np.full(shape, XI_BOUNDS[0]), np.full(shape, XI_BOUNDS[1]), iterations
+    )
+    return nll, xi
+
+
+def mle_fit(x) -> tuple[float, float, float, float]:
+    """Maximum-likelihood GEV (μ, σ, ξ, nll) of one sample, ξ within ``XI_BOUNDS``, started
+    from the PWM fit (scipy's Nelder–Mead on μ, ln σ, ξ)."""
+    from scipy import optimize
+
+    x = np.asarray(x, float)
+    mu0, s0, xi0 = (float(v) for v in pwm_gev(x))
+    xi0 = min(max(xi0, XI_BOUNDS[0] + 0.05), XI_BOUNDS[1] - 0.05)
+    scale = float(np.std(x)) or 1.0
+
+    def nll(v):
+        return float(gev_nll(x, v[0] * scale, math.exp(v[1]) * scale, v[2])[0])
+
+    r = optimize.minimize(
+        nll,
+        [mu0 / scale, math.log(s0 / scale), xi0],
+        method="Nelder-Mead",
+        bounds=[(None, None), (None, None), XI_BOUNDS],
+        options={"xatol": 1e-6, "fatol": 1e-8, "maxiter": 3000},
+    )
+    return float(r.x[0] * scale), float(math.exp(r.x[1]) * scale), float(r.x[2]), float(r.fun)
+
+
+def profile_return_levels(samples, p: float, level: float = 0.9) -> dict[str, np.ndarray]:
+    """Maximum-likelihood return levels at non-exceedance ``p`` of each sample (rows) with
+    their profile-likelihood intervals (Coles ch. 4.3.3; ch. 3.3.3 for the GEV): the levels z
+    whose deviance 2 (ℓ_p(z) − ℓ̂) stays within χ²₁(``level``). Arrays: ``estimate``, ``low``,
+    ``high`` (inf where the deviance never reaches the bound within 256 σ̂: a heavy tail the
+    data do not bound), ``mu``, ``sigma``, ``xi``, ``at_clip`` (the fit's ξ at a bound of
+    ``XI_BOUNDS``: the interval is then partly the clip's, not the likelihood's) and
+    ``upper_end`` (μ − σ/ξ where ξ < 0: no ride of the fitted GEV exceeds it; else inf)."""
+    x = np.sort(np.atleast_2d(np.asarray(samples, float)), axis=-1)
+    if x.shape[-1] < MIN_SAMPLE or np.any(np.ptp(x, axis=-1) <= 0):
+        raise TooFewMaxima(f"{x.shape[-1]} maxima (need ≥ {MIN_SAMPLE} with some spread)")
+    fits = np.array([mle_fit(row) for row in x])
+    mu, sigma, xi, nll_hat = fits.T
+    y_p = -math.log(p)
+    z_hat = np.asarray(gev_quantile(p, mu, sigma, xi), float)
+    nll_hat = np.minimum(nll_hat, profile_nll(x, z_hat, y_p)[0])
+    crit = 0.5 * float(stats.chi2.ppf(level, 1))
+
+    def excess(z):
+        return profile_nll(x, z, y_p)[0] - nll_hat - crit  # > 0 outside the interval
+
+    def bound(direction: float) -> np.ndarray:
+        inner, outer = z_hat.copy(), z_hat.copy()
+        found = np.zeros(len(z_hat), bool)
+        for j in range(9):  # steps of σ̂ · 2^j: the first outer point past the bound
+            trial = z_hat + direction * sigma * 2.0**j
+            out = excess(trial) > 0
+            new = out & ~found
+            outer = np.where(new, trial, outer)
+            inner = np.where(~found & ~out, trial, inner)
+            found |= out
+            if found.all():
+                break
+        for _ in range(10):  # bisection inside [inner, outer]: 1e-3 of its width
+            mid = 0.5 * (inner + outer)
+            out = excess(mid) > 0
+            outer, inner = np.where(out, mid, outer), np.where(out, inner, mid)
+        return np.where(found, 0.5 * (inner + outer), direction * np.inf)
+
+    with np.errstate(divide="ignore"):
+        end = np.where(xi < 0, mu - sigma / np.where(xi < 0, xi, -1.0), np.inf)
+    return {
+        "estimate": z_hat,
+        "low": bound(-1.0),
+        "high": bound(1.0),
+        "mu": mu,
+        "sigma": sigma,
+        "xi": xi,
+        "at_clip": np.minimum(xi - XI_BOUNDS[0], XI_BOUNDS[1] - xi) < 1e-3,
+        "upper_end": end,
+    }
