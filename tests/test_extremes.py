@@ -111,3 +111,30 @@ def test_too_few_maxima_are_refused():
 def test_same_seed_same_numbers():
     x = _sample(60, np.random.default_rng(1))
     assert fit_extremes(x, seed=4, bootstrap=200) == fit_extremes(x, seed=4, bootstrap=200)
+
+
+def test_the_reported_coverage_is_the_benchmark_result_file():
+    """The report's coverage figures (torsim.extremes.COVERAGE) are those of the study's result
+    file, cell by cell — a rerun of benchmarks/coverage.py that moves them fails here."""
+    import json
+    from pathlib import Path
+
+    from torsim.extremes import COVERAGE
+
+    path = Path(__file__).parents[1] / "benchmarks" / "results" / "coverage.json"
+    cells = json.loads(path.read_text(encoding="utf-8"))["cells"]
+    assert [(c["n"], c["xi"], c["union"]) for c in cells] == list(COVERAGE)
+    assert len(cells) == 16 and all(c["experiments"] == 200 for c in cells)
+
+
+def test_reduced_coverage_grid_the_union_interval_holds():
+    """Two cells of the coverage study, 60 experiments each (the full grid: benchmarks/
+    coverage.py): the hardest for each method alone — a heavy tail at n = 20 (the bootstrap's)
+    and a bounded one at n = 20 (the profile likelihood's). With 60 experiments the fraction's
+    standard error is ≈ 0.035, so 0.80 is ~3.5 of them below the nominal 0.90."""
+    from benchmarks.coverage import cell
+
+    for n, xi in [(20, 0.2), (20, -0.3)]:
+        r = cell(n, xi, 60, seed=7)
+        assert r["union"] >= 0.80, r
+        assert r["union"] >= max(r["profile"], r["bootstrap"]), r

@@ -17,18 +17,38 @@ Choices (and why):
   exist (the likelihood of a small sample can be unbounded for ξ > 1 or fail to converge), and
   they are closed-form, so thousands of bootstrap refits are one vectorised numpy pass instead
   of thousands of numerical optimisations (scipy's ``genextreme.fit`` takes ~20 ms each). The
-  maximum-likelihood fit (``scipy.stats.genextreme.fit``, Coles ch. 3.3) is reported beside the
-  PWM one (:func:`mle_gev`) as a check. No library offers vectorised PWM fitting (``lmoments3``
-  fits one sample per call), hence the few lines below. Hosking's rational approximation of the
-  shape from the L-skewness τ3 has an error below 9e-4 for −0.5 ≤ k ≤ 0.5; k is clipped to
-  ±0.95 (Γ(1 + k) needs k > −1), which only a degenerate bootstrap sample reaches.
+  maximum-likelihood fit (Coles ch. 3.3; :func:`mle_fit`, scipy's Nelder–Mead) is reported
+  beside the PWM one and carries the profile-likelihood interval. No library offers
+  vectorised PWM fitting (``lmoments3`` fits one sample per call), hence the few lines below.
+  Hosking's rational approximation of the shape from the L-skewness τ3 has an error below
+  9e-4 for −0.5 ≤ k ≤ 0.5; k is clipped to ±0.95 (Γ(1 + k) needs k > −1).
 * **Sign convention**: scipy's ``genextreme`` shape ``c`` is Hosking's ``k`` = −ξ (Coles' ξ):
   ξ > 0 a heavy upper tail (Fréchet type), ξ < 0 a bounded one (Weibull type). Results carry ξ.
-* **Interval: parametric percentile bootstrap** (Coles ch. 3.3.3 names it beside the profile
-  likelihood): B samples of the sample's size drawn from the fitted GEV, each refitted; the
-  (1 ± level)/2 quantiles of the refitted return levels and parameters are the interval. It
-  carries the uncertainty of ξ into the return level, which a delta-method interval on the
-  normal approximation understates for long return periods.
+* **Interval: the smallest holding two.** (a) The parametric percentile bootstrap (Coles
+  ch. 3.3.3): B samples of the sample's size drawn from the fitted PWM GEV, each refitted; the
+  (1 ± level)/2 quantiles of the refitted return levels. (b) The profile likelihood of the
+  return level (Coles ch. 4.3.3): the maximum-likelihood fit reparametrised by the level z,
+  maximised over σ and ξ for each z; the interval holds the z whose deviance
+  2(ℓ̂ − ℓ_p(z)) stays within χ²₁(level) (:func:`profile_return_levels`, vectorised over
+  samples). The reported interval runs from the lower of the two low ends to the higher of
+  the two high ends. Why: benchmarks/coverage.py measures each over n ∈ {20, 40, 75, 150} ×
+  ξ ∈ {−0.3, −0.1, 0.1, 0.2}, 200 experiments per cell (benchmarks/results/coverage.json):
+  the bootstrap alone under-covers at small n with a heavy tail (n = 20, ξ = 0.2), the
+  profile alone at small n with a bounded one (n = 20, ξ = −0.3); the union holds ≥ 0.85
+  wherever that file says so (its ``failing`` list names the cells where it does not).
+  The profile's upper end is inf where the deviance never reaches the bound — a heavy tail
+  the rides do not bound — and the report says so.
+* **The shape's bounds.** PWM's k is clipped to ±0.95 (:data:`K_CLIP`); the likelihood fits
+  keep ξ within :data:`XI_BOUNDS`. A fit at a bound is no estimate of ξ, so the fraction of
+  bootstrap refits at the clip and whether the MLE sits at its bound are reported
+  (``bootstrap_at_clip``, ``gev_profile_at_clip``). Where ξ < 0 the fitted GEV has an upper
+  end μ − σ/ξ (``gev_upper_end``): no ride of it exceeds that; where that end lies below the
+  largest ride, the PWM fit misses its own data's tail, and a return level near the end is
+  no extrapolation but the fitted bound (the report says so).
+* **Return period.** The N-ride return level z_N is the level one ride *at that speed level*
+  exceeds with probability 1/N: F(z_N) = 1 − 1/N, z_N = μ − (σ/ξ)(1 − (−ln(1 − 1/N))^−ξ)
+  (Coles eq. 3.4). "1000 rides" counts rides at one speed level of the programme; for the
+  pooled group ("all") it counts programme rides with the programme's mix of levels.
 * **Goodness of fit: Anderson–Darling** A², which weights the tails (where a return level
   lives) more than Kolmogorov–Smirnov does. Its usual tables assume known parameters; with
   estimated ones they are far too lenient, so the p-value here is the parametric-bootstrap one
@@ -163,7 +183,13 @@ class ExtremeFit:
     gumbel_ad_p: float
     gev_pp_r: float
     gumbel_pp_r: float
-    mle: dict = field(default_factory=dict)  # scipy's maximum-likelihood GEV beside the PWM fit
+    mle: dict = field(default_factory=dict)  # the maximum-likelihood GEV beside the PWM fit
+    # the return level's two intervals (``gev_return_level`` holds both: see fit_extremes)
+    gev_level_bootstrap: Interval | None = None  # PWM, parametric percentile bootstrap
+    gev_level_profile: Interval | None = None  # MLE, profile likelihood (None: not computed)
+    gev_profile_at_clip: bool = False  # the MLE's ξ at a bound of XI_BOUNDS
+    gev_upper_end: float = math.inf  # μ − σ/ξ of the PWM GEV where ξ < 0 (a bounded tail)
+    bootstrap_at_clip: float = 0.0  # fraction of bootstrap refits with ξ at ±K_CLIP
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -184,9 +210,11 @@ def fit_extremes(
     with_mle: bool = True,
 ) -> ExtremeFit:
     """Fit GEV and Gumbel to ``maxima`` (one value per ride), the ``rides``-ride return level
-    of each with a ``level`` parametric-bootstrap interval of ``bootstrap`` refits (generator
-    seeded with ``seed``: the same data and seed give the same numbers), and Anderson–Darling
-    tests with bootstrap p-values."""
+    of each with a ``level`` interval — the GEV's: the smallest holding the parametric-bootstrap
+    one (``bootstrap`` refits, generator seeded with ``seed``: the same data and seed give the
+    same numbers) and the profile-likelihood one (module docstring); ``with_mle=False`` skips
+    the likelihood fits, leaving the bootstrap interval alone (the convergence diagnostic) —
+    and Anderson–Darling tests with bootstrap p-values."""
     x = np.sort(np.asarray(maxima, float))
     x = x[np.isfinite(x)]
     n = len(x)
@@ -215,6 +243,17 @@ def fit_extremes(
     cdf_gev = gev_cdf(x, mu, sigma, xi)
     cdf_gum = stats.gumbel_r.cdf(x, g_mu, g_sigma)
     ad, ad_g = float(anderson_darling(x, cdf_gev)), float(anderson_darling(x, cdf_gum))
+    boot = _interval(gev_quantile(p, mu, sigma, xi), b_rl, level)
+    level_interval, prof, mle, at_clip = boot, None, {}, False
+    if with_mle:
+        pr = {k: v[0] for k, v in profile_return_levels(x, p, level).items()}
+        prof = Interval(float(pr["estimate"]), float(pr["low"]), float(pr["high"]))
+        at_clip = bool(pr["at_clip"])
+        mle = {k: float(pr[k]) for k in ("mu", "sigma", "xi")}
+        mle["return_level"] = prof.estimate
+        # the interval reported: the smallest holding both (benchmarks/coverage.py: it holds
+        # ≥ 0.85 where each alone falls short, e.g. bootstrap at n = 20, ξ = 0.2)
+        level_interval = Interval(boot.estimate, min(boot.low, prof.low), max(boot.high, prof.high))
     return ExtremeFit(
         n=n,
         rides=float(rides),
@@ -225,7 +264,7 @@ def fit_extremes(
         gev_mu=_interval(mu, b_mu, level),
         gev_sigma=_interval(sigma, b_sigma, level),
         gev_xi=_interval(xi, b_xi, level),
-        gev_return_level=_interval(gev_quantile(p, mu, sigma, xi), b_rl, level),
+        gev_return_level=level_interval,
         gumbel_mu=_interval(g_mu, bg_mu, level),
         gumbel_sigma=_interval(g_sigma, bg_sigma, level),
         gumbel_return_level=_interval(stats.gumbel_r.ppf(p, g_mu, g_sigma), bg_rl, level),
@@ -235,26 +274,13 @@ def fit_extremes(
         gumbel_ad_p=float(np.mean(bg_ad >= ad_g)),
         gev_pp_r=pp_correlation(x, cdf_gev),
         gumbel_pp_r=pp_correlation(x, cdf_gum),
-        mle=mle_gev(x, p) if with_mle else {},
+        mle=mle,
+        gev_level_bootstrap=boot,
+        gev_level_profile=prof,
+        gev_profile_at_clip=at_clip,
+        gev_upper_end=mu - sigma / xi if xi < 0 else math.inf,
+        bootstrap_at_clip=float(np.mean(np.abs(b_xi) >= K_CLIP - 1e-12)),
     )
-
-
-def mle_gev(x, p: float) -> dict:
-    """scipy's maximum-likelihood GEV (Coles ch. 3.3) started from the PWM fit: μ, σ, ξ and the
-    return level at non-exceedance ``p``; empty where the optimiser fails."""
-    mu0, s0, xi0 = (float(v) for v in pwm_gev(x))
-    try:
-        c, loc, scale = stats.genextreme.fit(x, -xi0, loc=mu0, scale=s0)
-    except (RuntimeError, ValueError, FloatingPointError):
-        return {}
-    if not all(map(math.isfinite, (c, loc, scale))):
-        return {}
-    return {
-        "mu": float(loc),
-        "sigma": float(scale),
-        "xi": float(-c),
-        "return_level": float(stats.genextreme.ppf(p, c, loc, scale)),
-    }
 
 
 def convergence(
@@ -326,6 +352,11 @@ def return_level_curve(
     }
 
 
+# The reported interval's coverage (nominal 0.90), (n, ξ, fraction), as measured by
+# benchmarks/coverage.py into benchmarks/results/coverage.json ("union"); the report names the
+# cells below 0.85. tests/test_extremes.py checks these against that file.
+COVERAGE: tuple[tuple[int, float, float], ...] = ()
+
 XI_BOUNDS = (-0.95, 1.0)  # the shape's range of the likelihood fits (below −1 it is irregular)
 _GOLDEN = 0.5 * (math.sqrt(5.0) - 1.0)
 
@@ -338,15 +369,14 @@ def gev_nll(x, mu, sigma, xi) -> np.ndarray:
     n = x.shape[-1]
     with np.errstate(all="ignore"):
         s = (x - mu) / sigma
-        t = 1.0 + xi * s
-        inside = np.all(t > 0, axis=-1) & (sigma[..., 0] > 0)
         small = np.abs(xi) < 1e-6
         k = np.where(small, 1.0, xi)
-        tt = np.where(t > 0, t, 1.0)
-        gev = (1.0 + 1.0 / k) * np.log(tt) + tt ** (-1.0 / k)
-        gumbel = s + np.exp(-s)
-        total = n * np.log(sigma[..., 0]) + np.where(small, gumbel, gev).sum(axis=-1)
-    return np.where(inside, np.nan_to_num(total, nan=np.inf), np.inf)
+        t = 1.0 + k * s  # outside the support t ≤ 0: log and power give NaN or inf there
+        terms = (1.0 + 1.0 / k) * np.log(t) + t ** (-1.0 / k)
+        if small.any():
+            terms = np.where(small, s + np.exp(-s), terms)
+        total = n * np.log(sigma[..., 0]) + terms.sum(axis=-1)
+    return np.where(np.isnan(total) | (sigma[..., 0] <= 0), np.inf, total)
 
 
 def _golden_min(f, a, b, iterations: int):
@@ -442,32 +472,35 @@ def profile_return_levels(samples, p: float, level: float = 0.9) -> dict[str, np
     crit = 0.5 * float(stats.chi2.ppf(level, 1))
 
     def excess(z):
-        return profile_nll(x, z, y_p)[0] - nll_hat - crit  # > 0 outside the interval
+        """ℓ_p − ℓ̂ − χ²/2 at the levels z (B, k): every row's k levels in one batch."""
+        k = z.shape[1]
+        nll = profile_nll(np.repeat(x, k, axis=0), z.ravel(), y_p)[0].reshape(z.shape)
+        return nll - nll_hat[:, None] - crit  # > 0 outside the interval
 
-    def bound(direction: float) -> np.ndarray:
-        inner, outer = z_hat.copy(), z_hat.copy()
-        found = np.zeros(len(z_hat), bool)
-        for j in range(9):  # steps of σ̂ · 2^j: the first outer point past the bound
-            trial = z_hat + direction * sigma * 2.0**j
-            out = excess(trial) > 0
-            new = out & ~found
-            outer = np.where(new, trial, outer)
-            inner = np.where(~found & ~out, trial, inner)
-            found |= out
-            if found.all():
-                break
-        for _ in range(10):  # bisection inside [inner, outer]: 1e-3 of its width
-            mid = 0.5 * (inner + outer)
-            out = excess(mid) > 0
-            outer, inner = np.where(out, mid, outer), np.where(out, inner, mid)
-        return np.where(found, 0.5 * (inner + outer), direction * np.inf)
+    # the first of the steps σ̂ · 2^j (j = 0 … 8) on each side past the bound, in one batch
+    steps = 2.0 ** np.arange(9)
+    sides = np.array([-1.0, 1.0])
+    trial = z_hat[:, None, None] + sides[None, :, None] * sigma[:, None, None] * steps
+    out = excess(trial.reshape(len(z_hat), -1)).reshape(trial.shape) > 0
+    found = out.any(axis=-1)
+    j = np.argmax(out, axis=-1)  # the first step outside (0 where none: then not found)
+    outer = np.take_along_axis(trial, j[..., None], axis=-1)[..., 0]
+    inner = np.where(
+        j > 0, np.take_along_axis(trial, np.maximum(j - 1, 0)[..., None], axis=-1)[..., 0],
+        z_hat[:, None],
+    )  # fmt: skip
+    for _ in range(10):  # bisection inside [inner, outer], both sides in one batch
+        mid = 0.5 * (inner + outer)
+        past = excess(mid) > 0
+        outer, inner = np.where(past, mid, outer), np.where(past, inner, mid)
+    ends = np.where(found, 0.5 * (inner + outer), sides * np.inf)
 
     with np.errstate(divide="ignore"):
         end = np.where(xi < 0, mu - sigma / np.where(xi < 0, xi, -1.0), np.inf)
     return {
         "estimate": z_hat,
-        "low": bound(-1.0),
-        "high": bound(1.0),
+        "low": ends[:, 0],
+        "high": ends[:, 1],
         "mu": mu,
         "sigma": sigma,
         "xi": xi,

@@ -85,8 +85,43 @@ def reference_peaks(store, name: str) -> pd.DataFrame:
     )
 
 
-def _interval_dict(iv) -> dict:
-    return {"estimate": iv.estimate, "low": iv.low, "high": iv.high}
+def _interval_dict(iv) -> dict | None:
+    return None if iv is None else {"estimate": iv.estimate, "low": iv.low, "high": iv.high}
+
+
+def flags(entry: dict, quantity: str = "total") -> list[str]:
+    """What an assessor must know before reading a group's return level: a level below the
+    largest simulated ride or below the same model's reference peak (the fit does not describe
+    that tail), a bounded tail whose end lies below the largest ride, a likelihood fit at the
+    shape's clip, an interval with no upper end. Empty where the fit has none of these."""
+    q = entry[quantity]
+    gev = q.get("gev")
+    if gev is None:
+        return []
+    rl, largest = gev["return_level"], q["largest"]
+    ref = entry["reference"][f"{quantity}_nm"]
+    out = []
+    if rl["estimate"] < largest:
+        out.append(
+            f"level {rl['estimate'] / 1e3:.1f} kNm below the largest simulated ride "
+            f"{largest / 1e3:.1f} kNm"
+        )
+    if ref is not None and rl["estimate"] < ref:
+        out.append(
+            f"level {rl['estimate'] / 1e3:.1f} kNm below the same model's reference peak "
+            f"{ref / 1e3:.1f} kNm"
+        )
+    end = gev["upper_end"]
+    if end is not None and math.isfinite(end) and end < largest:
+        out.append(
+            f"bounded tail (ξ < 0) ends at {end / 1e3:.1f} kNm, below the largest ride: the "
+            "level is the fitted bound, not an extrapolation"
+        )
+    if gev["profile_at_clip"]:
+        out.append("the likelihood fit's ξ sits at its bound: its interval is the clip's")
+    if rl["high"] is None or not math.isfinite(rl["high"]):
+        out.append("no upper end: the rides do not bound the level (heavy tail)")
+    return out
 
 
 def _fit_row(values: np.ndarray, return_rides: float, level: float, bootstrap: int, seed: int):
@@ -102,6 +137,11 @@ def _fit_row(values: np.ndarray, return_rides: float, level: float, bootstrap: i
             "sigma": _interval_dict(fit.gev_sigma),
             "xi": _interval_dict(fit.gev_xi),
             "return_level": _interval_dict(fit.gev_return_level),
+            "return_level_bootstrap": _interval_dict(fit.gev_level_bootstrap),
+            "return_level_profile": _interval_dict(fit.gev_level_profile),
+            "profile_at_clip": fit.gev_profile_at_clip,
+            "bootstrap_refits_at_clip": fit.bootstrap_at_clip,
+            "upper_end": fit.gev_upper_end,
             "anderson_darling": fit.gev_ad,
             "ad_p_value": fit.gev_ad_p,
             "pp_correlation": fit.gev_pp_r,
@@ -178,6 +218,7 @@ def study(
                 "total_nm": float(ref["total_nm"].max()) if len(ref) else None,
                 "dynamic_nm": float(ref["dynamic_nm"].max()) if len(ref) else None,
             }
+            entry["flags"] = {q: flags(entry, q) for q in QUANTITIES}
             groups["all" if lv == ALL else f"{lv:g}"] = entry
         from torsim.loadspectrum import programme_spectrum
 

@@ -277,6 +277,32 @@ def check_rides(rides: int | None) -> None:
         raise TorsimInputError(f"must be within 1 … {MAX_RIDES}, got {rides}", source="--rides")
 
 
+def rides_to_fill(programme: Programme) -> int | None:
+    """The fewest rides that give every speed level of a ``cycle`` speed draw the maxima one
+    extreme-value fit needs (torsim.extremes.MIN_SAMPLE per level); None where the levels are
+    not a cycle (a ``choice`` fills them at random, a continuous draw has none)."""
+    from torsim.extremes import MIN_SAMPLE
+
+    draw = programme.draws.get("scenario.initial_speed_kmh")
+    if draw is None or draw.dist != "cycle" or not draw.values:
+        return None
+    return MIN_SAMPLE * len(draw.values)
+
+
+def check_rides_fill(programme: Programme, rides: int | None) -> None:
+    """Refuse, in one line naming ``--rides``, a number of rides that leaves a speed level
+    without its fit (:func:`rides_to_fill`)."""
+    need = rides_to_fill(programme)
+    n = programme.rides if rides is None else rides
+    if need is not None and n < need:
+        levels = len(programme.draws["scenario.initial_speed_kmh"].values or [])
+        raise TorsimInputError(
+            f"{n} rides give {n // levels} per speed level ({levels} levels in turn); a "
+            f"level's fit needs ≥ {need // levels}: use at least {need}",
+            source="--rides",
+        )
+
+
 def programme_blocks(programme: Programme, rides: int | None = None) -> list[Block]:
     """Every block of every contact model for N = ``rides``, each case checked (runnable)
     before anything is stored (:func:`torsim.campaigns.spec.expand_cases`)."""

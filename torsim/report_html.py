@@ -395,11 +395,19 @@ def render(numbers: dict) -> str:
                     e(model),
                     e(group if group == "all" else f"{group} km/h"),
                     str(g["rides"]),
-                    _level_cell(rl, t.get("largest")),
+                    _level_cell(rl, t.get("largest"))
+                    + "".join(
+                        f"<br><span class='warn'>⚠ {html.escape(f)}</span>"
+                        for f in g.get("flags", {}).get("total", [])
+                    ),
                     _k(t.get("gumbel", {}).get("return_level", {}).get("estimate")),
                     _k(t.get("largest")),
                     _k(g["reference"]["total_nm"]),
-                    _interval_cell(drl),
+                    _interval_cell(drl)
+                    + "".join(
+                        f"<br><span class='warn'>⚠ {html.escape(f)}</span>"
+                        for f in g.get("flags", {}).get("dynamic", [])
+                    ),
                     _k(d.get("largest")),
                     _k(g["reference"]["dynamic_nm"]),
                     _k(g["largest_vogel_nm"]),
@@ -424,6 +432,17 @@ def render(numbers: dict) -> str:
             ],
             rows,
         ),
+        '<p class="note"><b>Return period.</b> The N-ride return level z_N is the level one '
+        "ride at that speed level exceeds with probability 1/N: F(z_N) = 1 − 1/N, z_N = μ − "
+        "(σ/ξ)(1 − (−ln(1 − 1/N))<sup>−ξ</sup>) (Coles 2001, eq. 3.4), with the GEV fitted to "
+        f"the ride maxima of that level; {rr:g} rides are {rr:g} rides at one speed level of "
+        'the programme ("all": programme rides with its mix of levels). <b>Interval.</b> The '
+        "smallest holding both the parametric-bootstrap interval of the PWM fit and the "
+        "profile-likelihood interval of the maximum-likelihood fit; its coverage, measured "
+        "over n = 20 … 150 rides and ξ = −0.3 … 0.2 (benchmarks/coverage.py), "
+        + _coverage_note()
+        + " ⚠ marks a level an assessor must not take at face value: below the largest ride "
+        "or the reference peak, a bounded tail, a fit at the shape's clip, no upper end.</p>",
         f'<p class="note">Brackets: the {lvl} interval. <span class="warn">Below the largest '
         "ride</span>: the fitted GEV's upper bound (ξ &lt; 0) lies below a simulated ride — "
         "the fit does not describe that tail; take the largest simulated value as the lower "
@@ -506,6 +525,23 @@ def render(numbers: dict) -> str:
         f"{e(prog['name'])}</title><style>{CSS}</style></head><body>"
         + "".join(parts)
         + "</body></html>"
+    )
+
+
+def _coverage_note() -> str:
+    """What the coverage study found for the reported interval (torsim.extremes.COVERAGE)."""
+    from torsim.extremes import COVERAGE
+
+    if not COVERAGE:
+        return "was not measured."
+    low = [f"n = {n}, ξ = {xi:+.1f}: {c:.3f}" for n, xi, c in COVERAGE if c < 0.85]
+    worst = min(c for _, _, c in COVERAGE)
+    if not low:
+        return f"is ≥ 0.85 in every cell (nominal 0.90; lowest {worst:.3f})."
+    return (
+        "is ≥ 0.85 except in the cells <span class='warn'>"
+        + html.escape("; ".join(low))
+        + "</span>: there the interval is narrower than it says."
     )
 
 

@@ -59,11 +59,12 @@ def max_torque(
     from torsim.db.store import Store
     from torsim.maxtorque import reference_spec, study, to_json
     from torsim.model.parameters import load_vehicle
-    from torsim.programme import load_programme, programme_blocks, with_seed
+    from torsim.programme import check_rides_fill, load_programme, programme_blocks, with_seed
 
     prog = load_programme(programme)
     if seed is not None:
         prog = with_seed(prog, seed)
+    check_rides_fill(prog, rides)  # every speed level gets its fit, or nothing runs
     vehicle = load_vehicle(prog.vehicle)  # its [strength] table: checked before anything runs
     console = Console(stderr=True)
     if run:
@@ -164,6 +165,11 @@ def _print_summary(numbers: dict) -> None:
             )
     console = Console(width=max(Console().width, 160))
     console.print(table)
+    for model, data in numbers["models"].items():
+        for group, g in data["groups"].items():
+            for q, found in g.get("flags", {}).items():
+                for flag in found:
+                    console.print(f"⚠ {model}, {group}, {q}: {flag}", highlight=False)
     for model, data in numbers["models"].items():
         if data["verification"]:
             console.print(_strength_table(model, data["verification"]))
