@@ -294,3 +294,24 @@ def test_every_failing_check_is_marked_in_terminal_json_and_html(first_study, tm
     steady = numbers["models"]["steady"]["verification"]["sections"]["body"]["torques"]
     assert steady["return_level"]["passes"] and not steady["return_level_high"]["passes"]
     assert "typical/uncertain [U] inputs" in html
+
+
+def test_more_rides_run_only_the_new_ones_and_too_few_are_refused(first_study, tmp_path):
+    """16 rides stored, 20 asked: the stored block is reused as it is and only rides 16 … 19
+    run (the blocks cover ride by ride); a number that leaves a speed level without its fit is
+    refused in one line before anything is stored."""
+    prog, db, _, _ = first_study
+    result = invoke("study", "max-torque", "--programme", prog, "--db", db, "--rides", "20",
+                    "--workers", "2", "--bootstrap", "200", "--json")  # fmt: skip
+    assert result.exit_code == 0, result.stderr
+    assert "r00016-00019: 4 case(s) to run, 0 stored" in result.stderr
+    assert "r00000-00015" not in result.stderr.replace("r00000-00015: 0 case(s)", "")
+    numbers = json.loads(result.stdout)
+    assert numbers["models"]["steady"]["groups"]["60"]["rides"] == 20
+    text = Path(prog).read_text(encoding="utf-8").replace("values = [60.0]", "values = [20, 60]")
+    two = tmp_path / "two.toml"
+    two.write_text(text, encoding="utf-8")
+    fresh = tmp_path / "fresh.db"
+    args = ["study", "max-torque", "--programme", two, "--db", fresh, "--rides", "12"]
+    assert_clean_error(invoke(*args), "--rides", "6 per speed level", "at least 20")
+    assert not fresh.exists()

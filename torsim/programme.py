@@ -38,9 +38,10 @@ ride i is the same ride whatever N is and whichever rides ran before it. The dra
 the case's parameters (``runs.params``, ``run_parameters``): every ride's draws are stored.
 
 The rides are stored as campaigns of at most ``BLOCK`` rides each,
-``<name>.s<seed>.<model>.r<first>-<last>`` (a campaign name is bound to its definition, so a
-larger N adds blocks and reuses every full block already stored); each block runs on the existing
-campaign runner — resumable by case, local workers or a Dask cluster.
+``<name>.s<seed>.<model>.r<first>-<last>`` (a campaign name is bound to its definition); a
+larger N reuses every block already stored, full or not, and runs only the rides beyond them
+(:meth:`Programme.blocks`: 20 → 40 rides runs 20); each block runs on the existing campaign
+runner — resumable by case, local workers or a Dask cluster.
 """
 
 from __future__ import annotations
@@ -223,10 +224,33 @@ class Programme(_Strict):
                 out[key] = value
         return out
 
-    def blocks(self, rides: int | None = None) -> list[tuple[int, int]]:
-        """(first, last + 1) ride of each stored block for N = ``rides``."""
+    def blocks(
+        self, rides: int | None = None, stored: frozenset[tuple[int, int]] = frozenset()
+    ) -> list[tuple[int, int]]:
+        """(first, last + 1) ride of each block covering rides 0 … N − 1 (N = ``rides``):
+        the blocks already stored (``stored``, (first, stop) of one contact model) wherever one
+        starts where the cover has got to and ends within N, the longest first; new blocks
+        between them, each ending at the next multiple of ``BLOCK``, at N, or where the next
+        stored block starts. So 20 rides stored and N = 40 runs rides 20 … 39 only."""
         n = self.rides if rides is None else rides
-        return [(a, min(a + BLOCK, n)) for a in range(0, n, BLOCK)]
+        out, a = [], 0
+        while a < n:
+            here = [stop for first, stop in stored if first == a and stop <= n]
+            if here:
+                out.append((a, max(here)))
+            else:
+                later = [first for first, _ in stored if a < first < n]
+                out.append((a, min([(a // BLOCK + 1) * BLOCK, n, *later])))
+            a = out[-1][1]
+        return out
+
+    def stored_blocks(self, names, model: str) -> frozenset[tuple[int, int]]:
+        """(first, stop) of each block of contact model ``model`` among campaign ``names``."""
+        import re
+
+        pattern = re.compile(re.escape(f"{self.name}.s{self.seed}.{model}.r") + r"(\d+)-(\d+)$")
+        found = (pattern.match(name) for name in names)
+        return frozenset((int(m[1]), int(m[2]) + 1) for m in found if m)
 
     def block_name(self, model: str, first: int, stop: int) -> str:
         return f"{self.name}.s{self.seed}.{model}.r{first:05d}-{stop - 1:05d}"
@@ -303,14 +327,22 @@ def check_rides_fill(programme: Programme, rides: int | None) -> None:
         )
 
 
-def programme_blocks(programme: Programme, rides: int | None = None) -> list[Block]:
-    """Every block of every contact model for N = ``rides``, each case checked (runnable)
+def stored_names(store) -> list[str]:
+    """The names of the campaigns in ``store`` (None: no database yet, no names)."""
+    if store is None:
+        return []
+    return list(store.query("select name from campaigns")["name"])
+
+
+def programme_blocks(programme: Programme, rides: int | None = None, names=()) -> list[Block]:
+    """Every block of every contact model for N = ``rides``, reusing the blocks among the
+    stored campaign ``names`` (:meth:`Programme.blocks`); each case checked (runnable)
     before anything is stored (:func:`torsim.campaigns.spec.expand_cases`)."""
     check_rides(rides)
     return [
         Block(model, a, b, programme.block_spec(model, a, b))
         for model in programme.contact_models
-        for a, b in programme.blocks(rides)
+        for a, b in programme.blocks(rides, programme.stored_blocks(names, model))
     ]
 
 
@@ -328,7 +360,7 @@ def run_programme(
     from torsim.campaigns.runner import run_campaign
     from torsim.campaigns.spec import expand_cases
 
-    blocks = programme_blocks(programme, rides)
+    blocks = programme_blocks(programme, rides, stored_names(store))
     expanded = [expand_cases(block.spec) for block in blocks]  # ~2 ms per case
     reports = []
     for block, cases in zip(blocks, expanded, strict=True):
@@ -351,7 +383,7 @@ def ride_table(programme: Programme, store, rides: int | None = None):
     import pandas as pd
 
     rows = []
-    for block in programme_blocks(programme, rides):
+    for block in programme_blocks(programme, rides, stored_names(store)):
         name = block.spec.name
         if not store.has_campaign(name):
             continue

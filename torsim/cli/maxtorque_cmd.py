@@ -59,7 +59,13 @@ def max_torque(
     from torsim.db.store import Store
     from torsim.maxtorque import reference_spec, study, to_json
     from torsim.model.parameters import load_vehicle
-    from torsim.programme import check_rides_fill, load_programme, programme_blocks, with_seed
+    from torsim.programme import (
+        check_rides_fill,
+        load_programme,
+        programme_blocks,
+        stored_names,
+        with_seed,
+    )
 
     prog = load_programme(programme)
     if seed is not None:
@@ -71,7 +77,11 @@ def max_torque(
         from torsim.campaigns.runner import run_campaign
         from torsim.campaigns.spec import expand_cases
 
-        blocks = programme_blocks(prog, rides)
+        try:  # blocks already stored are reused, full or not
+            names = stored_names(Store(db, create=False, readonly=True))
+        except TorsimInputError:  # no database yet
+            names = []
+        blocks = programme_blocks(prog, rides, names)
         refs = [reference_spec(prog, m) for m in prog.contact_models] if prog.reference else []
         # every case checked before the store is opened: a bad draw stores nothing
         jobs = [(b.spec, expand_cases(b.spec)) for b in blocks] + [
