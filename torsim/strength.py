@@ -213,8 +213,8 @@ def _section_row(sec: AxleSection, name: str, m: float, cases: list[LoadCase]) -
     torsion = k * torsion_stress(m, sec.diameter, sec.bore)
     governing, equivalent = max([("torsion alone", torsion), *combined.items()], key=lambda c: c[1])
     limit = sec.permissible_stress
-    util = equivalent / limit.si() if limit else None
-    if util is None:
+    util = equivalent / limit.si() if limit is not None else None
+    if limit is None or util is None:
         passes, reason = None, "no permissible stress given: not checked"
     elif util > 1.0:
         passes = False
