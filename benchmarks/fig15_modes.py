@@ -56,11 +56,11 @@ def _fit(t, y, f2, f3):
 
 
 def analyse(wetness: dict) -> dict:
-    from torsim.analysis import torsional_events
+    from torsim.analysis.events import torsional_events
+    from torsim.config.parameters import load_vehicle
+    from torsim.config.scenario import load_scenario
     from torsim.model.modal import modal_analysis
-    from torsim.model.parameters import load_vehicle
-    from torsim.scenario import load_scenario
-    from torsim.simulation import Simulation
+    from torsim.run.simulation import Simulation
 
     vehicle = load_vehicle("br120")
     f = modal_analysis(vehicle.drivetrain).frequencies_hz

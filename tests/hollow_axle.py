@@ -6,7 +6,7 @@ the rides of br120 are this vehicle's rides."""
 
 from pathlib import Path
 
-BR120 = Path(__file__).resolve().parents[1] / "torsim" / "model" / "data" / "br120.toml"
+BR120 = Path(__file__).resolve().parents[1] / "torsim" / "config" / "data" / "br120.toml"
 
 
 def write_hollow_vehicle(path: Path, seat_mpa: float = 120.0, body_mpa: float = 166.0) -> Path:

@@ -1,4 +1,4 @@
-"""The extreme-value statistics on synthetic maxima from a known GEV (torsim/extremes.py).
+"""The extreme-value statistics on synthetic maxima from a known GEV (torsim/studies/extremes.py).
 
 Why these counts suffice: 200 synthetic experiments estimate a coverage with a binomial standard
 error of √(0.9 · 0.1 / 200) = 0.021, so a correct 90 % interval lands at 0.85 or below with a
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from torsim.extremes import (
+from torsim.studies.extremes import (
     TooFewMaxima,
     anderson_darling,
     convergence,
@@ -114,12 +114,13 @@ def test_same_seed_same_numbers():
 
 
 def test_the_reported_coverage_is_the_benchmark_result_file():
-    """The report's coverage figures (torsim.extremes.COVERAGE) are those of the study's result
-    file, cell by cell — a rerun of benchmarks/coverage.py that moves them fails here."""
+    """The report's coverage figures (torsim.studies.extremes.COVERAGE) are those of the
+    study's result file, cell by cell: a rerun of benchmarks/coverage.py that moves them
+    fails here."""
     import json
     from pathlib import Path
 
-    from torsim.extremes import COVERAGE
+    from torsim.studies.extremes import COVERAGE
 
     path = Path(__file__).parents[1] / "benchmarks" / "results" / "coverage.json"
     cells = json.loads(path.read_text(encoding="utf-8"))["cells"]

@@ -35,8 +35,8 @@ def test_the_acceleration_estimate_is_clamped_to_traction_force_over_train_mass(
     assert free.accel == pytest.approx(8.0, rel=0.01)  # the filter alone follows the wheel
     _ramp(clamped, -8.0, 1000)
     assert clamped.accel == pytest.approx(-0.5)
-    from torsim.model.parameters import load_vehicle
-    from torsim.scenario import load_scenario
+    from torsim.config.parameters import load_vehicle
+    from torsim.config.scenario import load_scenario
 
     vehicle, scenario = load_vehicle("br120"), load_scenario("wet_ride")
     built = schwartz_factory(vehicle, scenario)
