@@ -45,7 +45,9 @@ def _interval_cell(rl, bold: bool = False) -> str:
     if not rl:
         return "—"
     estimate = f"<b>{_k(rl['estimate'])}</b>" if bold else _k(rl["estimate"])
-    return f"{estimate} [{_k(rl['low'])}, {_k(rl['high'])}]"
+    high = rl["high"]
+    end = "∞" if high is None or (isinstance(high, float) and math.isinf(high)) else _k(high)
+    return f"{estimate} [{_k(rl['low'])}, {end}]"
 
 
 def _level_cell(rl, largest) -> str:
