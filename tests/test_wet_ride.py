@@ -94,6 +94,7 @@ def test_group_report_fits_only_the_qualifying_events():
             "d_mu": -(0.8 * x + 0.005),
             "dt_max": 0.019,
             "mt_first_max": 1e4,
+            "mt_before": 2e4,
             "frequency_hz": 50.8,
             "mode": 3,
             "mt_abs_max": 2e4 + 1e5 * x,
