@@ -61,17 +61,28 @@ def max_torque(
     from torsim.config.parameters import load_vehicle
     from torsim.db.store import Store
     from torsim.studies.maxtorque import reference_spec, study, to_json
-    from torsim.studies.programme import load_programme, programme_blocks, with_seed
+    from torsim.studies.programme import (
+        check_rides_fill,
+        load_programme,
+        programme_blocks,
+        stored_names,
+        with_seed,
+    )
 
     prog = load_programme(programme)
     if seed is not None:
         prog = with_seed(prog, seed)
+    check_rides_fill(prog, rides)  # every speed level gets its fit, or nothing runs
     vehicle = load_vehicle(prog.vehicle)  # its [strength] table: checked before anything runs
     err = console(stderr=True)
     if run:
         from torsim.campaigns.spec import expand_cases
 
-        blocks = programme_blocks(prog, rides)
+        try:  # blocks already stored are reused, full or not
+            names = stored_names(Store(db, create=False, readonly=True))
+        except TorsimInputError:  # no database yet
+            names = []
+        blocks = programme_blocks(prog, rides, names)
         refs = [reference_spec(prog, m) for m in prog.contact_models] if prog.reference else []
         # every case checked before the store is opened: a bad draw stores nothing
         jobs = [(b.spec, expand_cases(b.spec)) for b in blocks] + [
@@ -140,6 +151,8 @@ def _print_summary(numbers: dict) -> None:
                     f"[{s['return_level_high']['slip_safety']:.2f}, "
                     f"{s['return_level_low']['slip_safety']:.2f}]"
                 )
+                if not all(r["passes"] for r in s.values()):
+                    safety += " FAILS"
             table.add_row(
                 model,
                 group,
@@ -152,9 +165,67 @@ def _print_summary(numbers: dict) -> None:
                 k(g["largest_vogel_nm"]),
                 safety,
             )
-    console(min_width=160).print(table)
+    out = console(min_width=160)
+    out.print(table)
     typer.echo(
         "[low, high]: the 90 % interval; —: no value (no GEV fit: too few rides; no reference "
         "run; slip safety: only at the level the press fit is verified at, with a [strength] "
         "table)"
     )
+    for model, data in numbers["models"].items():
+        for group, g in data["groups"].items():
+            for q, found in g.get("flags", {}).items():
+                for flag in found:
+                    out.print(f"⚠ {model}, {group}, {q}: {flag}", highlight=False)
+    for model, data in numbers["models"].items():
+        if data["verification"]:
+            out.print(_strength_table(model, data["verification"]))
+
+
+def _strength_table(model: str, ver: dict):
+    """Axle and press fit at the worst level's return level and the largest ride: shear τ
+    beside, EN 13103's σ and its utilisation checked, slip safety checked; every failing row
+    marked FAILS with its reason, the verdict (and its [U] inputs) in the caption."""
+    from rich.table import Table
+
+    verdict = "PASSES" if ver["passes"] else f"FAILS ({len(ver['failures'])} row(s))"
+    if ver["uncertain_inputs"]:
+        verdict += " — rests on typical/uncertain [U] inputs: " + ", ".join(ver["uncertain_inputs"])
+    table = Table(
+        title=f"{model}: axle and press fit at {ver['level_kmh']} km/h — {verdict}",
+        caption="σ: EN 13103 equivalent stress (torsion with each load case's bending), "
+        "checked against the permissible σ; τ: shear stress, for reference only",
+    )
+    for label in [
+        "torque",
+        "M_t [kNm]",
+        "τ seat [MPa]",
+        "τ body [MPa]",
+        "σ seat [MPa]",
+        "σ body [MPa]",
+        "util. seat [-]",
+        "util. body [-]",
+        "slip safety [-]",
+        "check",
+    ]:
+        table.add_column(label, justify="right", no_wrap=label != "check")
+    sec, fit = ver["sections"], ver["press_fit"]["torques"]
+    for label, pf in fit.items():
+        ws, bd = sec["wheel_seat"]["torques"][label], sec["body"]["torques"][label]
+        fails = [
+            tag for tag, r in (("seat σ", ws), ("body σ", bd), ("slip", pf)) if r["passes"] is False
+        ]
+        table.add_row(
+            label.replace("_", " "),
+            f"{pf['torque_nm'] / 1e3:.1f}",
+            f"{ws['shear_pa'] / 1e6:.1f}",
+            f"{bd['shear_pa'] / 1e6:.1f}",
+            f"{ws['equivalent_pa'] / 1e6:.1f}",
+            f"{bd['equivalent_pa'] / 1e6:.1f}",
+            "no limit" if ws["utilisation"] is None else f"{ws['utilisation']:.2f}",
+            "no limit" if bd["utilisation"] is None else f"{bd['utilisation']:.2f}",
+            f"{pf['slip_safety']:.2f}",
+            f"FAILS ({', '.join(fails)})" if fails else "passes",
+            style="bold red" if fails else None,
+        )
+    return table
