@@ -52,12 +52,15 @@ def _ancestors(module: str) -> list[str]:
     return [".".join(parts[:n]) for n in range(1, len(parts))]
 
 
-def import_graph(root: Path = PACKAGE_DIR) -> tuple[dict[str, set[str]], dict[str, set[str]]]:
+def import_graph(
+    root: Path = PACKAGE_DIR, typing: bool = False
+) -> tuple[dict[str, set[str]], dict[str, set[str]]]:
     """(module-level imports, function-level imports) of the package at ``root``: module →
     the package's modules it imports. Module level is what runs when the module is imported:
     its top-level statements and class bodies, also under ``if``/``try``, except under
-    ``if TYPE_CHECKING``. Importing ``a.b.c`` also runs the packages ``a.b`` and ``a`` — those
-    that are not already ancestors of the importer (which are being imported anyway)."""
+    ``if TYPE_CHECKING`` (with ``typing``: those counted as function-level). Importing
+    ``a.b.c`` also runs the packages ``a.b`` and ``a`` — those that are not already
+    ancestors of the importer (which are being imported anyway)."""
     files = {_module_name(p, root): p for p in sorted(root.rglob("*.py"))}
     modules = set(files)
     top: dict[str, set[str]] = {m: set() for m in modules}
@@ -69,7 +72,9 @@ def import_graph(root: Path = PACKAGE_DIR) -> tuple[dict[str, set[str]], dict[st
 
         def visit(node, in_function: bool, module=module, is_package=is_package):
             if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
-                return  # never runs
+                if not typing:
+                    return  # never runs
+                in_function = True  # with typing: counted with the function-level ones
             if isinstance(node, ast.Import | ast.ImportFrom):
                 for name in _imported(node, module, is_package):
                     target = _resolve(name, modules)
@@ -139,6 +144,8 @@ def test_graph_finds_a_module_level_cycle_and_not_a_function_level_one(tmp_path)
     assert local["pkg.d"] == {"pkg.e"} and top["pkg.e"] == {"pkg.d"}
     assert top["pkg.sub.m"] == {"pkg.sub.helpers"}  # pkg.sub is its own package: no edge
     assert top["pkg.sub.helpers"] == set()  # TYPE_CHECKING imports never run
+    typed = import_graph(root, typing=True)[1]
+    assert typed["pkg.sub.helpers"] == {"pkg.a"}  # ... but tie the modules for the checker
     cycle = find_cycle(top)
     assert cycle is not None and set(cycle) == {"pkg.a", "pkg.b", "pkg.c"}
     del top["pkg.c"]
@@ -166,8 +173,9 @@ def test_no_circle_of_imports():
 def test_no_circle_counting_imports_inside_functions():
     """Issue 31: an import inside a function is an import too — it runs on the first call and
     ties the two modules as much as one at the top (model/parameters ↔ laws ↔ plugins ↔
-    control/base was a circle of them). Every import that runs, at the top or in a function."""
-    top, local = import_graph()
+    control/base was a circle of them). Every import that runs, at the top or in a function —
+    and those for the type checker only (sampler ↔ simulation was one)."""
+    top, local = import_graph(typing=True)
     every = {m: top[m] | local[m] for m in top}
     cycle = find_cycle(every)
     assert cycle is None, " → ".join(cycle)
@@ -207,7 +215,7 @@ def test_imports_point_down_the_layers():
     """Every import that runs — at the top of a module or inside a function — goes to the
     importer's layer or one below it; no layer reaches up."""
     assert layer("torsim.run.native.coupling") == layer("torsim.run") > layer("torsim.config")
-    top, local = import_graph()
+    top, local = import_graph(typing=True)
     upward = sorted(f"{m} → {t}" for m in top for t in top[m] | local[m] if layer(t) > layer(m))
     assert upward == []
 

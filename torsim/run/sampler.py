@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, TypedDict
+from typing import TYPE_CHECKING, Any, Protocol, TypedDict
 
 import exudyn as exu
 
@@ -20,8 +20,12 @@ from torsim.model.drivetrain import DriveTrainHandles
 from torsim.run.coupling import CouplingFunctions, WheelLoads
 
 if TYPE_CHECKING:  # for the annotations only
+    from torsim.config.parameters import Vehicle
+    from torsim.config.scenario import Scenario
+    from torsim.control.base import Controller
+    from torsim.model.axle_loads import AxleLoads
+    from torsim.model.wheelsets import Wheelsets
     from torsim.run.native.coupling import NativeCoupling
-    from torsim.run.simulation import Simulation
 
 RUNAWAY_SLIP = 20.0  # [m/s] a wheel slipping faster than this has run away: the run failed
 START_OF_STEP = exu.ConfigurationType.StartOfStep
@@ -132,7 +136,22 @@ def group_measurement(measurements: list[Measurement]) -> Measurement:
     return max(measurements, key=lambda m: m.rotor_speed)
 
 
-def _load_update(sim: Simulation, model: _Model, records: list):
+class _Run(Protocol):
+    """What the control loop reads of its run (a :class:`~torsim.run.simulation.Simulation`)."""
+
+    vehicle: Vehicle
+    scenario: Scenario
+    wheelsets: Wheelsets
+    controllers: list[Controller]
+    controller: Controller
+    axle_loads: AxleLoads | None
+
+    def _patch_loads(self) -> list[float]: ...
+
+    def _per_contact(self, per_wheelset) -> list[float]: ...
+
+
+def _load_update(sim: _Run, model: _Model, records: list):
     """``update(t_k, V, a)`` of the wheel loads at a controller sample (axle_loads.py: from the
     last force evaluation, held over the sample), None without load transfer."""
     transfer, loads = sim.axle_loads, model.wheel_loads
@@ -322,7 +341,7 @@ class _ControlSampler:
     step (``error``: an FMU whose doStep failed, control/fmu.py; raised after the solve).
     """
 
-    def __init__(self, sim: Simulation, model: _Model, progress=None):
+    def __init__(self, sim: _Run, model: _Model, progress=None):
         sc, veh, ws = sim.scenario, sim.vehicle, sim.wheelsets
         self.tol = 1e-6 * sc.step_size  # [s] two instants closer than this are one
         self.records: list[list[tuple]] = [[] for _ in range(ws.count)]
@@ -357,7 +376,7 @@ class _ControlSampler:
         self.take_sample, self.progress = take_sample, progress
         self.pre_step = _python_pre_step(state, take_sample, t_s, tol, progress)
 
-    def _sample_function(self, sim: Simulation, model: _Model, sensors, meas, update_loads):
+    def _sample_function(self, sim: _Run, model: _Model, sensors, meas, update_loads):
         """``take_sample(t_k, t0) -> bool``: the controllers' sample at t_k [s] (read the
         sensors, update the loads, step every group's controller, set the motors, record)."""
         ws, records, state = sim.wheelsets, self.records, self._state

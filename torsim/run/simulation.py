@@ -1,5 +1,8 @@
 """One run: ``Simulation(vehicle, scenario).run() -> Result``.
 
+Four stages in three modules: the initial state (run/initial_state.py), the build and the
+solve (here), the columns of the Result (run/columns.py).
+
 The Exudyn model of a vehicle with N driven wheelsets (all coordinates ODE2, wheel side; a
 vehicle file without ``[layout]`` is N = 1 on the same path, torsim/model/wheelsets.py,
 docs/vehicle_simulation.md):
@@ -58,8 +61,6 @@ import time
 import exudyn as exu
 import exudyn.itemInterface as eii
 import numpy as np
-import pandas as pd
-from scipy.optimize import brentq
 
 import torsim
 from torsim.config.parameters import Vehicle, stable_hash
@@ -75,22 +76,18 @@ from torsim.model.contact.laws import (
     require_transient,
 )
 from torsim.model.contact.patch import (
-    ADHESION_SEARCH_END,
-    adhesion_maximum,
     contact_patch,
     load_condition,
     regularised_speed,
     resolve_condition,
 )
-from torsim.model.contact.scaling import load_factor, load_scaling
-from torsim.model.drivetrain import add_drivetrain, chain_matrices
-from torsim.model.load_transfer import fixed_point
-from torsim.model.resistance import resistance_coefficients, resistance_force
+from torsim.model.drivetrain import add_drivetrain
+from torsim.model.resistance import resistance_coefficients
 from torsim.model.wheelsets import Wheelsets, vehicle_wheelsets
 from torsim.run import native
+from torsim.run.columns import Columns
 from torsim.run.coupling import (
     CreepRelaxation,
-    ScaledLaw,
     WheelLoads,
     coupling_functions,
     coupling_layout,
@@ -119,7 +116,7 @@ SPECTRAL_RADIUS = 0.9
 MIN_STEP_FRACTION = 2.0**-10  # smallest step the step reduction may reach, × the nominal step
 
 
-class Simulation:
+class Simulation(Columns):
     """One vehicle on one scenario, solved in Exudyn: ``Simulation(vehicle, scenario).run()``.
 
     The Exudyn model (every driven wheelset's drive train and PT2 motor, the vehicle mass, the
@@ -260,129 +257,6 @@ class Simulation:
 
     # ------------------------------------------------------------------ initial state
 
-    def _initial_laws(self, wheelset: int = 0):
-        """(contact law, C1) of each wheel of ``wheelset`` where it stands at t = 0."""
-        profile = self._profile_of(wheelset)
-        return [profile.lookup(k, 0.0, 0.0 + self.wheelsets.offsets[wheelset]) for k in (0, 1)]
-
-    def _profile_of(self, wheelset: int) -> AdhesionProfile:
-        """The adhesion profile of ``wheelset`` (the rail as it finds it)."""
-        return self.profiles[wheelset if len(self.profiles) > 1 else 0]
-
-    def _adhesion_maximum(self) -> tuple[float, float]:
-        """(common slip velocity [m/s], total force of both wheels [N]) at the adhesion maximum
-        of the starting rail and speed (both wheels at one slip: a statically twisted axle);
-        with a law that has none (Kalker's linear law), the largest force up to 5 m/s."""
-        return adhesion_maximum(self._initial_laws(), self.scenario.initial_speed)
-
-    def _initial_slip(self) -> float | None:
-        """The scenario's given steady slip velocity at t = 0 [m/s] (``initial_slip``, or
-        ``initial_working_point`` × the slip at the adhesion maximum), None if not given."""
-        if self.scenario.initial_working_point is not None:
-            w_max = self._adhesion_maximum()[0]
-            if w_max >= ADHESION_SEARCH_END:  # Kalker's linear law: no maximum to refer to
-                raise TorsimInputError(
-                    f"the contact law '{law_label(self.contact_law)}' has no adhesion maximum "
-                    f"below {ADHESION_SEARCH_END:g} m/s to refer the working point to; give "
-                    "scenario.initial_slip instead",
-                    key="scenario.initial_working_point",
-                )
-            return self.scenario.initial_working_point * w_max
-        return self.scenario.initial_slip
-
-    def initial_torque(self) -> float:
-        """Initial motor torque [Nm] (of every motor): initial_utilisation × the adhesion
-        maximum at V0 where wheelset 1 stands, or × the driver's traction set value where that
-        is lower (the drive cannot ask for more)."""
-        r, v0 = self.vehicle.wheel.radius, self.scenario.initial_speed
-        w0 = self._initial_slip()
-        if w0 is not None:
-            return sum(law.force(w0, v0, c1) for law, c1 in self._initial_laws()) * r
-        u = self.scenario.initial_utilisation
-        if u == 0.0:
-            return 0.0
-        limit = self.scenario.traction_force / self.vehicle.train.driven_axles
-        if self.scaled_loads:
-            return u * self._vehicle_adhesion_maximum(limit) * r
-        return u * min(self._adhesion_maximum()[1], limit) * r
-
-    def _vehicle_adhesion_maximum(self, limit: float) -> float:
-        """The largest tangential force per wheelset [N] that every wheelset carries steadily
-        at its own load where it stands at t = 0 — set by the wheelset the traction unloads
-        most. With load transfer the loads follow that force: the fixed point
-        F = min_j F_max,j(Q_j(F)), found by iteration (Q moves by ≲ 20 % of F's share, so each
-        step shrinks the error ~5-fold; 30 steps), at most ``limit`` [N] (the driver's set
-        value per axle; a law without a maximum, Kalker's, gives that)."""
-        v0, ws = self.scenario.initial_speed, self.wheelsets
-
-        def step(force: float) -> float:
-            loads = self._initial_loads(force * self.vehicle.wheel.radius)
-            maxima = []
-            for j in range(ws.count):
-                lam = load_factor(loads[j], self.patch.load)
-                laws = [(ScaledLaw(law, lam), c1) for law, c1 in self._initial_laws(j)]
-                maxima.append(adhesion_maximum(laws, v0)[1])
-            return min(*maxima, limit)
-
-        start = min(self._adhesion_maximum()[1], limit)
-        return fixed_point(step, start, lambda new, old: abs(new - old) <= 1e-9 * new, 30)
-
-    def _steady_state(self, torque: float, wheelset: int = 0):
-        """Angles [rad], common speed [rad/s] and wheel forces [N] carrying ``torque`` steadily
-        in ``wheelset``'s drive train, on the rail where it stands at t = 0.
-
-        Both wheels turn at one speed (a static axle twist), so their slip — and, on equal rail,
-        their forces — are equal; the slip is solved from F_R + F_L = torque / r.
-        """
-        v0, r = self.scenario.initial_speed, self.vehicle.wheel.radius
-        dtp = self.wheelsets.drivetrains[wheelset]
-        laws = self._initial_laws(wheelset)
-        if self.scaled_loads:  # the wheelset's own load at t = 0 (coupling.WheelLoads)
-            factor = load_factor(self._initial_loads(torque)[wheelset], self.patch.load)
-            laws = [(ScaledLaw(law, factor), c1) for law, c1 in laws]
-
-        def residual(w):
-            return sum(law.force(w, v0, c1) for law, c1 in laws) * r - torque
-
-        slip = self._initial_slip()  # a given point, either side of the maximum
-        if slip is None and torque <= 0:
-            slip = 0.0
-        elif slip is None:
-            w_max = adhesion_maximum(laws, v0)[0]
-            if residual(w_max) < 0:
-                raise TorsimInputError(
-                    "initial torque exceeds the adhesion maximum",
-                    key="scenario.initial_utilisation",
-                )
-            slip = brentq(residual, 0.0, w_max, xtol=1e-14) if w_max > 0 else 0.0
-        forces = [law.force(slip, v0, c1) for law, c1 in laws]
-        names, _, stiff, _ = chain_matrices(dtp)
-        tau = np.zeros(len(names))
-        tau[names.index(dtp.motor)] += torque
-        tau[names.index(dtp.right_wheel)] -= forces[0] * r
-        tau[names.index(dtp.left_wheel)] -= forces[1] * r
-        angles = np.linalg.lstsq(stiff, tau, rcond=None)[0]
-        angles -= angles[names.index(dtp.left_wheel)]
-        return dict(zip(names, angles, strict=True)), (v0 + slip) / r, forces
-
-    def _initial_loads(self, torque: float) -> np.ndarray:
-        """Wheel load Q per wheelset at t = 0 [N]: static, or with load transfer that of the
-        steady start, every wheelset carrying ``torque`` / r and the vehicle accelerating by
-        the force surplus (0 with a held speed)."""
-        ws, loads = self.wheelsets, np.asarray(self.wheelsets.loads, dtype=float)
-        if self.axle_loads is None:
-            return loads
-        sc, veh = self.scenario, self.vehicle
-        traction = np.full(ws.count, torque / veh.wheel.radius)
-        v0, acceleration = sc.initial_speed, 0.0
-        if not sc.hold_speed:
-            per_axle = resistance_coefficients(veh.train, sc.grade)
-            surplus = traction.sum() - resistance_force(v0, *per_axle) * ws.count
-            acceleration = surplus / (veh.train.mass_per_axle * ws.count)
-        return self.axle_loads.loads(traction, acceleration, v0)
-
-    # ------------------------------------------------------------------ run: build, solve, collect
-
     def run(self, progress=None) -> Result:
         """Solve the scenario and return its :class:`Result`.
 
@@ -478,15 +352,6 @@ class Simulation:
         if model.vehicle_node is not None:
             model.vehicle_index = mbs.GetNodeODE2Index(model.vehicle_node)
         return model
-
-    @staticmethod
-    def _per_contact(per_wheelset) -> list[float]:
-        """A value per wheelset repeated for its two contacts (the contact table's order)."""
-        return [float(v) for v in per_wheelset for _ in SIDES]
-
-    def _patch_loads(self) -> list[float]:
-        """Q_0 per contact [N]: the load the contact laws are built for (``wheel.load``)."""
-        return [self.patch.load] * (2 * self.wheelsets.count)
 
     def _add_coupling(self, model: _Model) -> None:
         """The coupling object over [rotor, directly, indirectly driven wheel] per wheelset,
@@ -604,113 +469,6 @@ class Simulation:
             )
         return wall
 
-    def _collect(self, model: _Model, sampler: _ControlSampler, wall: float) -> Result:
-        """The Result: the time series of the sensors, the contact forces recomputed from them
-        by the same laws (vectorised), the controllers' record, and the metadata."""
-        ws = self.wheelsets
-        frame = self._state_frame(model, self._load_series(model, sampler))
-        t_out = frame["time"].to_numpy()
-        columns = {}
-        for j in range(ws.count):
-            rec = np.array(sampler.records[j])
-            tail = ws.suffix(j)
-            # each output sample gets the controller sample in force at its time; a sample
-            # instant k·T_s and Exudyn's accumulated time of the same instant may differ by
-            # rounding
-            idx = np.searchsorted(rec[:, 0], t_out + sampler.tol, side="right") - 1
-            idx = np.clip(idx, 0, len(rec) - 1)
-            columns[f"motor_torque{tail}"] = model.motors[j].torque_array(t_out, *rec[idx, :4].T)
-            columns[f"m_set{tail}"] = rec[idx, 1]
-            ctrl = self.controllers[ws.group_of(j)]
-            for i, name in enumerate(ctrl.state_names):
-                columns[f"{name}{tail}"] = rec[idx, 4 + i]
-        frame = pd.concat([frame, pd.DataFrame(columns, index=frame.index)], axis=1)
-        frame["resistance"] = (
-            [resistance_force(s, *model.resistance) for s in frame["vehicle_speed"]]
-            if not self.scenario.hold_speed
-            else 0.0
-        )
-        self._check(frame)
-        metadata = self._metadata(model, sampler, wall)
-        changes = {side: self.profile.changes(k) for k, side in enumerate(SIDES)}
-        return Result(
-            frame, metadata, self.vehicle, self.scenario, changes, self.profile, ws, self.profiles
-        )
-
-    def _load_series(self, model: _Model, sampler: _ControlSampler) -> np.ndarray | None:
-        """Q [N] per output sample (rows) and wheelset (columns), None at the static load."""
-        if not self.scaled_loads:
-            return None
-        stored = np.asarray(model.mbs.GetSensorStoredData(next(iter(model.sensors.values()))))
-        t_out = stored[:, 0]
-        if not sampler.load_records:  # static loads other than the laws': constant
-            return np.tile(np.asarray(self.wheelsets.loads, dtype=float), (len(t_out), 1))
-        rec = np.array(sampler.load_records)
-        idx = np.searchsorted(rec[:, 0], t_out + sampler.tol, side="right") - 1
-        return rec[np.clip(idx, 0, len(rec) - 1), 1:]
-
-    def _state_frame(self, model: _Model, loads: np.ndarray | None = None) -> pd.DataFrame:
-        """Time, vehicle, and per wheelset the wheel, slip, creepage, force, μ and
-        spring-torque columns (suffixed by the wheelset's name for N > 1)."""
-        ws, v0 = self.wheelsets, self.scenario.initial_speed
-
-        def series(key, tag):
-            return model.mbs.GetSensorStoredData(model.sensors[(key, tag)])
-
-        t_out = series(f"node:{ws.prefix(0)}{ws.drivetrains[0].motor}", "q")[:, 0]
-        data = {"time": t_out}
-        if model.vehicle_node is not None:
-            data["position"] = series("vehicle", "q")[:, 1]
-            data["vehicle_speed"] = series("vehicle", "v")[:, 1]
-        else:
-            data["position"] = v0 * t_out
-            data["vehicle_speed"] = np.full_like(t_out, v0)
-        for j in range(ws.count):
-            load = None if loads is None else loads[:, j]
-            data |= self._wheelset_columns(model, j, series, data, load)
-        return pd.DataFrame(data)
-
-    def _wheelset_columns(self, model: _Model, j: int, series, data: dict, load=None) -> dict:
-        """Wheelset j's columns: rotor and wheel speeds, slip, creepage, force, μ per wheel,
-        spring torques; its track position is x + offset (the water reaches it there); with
-        ``load`` (Q [N] per sample) its wheel load and the laws scaled to it."""
-        veh, ws = self.vehicle, self.wheelsets
-        dtp, prefix, tail = ws.drivetrains[j], ws.prefix(j), ws.suffix(j)
-        r, v_min = veh.wheel.radius, veh.contact.v_min
-        q = {k: series(f"node:{prefix}{k}", "q")[:, 1] for k in model.drivetrains[j].nodes}
-        v = {k: series(f"node:{prefix}{k}", "v")[:, 1] for k in model.drivetrains[j].nodes}
-        out = {f"rotor_speed{tail}": v[dtp.motor]}
-        t_out, speed = data["time"], data["vehicle_speed"]
-        x = data["position"] + ws.offsets[j] if j else data["position"]
-        wheels = zip(SIDES, (dtp.right_wheel, dtp.left_wheel), strict=True)
-        for wheel, (side, wname) in enumerate(wheels):
-            out[f"wheel_speed_{side}{tail}"] = v[wname]
-            slip = v[wname] * r - speed
-            out[f"slip_velocity_{side}{tail}"] = slip
-            if self.creep is None:
-                creepage = slip / np.sqrt(speed**2 + v_min**2)
-            else:
-                creepage = series(f"creep_{side}{tail}", "v")[:, 1]
-            out[f"creepage_{side}{tail}"] = creepage
-            slide = creepage * np.sqrt(speed**2 + v_min**2)  # the patch's slip
-            if load is None:
-                force = self._forces_array(j, wheel, t_out, x, slide, creepage)
-                out[f"force_{side}{tail}"] = force
-                out[f"mu_{side}{tail}"] = force / self.patch.load
-            else:  # λ F(κ s, w): coupling.WheelLoads
-                factor, kappa = load_scaling(load, self.patch.load)
-                scaled = creepage * kappa
-                force = factor * self._forces_array(j, wheel, t_out, x, slide, scaled)
-                out[f"force_{side}{tail}"] = force
-                out[f"mu_{side}{tail}"] = force / load
-            out[f"mu_available_{side}{tail}"] = self._mu_available(j, wheel, t_out, x, slip)
-        for sname, (a, b, k, d) in dtp.reflected_springs().items():
-            out[f"torque_{sname}{tail}"] = k * (q[a] - q[b]) + d * (v[a] - v[b])
-        out[f"axle_torque{tail}"] = out[f"torque_{dtp.axle}{tail}"]
-        if load is not None:
-            out[f"wheel_load{tail}"] = load
-        return out
-
     def _metadata(self, model: _Model, sampler: _ControlSampler, wall: float) -> dict:
         veh, sc, h = self.vehicle, self.scenario, self.scenario.step_size
         return {
@@ -744,39 +502,6 @@ class Simulation:
             "wall_time_s": wall,
             "units": COLUMNS_DOC,
         }
-
-    def _forces_array(self, wheelset, wheel, t, x, slip, creepage) -> np.ndarray:
-        """Contact force per sample, the same laws as the user function (vectorised path)."""
-        laws, index, c1 = self._profile_of(wheelset).lookup_arrays(wheel, t, x)
-        out = np.empty_like(slip)
-        for i in np.unique(index):
-            sel = index == i
-            out[sel] = laws[i].creep_force_array(creepage[sel], slip[sel], c1[sel])
-        return out
-
-    def _mu_available(self, wheelset, wheel, t, x, slip) -> np.ndarray:
-        """μ0·C1·C3(|w|): the dynamic adhesion coefficient the rail offers (Fig. 13, top)."""
-        laws, index, c1 = self._profile_of(wheelset).lookup_arrays(wheel, t, x)
-        out = np.empty_like(slip)
-        for i in np.unique(index):
-            sel = index == i
-            out[sel] = laws[i].mu_array(slip[sel], c1[sel])
-        return out
-
-    @staticmethod
-    def _check(frame: pd.DataFrame) -> None:
-        # column by column: one 2-D copy of the whole frame cost ~30 ms per wet_intervals case
-        numeric = frame.select_dtypes("number").columns
-        bad = [c for c in numeric if not np.isfinite(frame[c].to_numpy()).all()]
-        if bad:
-            raise SimulationFailed(f"state became non-finite ({', '.join(map(str, bad))})")
-        for column in frame.columns:
-            if column.startswith("slip_velocity_"):
-                w = frame[column].abs().max()
-                if w > RUNAWAY_SLIP:
-                    side, _, wheelset = column.removeprefix("slip_velocity_").partition(".")
-                    wheel = f"{side} wheel" + (f" of {wheelset}" if wheelset else "")
-                    raise SimulationFailed(f"{wheel} ran away: slip velocity {w:.1f} m/s")
 
 
 def _describe(controller) -> dict | None:
