@@ -211,9 +211,7 @@ def run_campaign(
     check_worker_options(workers, worker_memory, scheduler)
     if cases is None:
         cases = expand_cases(spec)  # validates every case before anything is stored
-    check_reach_workers(
-        [c.vehicle for c in cases], workers, scheduler
-    )  # torsim/plugins/__init__.py
+    check_reach_workers([c.vehicle for c in cases], workers, scheduler)  # campaigns/__init__.py
     t0 = time.perf_counter()
     client = _dask_client(scheduler) if scheduler else None  # a bad address: nothing stored
     quiet = _quiet_dask_logs() if client is not None else contextlib.nullcontext()
