@@ -17,6 +17,7 @@ from torsim.cli.common import (
     output_dir,
     parse_size,
     print_json,
+    print_notes,
 )
 from torsim.errors import TorsimInputError
 
@@ -172,6 +173,7 @@ def _open(db: str | None, name: str):
     from torsim.db.store import Store
 
     store = Store(db, readonly=True)  # status, report, plot: never write to the database
+    print_notes(store)
     if not store.has_campaign(name):
         raise TorsimInputError(
             f"no campaign '{name}' in {store.url}; run it first", source="campaign"
@@ -443,7 +445,9 @@ def query(
         raise TorsimInputError(
             f"unknown format '{fmt}'; expected table, csv or json", source="--format"
         )
-    frame = Store(db, readonly=True).query(sql, timeout=timeout)
+    store = Store(db, readonly=True)
+    print_notes(store)
+    frame = store.query(sql, timeout=timeout)
     if fmt == "csv":
         typer.echo(frame.to_csv(index=False), nl=False)
     elif fmt == "json":

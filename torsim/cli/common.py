@@ -44,6 +44,13 @@ def fail_resource(message: str) -> None:
     raise typer.Exit(EXIT_RESOURCE)
 
 
+def print_notes(store: Any) -> None:
+    """What the store noticed about its file on open (a journal a killed writer left), one
+    line each on stderr."""
+    for note in getattr(store, "notes", ()):
+        typer.echo(f"torsim: note: {one_line(note)}", err=True)
+
+
 def clean_errors(func: Callable) -> Callable:
     """Turn TorsimInputError — and a file that cannot be written or read (an OSError naming a
     file: no permission) — into one message on stderr and exit code 2; a resource that ran out

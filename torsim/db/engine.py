@@ -13,7 +13,12 @@ SQLite connections are made here, not by SQLAlchemy's URL parser, so that
   a transaction before DDL, so the schema would otherwise be created statement by statement;
   with it off, the ``BEGIN IMMEDIATE`` above makes the whole creation one transaction;
 * a read-only store opens the file with ``mode=ro`` (SQLite URI): it cannot write the database
-  or change its journal mode, whatever runs on it;
+  or change its journal mode, whatever runs on it. A file it could not write anyway (another
+  user's, a read-only folder or mount) is opened ``immutable=1``: SQLite then needs no
+  ``-shm``/``-journal`` beside it. A file with a journal a killed writer left behind (a hot
+  ``-journal``, or a ``-wal`` it cannot recover in place) is read from a copy in a temporary
+  folder, where SQLite rolls the journal back: the answer is the last committed state and the
+  file is not touched (:func:`reader_target`);
 * a writing connection to a file in WAL mode commits with ``synchronous=NORMAL`` (no fsync per
   commit; see ``_sqlite_connect`` and docs/guide/database.md).
 
@@ -28,6 +33,7 @@ database errors, for one clear line instead of a driver's traceback.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -46,6 +52,22 @@ from torsim.errors import ResourceExhausted, TorsimInputError
 
 DEFAULT_DB = "torsim.db"
 SQLITE_BUSY_TIMEOUT_S = 60.0
+# PRAGMA quick_check on open (O(file size), ~10 ms per MiB) up to this size [bytes]; a damaged
+# page of a larger file is still met as an error when it is read (:func:`damage_error`)
+QUICK_CHECK_MAX_BYTES = 256 * 2**20
+_SQLITE_URL = re.compile(r"sqlite(\+\w+)?://(?P<slash>/?)(?P<database>[^?]*)(?P<query>\?.*)?$")
+
+
+class DatabaseDamaged(TorsimInputError):
+    """A database file whose pages or stored texts are not what SQLite wrote (a disk error,
+    bytes overwritten): refused in one line, nothing written to it."""
+
+    def __init__(self, path: Path | str, why: str):
+        super().__init__(
+            f"the database file {path} is damaged ({why}); nothing was written to it — restore "
+            "it from a copy or give another --db",
+            source="--db",
+        )
 
 # Non-finite floats in JSON columns (e.g. a varied ``vehicle.wheel.transverse_radius = inf``):
 # standard JSON has no Infinity/NaN — PostgreSQL's json type refuses Python's ``Infinity``
@@ -77,6 +99,196 @@ def sqlite_path(url: str) -> Path | None:
     return Path(m.group(2)) if m and m.group(2) and m.group(2) != ":memory:" else None
 
 
+def sqlite_in_memory(url: str) -> bool:
+    """Whether ``url`` is an in-memory SQLite database (``sqlite://``, ``sqlite:///:memory:``,
+    ``mode=memory``): gone when the process ends."""
+    m = _SQLITE_URL.match(url)
+    if m is None:
+        return False
+    database, query = m.group("database"), m.group("query") or ""
+    return (not m.group("slash") and not database) or database == ":memory:" or (
+        "mode=memory" in query
+    )
+
+
+def check_url(url: str, writing: bool) -> None:
+    """Refuse a SQLite URL that names no file: ``sqlite:///`` (an empty path, which SQLAlchemy
+    would take for an in-memory database) always; an in-memory one for a command that stores."""
+    m = _SQLITE_URL.match(url)
+    if m is None:
+        return
+    if m.group("slash") and not m.group("database"):
+        raise TorsimInputError(
+            f"'{url}' names no file; expected sqlite:///relative/path.db, "
+            "sqlite:////absolute/path.db or a plain file path",
+            source="--db",
+        )
+    if writing and sqlite_in_memory(url):
+        raise TorsimInputError(
+            f"'{url}' is an in-memory database, gone when this command ends: a campaign "
+            "needs a database file (a path, sqlite:///path.db) or a server "
+            "(postgresql+psycopg://…)",
+            source="--db",
+        )
+
+
+def _sidecar(path: Path, suffix: str) -> Path:
+    return path.with_name(path.name + suffix)
+
+
+def _nonempty(path: Path) -> bool:
+    try:
+        return path.stat().st_size > 0
+    except OSError:
+        return False
+
+
+def writable_reason(path: Path) -> str | None:
+    """Why this process cannot write the SQLite file ``path`` (or create it), or None. SQLite
+    writes its journal (``-journal``, ``-wal``, ``-shm``) beside the file, so its folder must
+    be writable too."""
+    import stat
+
+    folder = path.parent
+    if not os.access(folder, os.F_OK):
+        return None  # the store names a missing folder itself
+    with contextlib.suppress(OSError):
+        if os.statvfs(folder).f_flag & os.ST_RDONLY:
+            return f"it is on a read-only filesystem ({folder})"
+    user = _user()
+    for target, what in ((path, "the file"), (folder, f"its folder {folder}")):
+        if target is path and not path.exists():
+            continue
+        if not os.access(target, os.W_OK | (os.X_OK if target is folder else 0)):
+            st = target.stat()
+            why = f"{what} is not writable by user {user} (owner {_owner(st.st_uid)}, "
+            why += f"{stat.filemode(st.st_mode)})"
+            if target is folder:
+                why += ", and SQLite writes its journal beside the database"
+            return why
+    return None
+
+
+def _user() -> str:
+    return _owner(os.geteuid())
+
+
+def _owner(uid: int) -> str:
+    try:
+        import pwd
+
+        return pwd.getpwuid(uid).pw_name
+    except (ImportError, KeyError):
+        return str(uid)
+
+
+def reader_target(path: Path) -> tuple[Path, str, str | None]:
+    """Where and how a read-only store opens the SQLite file ``path``: (file, SQLite URI
+    query, a note for the user or None).
+
+    * ``mode=ro``: the usual case (a file this process could write; SQLite may use its
+      ``-shm`` beside it).
+    * a copy in a temporary folder, when a killed writer left a journal: a hot ``-journal``
+      (a kill during the schema's creation, the only transaction in rollback mode) makes
+      ``mode=ro`` fail ("attempt to write a readonly database"), and a ``-wal`` next to a file
+      that cannot be written cannot be read in place. SQLite rolls the copy's journal back (or
+      recovers its WAL); the answer is the last committed state.
+    * ``immutable=1``: a file this process cannot write (another user's, a read-only folder or
+      mount) with no journal: SQLite reads it without any lock or ``-shm`` file.
+    """
+    journal, wal = _sidecar(path, "-journal"), _sidecar(path, "-wal")
+    cannot_write = writable_reason(path) is not None
+    if _nonempty(journal) or (cannot_write and _nonempty(wal)):
+        left = journal if _nonempty(journal) else wal
+        copy = _snapshot(path, (journal, wal))
+        note = (
+            f"{path} has the journal of an unfinished write ({left.name}, left by a killed "
+            "process or one still writing): read as of its last commit, from a copy; the next "
+            "writing command on it (e.g. `torsim campaign run`) "
+            + ("rolls the journal back" if left is journal else "checkpoints it")
+        )
+        return copy, "mode=ro", note
+    return path, "immutable=1" if cannot_write else "mode=ro", None
+
+
+_SNAPSHOTS: list[Any] = []  # temporary folders of the copies, removed at exit
+
+
+def _snapshot(path: Path, sidecars: tuple[Path, ...]) -> Path:
+    import shutil
+    import tempfile
+
+    folder = tempfile.TemporaryDirectory(prefix="torsim-read-")
+    _SNAPSHOTS.append(folder)
+    copy = Path(folder.name) / path.name
+    shutil.copyfile(path, copy)
+    for side in sidecars:
+        if side.exists():
+            shutil.copyfile(side, _sidecar(copy, side.name[len(path.name) :]))
+    con = sqlite3.connect(copy)  # a writable connection: rolls back or recovers the journal
+    try:
+        con.execute("select count(*) from sqlite_master").fetchone()
+    except sqlite3.DatabaseError as exc:
+        raise DatabaseDamaged(path, str(exc)) from None
+    finally:
+        con.close()
+    return copy
+
+
+def quick_check(path: Path, uri_query: str = "mode=ro") -> None:
+    """``PRAGMA quick_check`` of the SQLite file ``path`` (every page and index entry's form,
+    not the rows' values), if not larger than ``QUICK_CHECK_MAX_BYTES``: raises
+    :class:`DatabaseDamaged` naming the first problem. Opened ``uri_query`` (read-only)."""
+    try:
+        if path.stat().st_size == 0 or path.stat().st_size > QUICK_CHECK_MAX_BYTES:
+            return
+    except OSError:
+        return
+    con = sqlite3.connect(f"file:{quote(str(path))}?{uri_query}", uri=True)
+    try:
+        rows = [r[0] for r in con.execute("PRAGMA quick_check(5)").fetchall()]
+    except sqlite3.DatabaseError as exc:
+        if damage_text(str(exc)):
+            raise DatabaseDamaged(path, str(exc)) from None
+        return  # not about the pages (a lock, a journal to roll back): met again on use
+    finally:
+        con.close()
+    if rows != ["ok"]:
+        first = " ".join(rows[0].split())
+        raise DatabaseDamaged(path, f"SQLite's quick_check: {first}")
+
+
+def damage_text(message: str) -> bool:
+    """Whether an SQLite error message says the file is damaged."""
+    return any(
+        m in message
+        for m in (
+            "malformed",
+            "file is not a database",
+            "file is encrypted",
+            "corrupt",
+            "Could not decode to UTF-8",  # pysqlite, reading a TEXT column
+        )
+    )
+
+
+def damage_error(exc: BaseException, where: Path | str) -> DatabaseDamaged | None:
+    """The :class:`DatabaseDamaged` that an error met while reading ``where`` stands for, or
+    None: SQLite's "database disk image is malformed" (also wrapped by SQLAlchemy), a stored
+    text that is not UTF-8 (``UnicodeDecodeError``), a JSON column that is not JSON."""
+    if isinstance(exc, DatabaseDamaged):
+        return exc
+    if isinstance(exc, UnicodeDecodeError):
+        return DatabaseDamaged(where, f"a stored text is not UTF-8: {exc.reason} at byte {exc.start}")
+    if isinstance(exc, json.JSONDecodeError):
+        return DatabaseDamaged(where, f"a stored JSON value does not parse: {exc.msg}")
+    orig = exc.orig if isinstance(exc, DBAPIError) else exc
+    if isinstance(orig, sqlite3.DatabaseError) and damage_text(str(orig)):
+        message = str(orig).strip().splitlines()[0]
+        return DatabaseDamaged(where, re.sub(r" with text .*", "", message))  # not the bytes
+    return None
+
+
 def _encode(obj: Any) -> Any:
     if isinstance(obj, float) and not math.isfinite(obj):
         return {_FLOAT_TAG: "nan" if math.isnan(obj) else ("inf" if obj > 0 else "-inf")}
@@ -103,8 +315,11 @@ def json_loads(text: str) -> Any:
     return json.loads(text, object_hook=_decode_object)
 
 
-def make_engine(url: str, readonly: bool) -> Engine:
-    """The engine for ``url``; a bad URL or a missing driver is a clean ``--db`` error."""
+def make_engine(url: str, readonly: bool, read_from: tuple[Path, str] | None = None) -> Engine:
+    """The engine for ``url``; a bad URL or a missing driver is a clean ``--db`` error.
+
+    ``read_from``: (file, SQLite URI query) a read-only engine of a SQLite file opens instead
+    of ``mode=ro`` on the URL's file (:func:`reader_target`)."""
     path = sqlite_path(url)
     kwargs: dict[str, Any] = {"json_serializer": json_dumps, "json_deserializer": json_loads}
     try:
@@ -118,13 +333,17 @@ def make_engine(url: str, readonly: bool) -> Engine:
             pool: dict[str, Any] = {"poolclass": NullPool} if readonly else {"pool_size": 1}
             engine = create_engine(
                 "sqlite://",
-                creator=lambda: _sqlite_connect(path, readonly),
+                creator=lambda: _sqlite_connect(path, readonly, read_from),
                 **pool,
                 **kwargs,
             )
         else:
             if url.startswith("postgresql"):
                 kwargs.update(pool_pre_ping=True, connect_args=_postgres_connect_args(url))
+            if sqlite_in_memory(url):  # one connection: each new one would be a new database
+                from sqlalchemy.pool import StaticPool
+
+                kwargs.update(poolclass=StaticPool)
             engine = create_engine(url, **kwargs)
     except (ArgumentError, NoSuchModuleError) as exc:
         raise TorsimInputError(f"cannot open database URL '{url}': {exc}", source="--db") from None
@@ -140,9 +359,12 @@ def make_engine(url: str, readonly: bool) -> Engine:
     return engine
 
 
-def _sqlite_connect(path: Path, readonly: bool) -> sqlite3.Connection:
+def _sqlite_connect(
+    path: Path, readonly: bool, read_from: tuple[Path, str] | None = None
+) -> sqlite3.Connection:
     if readonly:
-        target, uri = f"file:{quote(str(path))}?mode=ro", True
+        file, query = read_from or (path, "mode=ro")
+        target, uri = f"file:{quote(str(file))}?{query}", True
     else:
         target, uri = str(path), False
     con = sqlite3.connect(

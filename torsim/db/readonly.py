@@ -30,6 +30,7 @@ import time
 import pandas as pd
 from sqlalchemy.engine import Engine
 
+from torsim.db.engine import damage_text
 from torsim.errors import TorsimInputError
 
 SOURCE = "db query"
@@ -116,7 +117,9 @@ def query_sqlite(engine: Engine, sql: str, timeout: float) -> pd.DataFrame:
         try:
             cur.execute(sql)
             return _frame(cur)
-        except sqlite3.OperationalError as exc:
+        except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
+            if isinstance(exc, UnicodeDecodeError) or damage_text(str(exc)):
+                raise  # the file is damaged: the store says so, naming it
             if str(exc) == "interrupted":
                 raise TorsimInputError(_timeout_message(timeout), source=SOURCE) from None
             raise TorsimInputError(f"SQL failed: {exc}", source=SOURCE) from None

@@ -30,6 +30,8 @@ metrics go into the columns of ``runs``/``events``, the further ones into ``run_
 
 from __future__ import annotations
 
+import functools
+import json
 import math
 import sqlite3
 import time
@@ -48,11 +50,17 @@ from torsim.db import metrics
 from torsim.db import readonly as user_sql
 from torsim.db.engine import (
     SQLITE_BUSY_TIMEOUT_S,
+    check_url,
     connection_lost,
+    damage_error,
     make_engine,
+    quick_check,
+    reader_target,
     resolve_url,
     resource_error,
+    sqlite_in_memory,
     sqlite_path,
+    writable_reason,
 )
 from torsim.db.models import (
     SCHEMA_VERSION,
@@ -79,6 +87,31 @@ RETRY_WAITS_S = (0.5, 1.0, 2.0)
 _SCHEMA_LOCK_KEY = 0x7043_5349_4D00  # "torsim"-ish, any fixed 64-bit number will do
 # fields of a campaign definition that do not change what is run
 _DEFINITION_IGNORES = ("description",)
+
+
+def _reported(method: Callable) -> Callable:
+    """A store method whose database errors that are not the caller's to handle become one
+    clear line: a damaged file (:class:`~torsim.db.engine.DatabaseDamaged`), a file SQLite
+    refuses to write."""
+
+    @functools.wraps(method)
+    def wrapper(self: Store, *args: Any, **kwargs: Any) -> Any:
+        try:
+            return method(self, *args, **kwargs)
+        except (DBAPIError, sqlite3.DatabaseError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            where = self.engine_path or self.url
+            damaged = damage_error(exc, where)
+            if damaged is not None:
+                raise damaged from None
+            if "readonly database" in str(exc):  # made read-only after the checks on open
+                raise TorsimInputError(
+                    f"cannot write the database {where}: SQLite says it is read-only "
+                    f"({_reason(exc)}); nothing in it changed by this command",
+                    source="--db",
+                ) from None
+            raise
+
+    return wrapper
 
 
 class Store:
@@ -109,8 +142,12 @@ class Store:
     def __init__(self, db: str | None = None, create: bool = True, readonly: bool = False):
         self.url = resolve_url(db)
         self.readonly = readonly
-        create = create and not readonly
+        self.notes: list[str] = []  # what the user should know about the file (a journal left)
+        check_url(self.url, writing=not readonly)  # in-memory for writing, an empty path
+        in_memory = sqlite_in_memory(self.url)
+        create = (create and not readonly) or in_memory  # `db query` on an empty schema
         path = sqlite_path(self.url)
+        read_from = None
         if path is not None:
             if path.is_dir():
                 raise TorsimInputError(f"{path} is a directory, not a database file", source="--db")
@@ -120,7 +157,8 @@ class Store:
                 raise TorsimInputError(
                     f"cannot open {path}: folder {path.parent} does not exist", source="--db"
                 )
-        self.engine = make_engine(self.url, readonly)
+            read_from = self._check_file(path)
+        self.engine = make_engine(self.url, readonly, read_from)
         self.engine_path = path
         self.backend = self.engine.dialect.name
         self.version = SCHEMA_VERSION  # the schema version of the database once opened
@@ -134,9 +172,38 @@ class Store:
             lack = resource_error(exc, self.url)  # a full disk: not the user's input
             if isinstance(lack, DiskFull):
                 raise lack.stating("nothing in it changed: no case stored by this run") from None
+            damaged = damage_error(exc, path or self.url)
+            if damaged is not None:
+                raise damaged from None
             raise TorsimInputError(
                 f"cannot open database '{self.url}': {_reason(exc)}", source="--db"
             ) from None
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise damage_error(exc, path or self.url) or exc from None
+
+    def _check_file(self, path: Path) -> tuple[Path, str] | None:
+        """Before anything is written or read: a writing store refuses a file it cannot write
+        (one line: which, why, nothing changed); both refuse a damaged file (``PRAGMA
+        quick_check``). Returns where a read-only store reads (:func:`reader_target`)."""
+        if not self.readonly:
+            reason = writable_reason(path)
+            if reason is not None:
+                verb = "write" if path.exists() else "create"
+                raise TorsimInputError(
+                    f"cannot {verb} the database {path}: {reason}; nothing in it changed "
+                    "(reading commands such as `torsim db query` still work on it)"
+                    if path.exists()
+                    else f"cannot {verb} the database {path}: {reason}",
+                    source="--db",
+                )
+            if path.exists():
+                quick_check(path)
+            return None
+        target, query, note = reader_target(path)
+        if note is not None:
+            self.notes.append(note)
+        quick_check(target, query)
+        return target, query
 
     def _open_schema(self, create: bool) -> None:
         """Check the schema; create or complete it if allowed. One transaction, one at a time."""
@@ -259,6 +326,7 @@ class Store:
 
     # ------------------------------------------------------------------ writing
 
+    @_reported
     def campaign_id(
         self, name: str, description: str = "", spec: dict | None = None, fresh: bool = False
     ) -> int:
@@ -302,6 +370,7 @@ class Store:
                     raise
         raise AssertionError("unreachable")
 
+    @_reported
     def delete_runs(self, name: str) -> int:
         """Remove every run of campaign ``name``; returns how many."""
         with Session(self.engine) as s, s.begin():
@@ -312,6 +381,7 @@ class Store:
             camp.runs.clear()
             return n
 
+    @_reported
     def stored_hashes(self, campaign_id: int) -> set[str]:
         def read(_: bool) -> set[str]:
             with Session(self.engine) as s:
@@ -341,6 +411,7 @@ class Store:
                 raise lack from None
         raise AssertionError("unreachable")
 
+    @_reported
     def add_result(self, campaign_id: int, result: dict) -> bool:
         """Store one finished case (run, parameters, events) in one transaction.
 
@@ -371,6 +442,7 @@ class Store:
             raise
         return True
 
+    @_reported
     def add_measured_run(self, campaign: str, record: dict, description: str = "") -> dict:
         """Store one imported ride (run, parameters, events) in one transaction.
 
@@ -433,6 +505,7 @@ class Store:
 
     # ------------------------------------------------------------------ reading
 
+    @_reported
     def query(self, sql: str, timeout: float = DEFAULT_QUERY_TIMEOUT_S) -> pd.DataFrame:
         """Run a user's SQL: one read-only statement, stopped after ``timeout`` seconds.
 
@@ -463,15 +536,18 @@ class Store:
             finally:
                 conn.rollback()
 
+    @_reported
     def campaign_spec(self, name: str) -> dict | None:
         """The definition stored with campaign ``name``; None if there is no such campaign."""
         with Session(self.engine) as s:
             return s.scalar(select(Campaign.spec).where(Campaign.name == name))
 
+    @_reported
     def has_campaign(self, name: str) -> bool:
         with Session(self.engine) as s:
             return s.scalar(select(Campaign.id).where(Campaign.name == name)) is not None
 
+    @_reported
     def status(self, name: str) -> dict:
         """Counts of runs by status for campaign ``name``."""
         frame = self._read(
@@ -481,6 +557,7 @@ class Store:
         )
         return dict(zip(frame["status"], frame["n"].astype(int), strict=True)) if len(frame) else {}
 
+    @_reported
     def events(self, name: str) -> pd.DataFrame:
         """Every event of campaign ``name`` with its run's columns and its further metrics
         (``event_metrics``, one column each)."""
@@ -499,6 +576,7 @@ class Store:
         )
         return _with_further(frame, further)
 
+    @_reported
     def runs(self, name: str) -> pd.DataFrame:
         """Every run of campaign ``name`` with its further metrics (``run_metrics``)."""
         frame = self._read(
@@ -514,6 +592,7 @@ class Store:
         )
         return _with_further(frame, further)
 
+    @_reported
     def wheelsets(self, name: str) -> pd.DataFrame:
         """The driven wheelsets of campaign ``name``'s runs on a vehicle of several
         (``run_wheelsets``: run_id, position, name, offset_m, static_load_n, drive)."""
