@@ -7,6 +7,7 @@ Each asserts the one line, the exit code, what is stored (or written) and the re
 from __future__ import annotations
 
 import errno
+import re
 import sqlite3
 import sys
 from pathlib import Path
@@ -348,7 +349,7 @@ def test_postgres_server_stopped_mid_campaign_is_one_line_and_resumes(own_postgr
     gate = tmp_path / "gate"
     proc = subprocess.Popen(
         [sys.executable, "-c", FAULTY_CLI, "gate", "campaign", "run", str(spec), "--db", url,
-         "--workers", "2"],
+         "--workers", "2", "--retry-for", "2"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         env={**os.environ, "TORSIM_TEST_GATE": str(gate)},
     )  # fmt: skip
@@ -367,7 +368,7 @@ def test_postgres_server_stopped_mid_campaign_is_one_line_and_resumes(own_postgr
     line = one_error_line(err)
     stored = pg_count(url)
     assert f"lost the database server 127.0.0.1:{own_postgres.port}/torsim" in line, line
-    assert "after 4 attempts over" in line, line
+    assert re.search(r"after \d+ attempts over [0-9.]+ s", line), line
     assert 1 <= stored < 4 and f"{stored} of 4 cases are stored" in line, line
     assert pg_rows(url, "select count(*) from runs where status <> 'done'") == [(0,)]
     again = run_cli("campaign", "run", str(spec), "--db", url, "--workers", "2")
@@ -397,8 +398,8 @@ def test_a_retried_commit_that_had_reached_the_server_stores_the_case_once(
     real = Store._add_result
     lost = []
 
-    def commit_then_lose_connection(self, campaign_id, result, retry):
-        stored = real(self, campaign_id, result, retry)
+    def commit_then_lose_connection(self, campaign_id, result, retry, replace):
+        stored = real(self, campaign_id, result, retry, replace)
         if not lost:
             lost.append(result["case_index"])
             raise OperationalError(
@@ -407,7 +408,7 @@ def test_a_retried_commit_that_had_reached_the_server_stores_the_case_once(
         return stored
 
     monkeypatch.setattr(Store, "_add_result", commit_then_lose_connection)
-    monkeypatch.setattr(store_module, "RETRY_WAITS_S", (0.0,))
+    monkeypatch.setattr(store_module, "RETRY_FIRST_WAIT_S", 0.0)
     report = run_campaign(spec, store, workers=1)
     assert (report.done, report.stored_elsewhere) == (2, 0)
     rows = pg_rows(url, "select c.name, count(*) from runs r join campaigns c on c.id = "

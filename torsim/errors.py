@@ -42,3 +42,16 @@ class ResourceExhausted(RuntimeError):
     """Something the run needs ran out or went away: the disk is full, the database server is
     gone, every worker process keeps dying. The message says what could not be done, where,
     and what is stored; running the command again once the resource is back completes it."""
+
+
+# The error texts of cases stored as failed for a reason outside the case — a worker process
+# that died (the out-of-memory killer, a kill from outside), the memory cap of --worker-memory —
+# begin with one of these. A rerun of the campaign runs such cases again; a case that failed by
+# itself (diverged, ran away, bad input) stays failed unless asked (``--retry-failed``).
+OUTSIDE_FAILURES = ("WorkerDied:", "MemoryError:")
+
+
+def failed_outside(error: str | None) -> bool:
+    """Whether a stored failed case's ``error`` names a reason outside the case
+    (:data:`OUTSIDE_FAILURES`)."""
+    return (error or "").startswith(OUTSIDE_FAILURES)

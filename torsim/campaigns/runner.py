@@ -46,7 +46,7 @@ from typing import TYPE_CHECKING, Any
 
 from torsim.campaigns import check_worker_options, worker_count
 from torsim.campaigns.spec import CampaignSpec, Case, expand_cases
-from torsim.errors import ResourceExhausted, SimulationFailed, TorsimInputError
+from torsim.errors import ResourceExhausted, SimulationFailed, TorsimInputError, failed_outside
 from torsim.plugins import check_reach_workers
 
 if TYPE_CHECKING:  # the store is the caller's: SQLAlchemy is imported where it is opened
@@ -114,16 +114,31 @@ def run_case(payload: dict) -> dict:
 
 
 def _out_of_memory(exc: BaseException) -> bool:
-    """A MemoryError, or what an allocation refused under ``RLIMIT_AS`` looks like elsewhere:
-    a library imported lazily whose segments cannot be mapped (ImportError "failed to map
-    segment from shared object"), an OSError ENOMEM."""
+    """A refused allocation, whichever layer raised it, also as the cause or context of
+    another error: a MemoryError (numpy's ``_ArrayMemoryError`` is one, but pybind11 turns it
+    into a ``TypeError`` "Unable to convert function return value" when a user function
+    returned it), Exudyn's "MatrixBase::Allocation failed" (wrapped in SimulationFailed),
+    C++'s ``std::bad_alloc``, a library imported lazily whose segments cannot be mapped
+    (ImportError "failed to map segment from shared object"), an OSError ENOMEM."""
     import errno
 
-    if isinstance(exc, MemoryError):
-        return True
-    if isinstance(exc, ImportError) and "failed to map segment" in str(exc):
-        return True
-    return isinstance(exc, OSError) and exc.errno == errno.ENOMEM
+    seen: set[int] = set()
+    link: BaseException | None = exc
+    while link is not None and id(link) not in seen:
+        seen.add(id(link))
+        text = str(link)
+        if isinstance(link, MemoryError) or any(m in text for m in _MEMORY_TEXTS):
+            return True
+        if isinstance(link, ImportError) and "failed to map segment" in text:
+            return True
+        if isinstance(link, OSError) and link.errno == errno.ENOMEM:
+            return True
+        link = link.__cause__ or link.__context__
+    return False
+
+
+# what a refused allocation says where it is not a MemoryError (see _out_of_memory)
+_MEMORY_TEXTS = ("Allocation failed", "_ArrayMemoryError", "bad_alloc", "Unable to allocate")
 
 
 @dataclass
@@ -168,8 +183,13 @@ def run_campaign(
     cases: list[Case] | None = None,
     worker_memory: int | None = None,
     pool: LocalPool | None = None,
+    retry_failed: bool = False,
 ) -> CampaignReport:
     """Run every case of ``spec`` that is not stored yet, in parallel, and store each.
+
+    A case stored as failed for a reason outside it (a worker that died, the memory cap:
+    :data:`torsim.errors.OUTSIDE_FAILURES`) is run again, and its row replaced; one that
+    failed by its own physics or input only with ``retry_failed``.
 
     Parameters
     ----------
@@ -194,6 +214,8 @@ def run_campaign(
     pool : LocalPool, optional
         Local workers started already (:func:`local_workers`, with the same ``workers`` and
         ``worker_memory``), used for the first cases.
+    retry_failed : bool, default False
+        Run every case stored as failed again, also those that failed by their own physics.
 
     Returns
     -------
@@ -223,13 +245,15 @@ def run_campaign(
             campaign_id = store.campaign_id(
                 spec.name, spec.description, spec.model_dump(mode="json"), fresh=fresh
             )
-            stored = store.stored_hashes(campaign_id)
+            failed = store.failed_hashes(campaign_id)
+            again = {h for h, e in failed.items() if retry_failed or failed_outside(e)}
+            stored = store.stored_hashes(campaign_id) - again
             todo = [c for c in cases if c.param_hash not in stored]
             if on_start is not None:
                 on_start(len(todo), len(cases) - len(todo))
 
             def keep(result: dict) -> None:
-                if store.add_result(campaign_id, result):
+                if store.add_result(campaign_id, result, replace=again):
                     counts[result["status"]] += 1
                 else:
                     counts["elsewhere"] += 1
@@ -339,6 +363,12 @@ def start_pool(workers: int, memory: int | None = None) -> LocalPool:
     """Fork ``workers`` worker processes now (capped at ``memory`` bytes each). Each imports
     what a case needs beyond this process's imports (:func:`_warm_up`) at once, so that the
     command line can open the store meanwhile (:func:`local_workers`)."""
+    if memory is not None:
+        # whether the compiled coupling loads is checked here, not in each worker, where the
+        # cap can refuse mapping it and the check would blame the build (the forks inherit it)
+        from torsim import native
+
+        native.use_compiled(True)
     ctx = _context()
     slots = ctx.Array("q", [IDLE] * workers, lock=False)
     counter = ctx.Value("i", 0)  # hands out the slots
@@ -604,6 +634,8 @@ def die_with_parent(parent_pid: int) -> None:
     # keeps what is stored). A worker interrupted inside the pool's queue would print a
     # traceback and could leave the pool waiting for it at exit.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # the command line's SIGTERM handler (say what is stored) is the parent's business
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     if not sys.platform.startswith("linux"):
         return
     import ctypes
@@ -672,11 +704,9 @@ def _run_dask(payloads: list[dict], client, keep: Callable[[dict], None]) -> Non
             try:
                 result = fut.result()
             except Exception as exc:  # run_case never raises: the cluster itself failed
-                raise TorsimInputError(
-                    f"lost the Dask cluster at {address} ({type(exc).__name__}: "
-                    f"{_first_line(exc)}); finished cases are stored — run the campaign "
-                    "again to finish it",
-                    source="--scheduler",
+                # a resource that went away, not bad input: exit 1, run_campaign adds the count
+                raise ResourceExhausted(
+                    f"lost the Dask cluster at {address} ({type(exc).__name__}: {_first_line(exc)})"
                 ) from None
             keep(result)
     except BaseException:

@@ -14,10 +14,12 @@ from torsim.cli.common import (
     DB_HELP,
     clean_errors,
     collected_after_startup,
+    interrupted_code,
     output_dir,
     parse_size,
     print_json,
     print_notes,
+    terminated_as_interrupt,
 )
 from torsim.errors import TorsimInputError
 
@@ -41,10 +43,24 @@ def run(
         help="cap each worker process's memory (address space), e.g. 1GiB: a case needing more "
         "is stored as failed with a MemoryError (README 'Database')",
     ),
+    retry_failed: bool = typer.Option(
+        False,
+        "--retry-failed",
+        help="run again the cases stored as failed by their own physics (diverged, ran away); "
+        "those failed for an outside reason (a dead worker, the memory cap) run again anyway",
+    ),
+    retry_for: float = typer.Option(
+        60.0,
+        "--retry-for",
+        help="how long to wait for a lost database server [s] (a restart, a failover) before "
+        "the campaign stops; the cases stored stay",
+    ),
 ) -> None:
     """Run every case of a campaign that is not stored yet; store peak torques and events."""
     with collected_after_startup() as startup_done, contextlib.ExitStack() as stack:
-        _run(campaign, db, workers, scheduler, fresh, worker_memory, startup_done, stack)
+        stack.enter_context(terminated_as_interrupt())  # SIGTERM: say what is stored
+        options = {"retry_failed": retry_failed, "retry_for": retry_for}
+        _run(campaign, db, workers, scheduler, fresh, worker_memory, startup_done, stack, options)
 
 
 def _run(
@@ -56,6 +72,7 @@ def _run(
     worker_memory: str | None,
     startup_done: Callable[[], None],
     stack: contextlib.ExitStack,
+    options: dict,
 ) -> None:
     from rich.console import Console
     from rich.progress import (
@@ -84,13 +101,15 @@ def _run(
     pool = stack.enter_context(local_workers(workers, memory, len(cases), scheduler))
     from torsim.db.store import Store
 
-    store = Store(db)
+    retry_for = options.pop("retry_for")
+    store = Store(db, retry_for=retry_for)
     console = Console(stderr=True)
+    store.on_wait = lambda message: console.print(message, soft_wrap=True)
     if store.upgraded_from is not None:
         console.print(
             f"database upgraded in place: schema {store.upgraded_from} -> {store.version}"
         )
-    state = {"failed": 0, "bar": False}
+    state = {"failed": 0, "bar": False, "stored": -1}  # stored: -1 until the cases are known
     # no auto-refresh thread: worker processes are forked while the bar is shown. The bar
     # starts once the campaign is checked (definition, scheduler), so a refusal is one line.
     bar = Progress(
@@ -105,6 +124,7 @@ def _run(
     task = bar.add_task(spec.name, total=None, failed=0)
 
     def started(todo: int, skipped: int) -> None:
+        state["stored"] = skipped
         bar.start()
         state["bar"] = True
         bar.update(task, total=todo)
@@ -117,7 +137,8 @@ def _run(
             bar.stop()
             state["bar"] = False
 
-    def finished(result: dict) -> None:
+    def finished(result: dict) -> None:  # called once the case is stored
+        state["stored"] += 1
         if result["status"] != "done":
             state["failed"] += 1
             console.print(  # one line, however long: not wrapped at the terminal's width
@@ -140,11 +161,20 @@ def _run(
             cases=cases,
             worker_memory=memory,
             pool=pool,
+            **options,
         )
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         stop_bar()
-        console.print("interrupted: finished cases are stored; run again to resume")
-        raise typer.Exit(130) from None
+        how = "terminated (SIGTERM)" if interrupted_code(exc) != 130 else "interrupted"
+        if state["stored"] < 0:
+            console.print(f"{how} before any case ran: no case stored by this run")
+        else:
+            console.print(
+                f"{how}: {state['stored']} of {len(cases)} cases are stored; run the campaign "
+                "again to finish it",
+                soft_wrap=True,
+            )
+        raise typer.Exit(interrupted_code(exc)) from None
     finally:
         stop_bar()
     if report.stored_elsewhere:
@@ -203,11 +233,20 @@ def status(
         spec = validate(CampaignSpec, spec, source)
         total = len(expand_cases(spec, check_runnable=False))
     data = {"campaign": name, "cases": total, **counts, "missing": max(total - stored, 0)}
+    if counts.get("failed"):  # outside: a plain rerun runs them again; own: --retry-failed
+        kinds = store.failure_kinds(name)
+        data.update(failed_outside=kinds["outside"], failed_own=kinds["own"])
     if as_json:
         print_json(data)
         return
     for key, value in data.items():
-        typer.echo(f"{key:10s} {value}")
+        typer.echo(f"{key:14s} {value}{_STATUS_NOTES.get(key, '')}")
+
+
+_STATUS_NOTES = {
+    "failed_outside": "  (a dead worker, the memory cap: a plain rerun runs them again)",
+    "failed_own": "  (their own physics or input: run again with --retry-failed)",
+}
 
 
 MU_HELP = (

@@ -9,8 +9,9 @@ import gc
 import json
 import math
 import os
+import signal
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, overload
 
@@ -20,6 +21,7 @@ from torsim.errors import ResourceExhausted, TorsimInputError
 
 EXIT_BAD_INPUT = 2
 EXIT_RESOURCE = 1  # the disk is full, the database server is gone, workers keep dying
+EXIT_INTERRUPTED = 130  # 128 + SIGINT (Ctrl-C); SIGTERM: 128 + 15
 VEHICLE_HELP = "vehicle: a shipped name (br120) or a TOML file path"
 SET_HELP = (
     "override a parameter by dotted path, e.g. drivetrain.springs.wheelset_axle.stiffness=7e6"
@@ -51,12 +53,40 @@ def print_notes(store: Any) -> None:
         typer.echo(f"torsim: note: {one_line(note)}", err=True)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread as Ctrl-C is (:func:`terminated_as_interrupt`), so
+    that the same clean-up runs: the workers stopped, what is stored said."""
+
+    exit_code = 128 + signal.SIGTERM
+
+
+def interrupted_code(exc: KeyboardInterrupt) -> int:
+    """The exit code of a command ended by ``exc``: 130 for Ctrl-C, 143 for SIGTERM."""
+    return exc.exit_code if isinstance(exc, Terminated) else EXIT_INTERRUPTED
+
+
+@contextlib.contextmanager
+def terminated_as_interrupt() -> Iterator[None]:
+    """SIGTERM raises :class:`Terminated` in the main thread while inside (the default action
+    ends the process without a word); worker processes set it back (campaigns/runner.py)."""
+
+    def handler(_signum: int, _frame: object) -> None:
+        raise Terminated()
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def clean_errors(func: Callable) -> Callable:
     """Turn TorsimInputError — and a file that cannot be written or read (an OSError naming a
     file: no permission) — into one message on stderr and exit code 2; a resource that ran out
     (:class:`ResourceExhausted`: a full disk, a lost database server, dying workers; also an
     OSError ``ENOSPC`` from a writer not routed through :mod:`torsim.files`) into one message
-    and exit code 1."""
+    and exit code 1; Ctrl-C into one line and exit code 130 (SIGTERM inside
+    :func:`terminated_as_interrupt`: 143)."""
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
@@ -64,6 +94,10 @@ def clean_errors(func: Callable) -> Callable:
 
         try:
             return func(*args, **kwargs)
+        except KeyboardInterrupt as exc:  # Ctrl-C: one line, not a traceback
+            name = "SIGTERM" if isinstance(exc, Terminated) else "Ctrl-C"
+            typer.echo(f"torsim: interrupted ({name})", err=True)
+            raise typer.Exit(interrupted_code(exc)) from None
         except TorsimInputError as exc:
             fail(str(exc))
         except ResourceExhausted as exc:

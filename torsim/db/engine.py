@@ -69,6 +69,7 @@ class DatabaseDamaged(TorsimInputError):
             source="--db",
         )
 
+
 # Non-finite floats in JSON columns (e.g. a varied ``vehicle.wheel.transverse_radius = inf``):
 # standard JSON has no Infinity/NaN — PostgreSQL's json type refuses Python's ``Infinity``
 # token, SQLite's json functions call it malformed — so each is stored as a one-key object
@@ -106,8 +107,10 @@ def sqlite_in_memory(url: str) -> bool:
     if m is None:
         return False
     database, query = m.group("database"), m.group("query") or ""
-    return (not m.group("slash") and not database) or database == ":memory:" or (
-        "mode=memory" in query
+    return (
+        (not m.group("slash") and not database)
+        or database == ":memory:"
+        or ("mode=memory" in query)
     )
 
 
@@ -150,7 +153,7 @@ def writable_reason(path: Path) -> str | None:
     import stat
 
     folder = path.parent
-    if not os.access(folder, os.F_OK):
+    if not folder.is_dir():
         return None  # the store names a missing folder itself
     with contextlib.suppress(OSError):
         if os.statvfs(folder).f_flag & os.ST_RDONLY:
@@ -279,7 +282,9 @@ def damage_error(exc: BaseException, where: Path | str) -> DatabaseDamaged | Non
     if isinstance(exc, DatabaseDamaged):
         return exc
     if isinstance(exc, UnicodeDecodeError):
-        return DatabaseDamaged(where, f"a stored text is not UTF-8: {exc.reason} at byte {exc.start}")
+        return DatabaseDamaged(
+            where, f"a stored text is not UTF-8: {exc.reason} at byte {exc.start}"
+        )
     if isinstance(exc, json.JSONDecodeError):
         return DatabaseDamaged(where, f"a stored JSON value does not parse: {exc.msg}")
     orig = exc.orig if isinstance(exc, DBAPIError) else exc

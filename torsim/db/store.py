@@ -53,11 +53,13 @@ from torsim.db.engine import (
     check_url,
     connection_lost,
     damage_error,
+    driver_line,
     make_engine,
     quick_check,
     reader_target,
     resolve_url,
     resource_error,
+    server_text,
     sqlite_in_memory,
     sqlite_path,
     writable_reason,
@@ -74,15 +76,18 @@ from torsim.db.models import (
     RunWheelset,
     SchemaInfo,
 )
-from torsim.errors import ResourceExhausted, TorsimInputError
+from torsim.errors import ResourceExhausted, TorsimInputError, failed_outside
 from torsim.files import DiskFull, nearly_full
 
 DEFAULT_QUERY_TIMEOUT_S = 30.0
-# A lost PostgreSQL connection is retried after these waits [s] (3.5 s in all: a server
-# restart, a failover, a dropped connection), then the campaign stops with one line. Only
-# where a retry is safe: a case's transaction (all or nothing, stored once), the campaign's
-# row, reading which cases are stored. SQLite is not retried: its errors (a full disk) last.
-RETRY_WAITS_S = (0.5, 1.0, 2.0)
+# A lost PostgreSQL connection is retried for RETRY_FOR_S [s] (``--retry-for``: a server
+# restart or a managed server's failover takes 10–30 s), after waits that double from
+# RETRY_FIRST_WAIT_S up to RETRY_MAX_WAIT_S; then the campaign stops with one line. Only where
+# a retry is safe: a case's transaction (all or nothing, stored once), the campaign's row,
+# reading which cases are stored. SQLite is not retried: its errors (a full disk) last.
+RETRY_FOR_S = 60.0
+RETRY_FIRST_WAIT_S = 0.5
+RETRY_MAX_WAIT_S = 8.0
 # key of the PostgreSQL advisory lock held while the schema is checked or created
 _SCHEMA_LOCK_KEY = 0x7043_5349_4D00  # "torsim"-ish, any fixed 64-bit number will do
 # fields of a campaign definition that do not change what is run
@@ -106,7 +111,8 @@ def _reported(method: Callable) -> Callable:
             if "readonly database" in str(exc):  # made read-only after the checks on open
                 raise TorsimInputError(
                     f"cannot write the database {where}: SQLite says it is read-only "
-                    f"({_reason(exc)}); nothing in it changed by this command",
+                    f"({_reason(exc) if isinstance(exc, DBAPIError) else exc}); nothing in it "
+                    "changed by this command",
                     source="--db",
                 ) from None
             raise
@@ -126,6 +132,9 @@ class Store:
         Create a missing database; False refuses a missing or empty one.
     readonly : bool, default False
         Open for reading only (implies ``create=False``).
+    retry_for : float, default ``RETRY_FOR_S`` (60 s)
+        How long a lost PostgreSQL server is waited for [s], with growing waits between the
+        attempts (``on_wait`` is told each); then :class:`ResourceExhausted`.
 
     Raises
     ------
@@ -139,9 +148,22 @@ class Store:
     >>> events = store.events("adhesion_drop")  # one row per event, SI units  # doctest: +SKIP
     """
 
-    def __init__(self, db: str | None = None, create: bool = True, readonly: bool = False):
+    def __init__(
+        self,
+        db: str | None = None,
+        create: bool = True,
+        readonly: bool = False,
+        retry_for: float = RETRY_FOR_S,
+    ):
         self.url = resolve_url(db)
         self.readonly = readonly
+        if not (retry_for >= 0 and math.isfinite(retry_for)):
+            raise TorsimInputError(
+                f"must be a number of seconds >= 0, got {retry_for}", source="--retry-for"
+            )
+        self.retry_for = retry_for  # [s] how long a lost server is waited for
+        # told what the store waits for (a lost server) and when it is back: progress lines
+        self.on_wait: Callable[[str], None] | None = None
         self.notes: list[str] = []  # what the user should know about the file (a journal left)
         check_url(self.url, writing=not readonly)  # in-memory for writing, an empty path
         in_memory = sqlite_in_memory(self.url)
@@ -382,6 +404,19 @@ class Store:
             return n
 
     @_reported
+    def failed_hashes(self, campaign_id: int) -> dict[str, str]:
+        """The stored failed cases of campaign ``campaign_id``: parameter hash → error."""
+
+        def read(_: bool) -> dict[str, str]:
+            with Session(self.engine) as s:
+                query = select(Run.param_hash, Run.error).where(
+                    Run.campaign_id == campaign_id, Run.status == "failed"
+                )
+                return {h: e or "" for h, e in s.execute(query)}
+
+        return self._with_retries(read)
+
+    @_reported
     def stored_hashes(self, campaign_id: int) -> set[str]:
         def read(_: bool) -> set[str]:
             with Session(self.engine) as s:
@@ -391,48 +426,74 @@ class Store:
         return self._with_retries(read)
 
     def _with_retries(self, attempt: Callable[[bool], Any]) -> Any:
-        """``attempt(retry)``, again after each of ``RETRY_WAITS_S`` while a PostgreSQL
-        connection is lost; a resource that ran out (:func:`resource_error`: the disk, the
-        server) is raised as :class:`ResourceExhausted`, any other error as it is."""
+        """``attempt(retry)``, again while a PostgreSQL connection is lost, for ``retry_for``
+        seconds with waits doubling from ``RETRY_FIRST_WAIT_S`` to ``RETRY_MAX_WAIT_S``; a
+        resource that ran out (:func:`resource_error`: the disk, the server) is raised as
+        :class:`ResourceExhausted`, any other error as it is."""
         t0 = time.monotonic()
-        for k, pause in enumerate((*RETRY_WAITS_S, None)):
+        pause, k = RETRY_FIRST_WAIT_S, 0
+        while True:
             try:
-                return attempt(k > 0)
+                answer = attempt(k > 0)
             except DBAPIError as exc:
-                if pause is not None and self.backend == "postgresql" and connection_lost(exc):
-                    time.sleep(pause)
+                waited = time.monotonic() - t0
+                lost = self.backend == "postgresql" and connection_lost(exc)
+                if lost and waited < self.retry_for:
+                    if self.on_wait is not None:
+                        self.on_wait(
+                            f"lost the database server {server_text(self.url)} "
+                            f"({driver_line(exc)}): waiting for it, {waited:.0f} s of "
+                            f"{self.retry_for:g} s (--retry-for)"
+                        )
+                    time.sleep(min(pause, self.retry_for - waited))
+                    pause, k = min(2 * pause, RETRY_MAX_WAIT_S), k + 1
                     continue
                 lack = resource_error(exc, self.url)
                 if lack is None:
                     raise
                 if k and not isinstance(lack, DiskFull):
-                    tried = f"{k + 1} attempts over {time.monotonic() - t0:.1f} s"
+                    tried = f"{k + 1} attempts over {waited:.1f} s"
                     lack = ResourceExhausted(f"{lack} after {tried}")
                 raise lack from None
-        raise AssertionError("unreachable")
+            if k and self.on_wait is not None:
+                back = time.monotonic() - t0
+                self.on_wait(f"the database server {server_text(self.url)} is back ({back:.0f} s)")
+            return answer
 
     @_reported
-    def add_result(self, campaign_id: int, result: dict) -> bool:
+    def add_result(
+        self, campaign_id: int, result: dict, replace: set[str] | frozenset[str] = frozenset()
+    ) -> bool:
         """Store one finished case (run, parameters, events) in one transaction.
 
         Returns False if the case was already stored (same campaign and hash) — also by another
-        process running the same campaign at the same time: never twice. A lost PostgreSQL
-        connection is retried (``RETRY_WAITS_S``): a retry after a commit that did reach the
-        server finds the row it stored itself — same ``wall_time_s``, measured anew by every
-        run of a case — and returns True, still once.
+        process running the same campaign at the same time: never twice. A stored *failed*
+        run of a hash in ``replace`` (a case run again) is replaced, in the same transaction.
+        A lost PostgreSQL connection is retried (``retry_for``): a retry after a commit that
+        did reach the server finds the row it stored itself — same ``wall_time_s``, measured
+        anew by every run of a case — and returns True, still once.
         """
-        return self._with_retries(lambda retry: self._add_result(campaign_id, result, retry))
+        return self._with_retries(
+            lambda retry: self._add_result(campaign_id, result, retry, replace)
+        )
 
-    def _add_result(self, campaign_id: int, result: dict, retry: bool) -> bool:
+    def _add_result(
+        self, campaign_id: int, result: dict, retry: bool, replace: set[str] | frozenset[str]
+    ) -> bool:
         try:
             with Session(self.engine) as s, s.begin():
                 exists = s.execute(
-                    select(Run.id, Run.wall_time_s).where(
+                    select(Run.id, Run.wall_time_s, Run.status).where(
                         Run.campaign_id == campaign_id, Run.param_hash == result["param_hash"]
                     )
                 ).first()
                 if exists is not None:
-                    return retry and exists.wall_time_s == result.get("wall_time_s")
+                    if retry and exists.wall_time_s == result.get("wall_time_s"):
+                        return True  # our own commit, which reached the server
+                    if exists.status != "failed" or result["param_hash"] not in replace:
+                        return False
+                    s.delete(s.get_one(Run, exists.id))  # its children by the ORM's cascade
+                    s.flush()
                 s.add(_run_row(campaign_id, result))
         except IntegrityError:
             # PostgreSQL, READ COMMITTED: another process committed the same case between our
@@ -546,6 +607,19 @@ class Store:
     def has_campaign(self, name: str) -> bool:
         with Session(self.engine) as s:
             return s.scalar(select(Campaign.id).where(Campaign.name == name)) is not None
+
+    @_reported
+    def failure_kinds(self, name: str) -> dict[str, int]:
+        """Failed runs of campaign ``name`` by kind: ``outside`` (a dead worker, the memory cap:
+        run again by a plain rerun) and ``own`` (the case's physics or input: ``--retry-failed``);
+        see :data:`torsim.errors.OUTSIDE_FAILURES`."""
+        frame = self._read(
+            "select r.error from runs r join campaigns c on c.id = r.campaign_id"
+            " where c.name = :name and r.status = 'failed'",
+            {"name": name},
+        )
+        outside = sum(failed_outside(e) for e in frame["error"]) if len(frame) else 0
+        return {"outside": outside, "own": len(frame) - outside}
 
     @_reported
     def status(self, name: str) -> dict:
