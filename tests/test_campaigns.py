@@ -204,7 +204,7 @@ def test_kill_and_resume(tmp_path, sig):
     spec = small_campaign(tmp_path, "killme", drops, duration=1.0)  # ~0.3 s per case
     db = tmp_path / "k.db"
     proc = subprocess.Popen(
-        campaign_cmd(spec, db), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+        campaign_cmd(spec, db), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
     )
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and count_runs(db) < 2 and proc.poll() is None:
@@ -212,7 +212,10 @@ def test_kill_and_resume(tmp_path, sig):
     workers = children_of(proc.pid)
     assert proc.poll() is None and len(workers) == 2, "runner finished before it could be killed"
     os.kill(proc.pid, sig)
-    proc.wait()
+    _, err = proc.communicate()
+    if sig == signal.SIGTERM:  # one line saying what is stored, exit 128 + 15
+        assert proc.returncode == 143 and "Traceback" not in err, err
+        assert "terminated (SIGTERM): " in err and " of 6 cases are stored" in err, err
     # the kernel ends the workers as their parent dies (PR_SET_PDEATHSIG); wait for it, with
     # a generous bound that only a broken implementation reaches
     deadline = time.monotonic() + 30

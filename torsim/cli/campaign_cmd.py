@@ -484,7 +484,7 @@ def query(
         raise TorsimInputError(
             f"unknown format '{fmt}'; expected table, csv or json", source="--format"
         )
-    store = Store(db, readonly=True)
+    store = Store(db, readonly=True, empty_ok=True)  # an empty file: SQL answers on it
     print_notes(store)
     frame = store.query(sql, timeout=timeout)
     if fmt == "csv":

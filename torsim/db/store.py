@@ -132,6 +132,9 @@ class Store:
         Create a missing database; False refuses a missing or empty one.
     readonly : bool, default False
         Open for reading only (implies ``create=False``).
+    empty_ok : bool, default False
+        A read-only store may open a database with no torsim schema yet (empty, or its
+        creation rolled back) — for user SQL (``db query``), which then answers on it.
     retry_for : float, default ``RETRY_FOR_S`` (60 s)
         How long a lost PostgreSQL server is waited for [s], with growing waits between the
         attempts (``on_wait`` is told each); then :class:`ResourceExhausted`.
@@ -154,9 +157,11 @@ class Store:
         create: bool = True,
         readonly: bool = False,
         retry_for: float = RETRY_FOR_S,
+        empty_ok: bool = False,
     ):
         self.url = resolve_url(db)
         self.readonly = readonly
+        self.empty_ok = empty_ok
         if not (retry_for >= 0 and math.isfinite(retry_for)):
             raise TorsimInputError(
                 f"must be a number of seconds >= 0, got {retry_for}", source="--retry-for"
@@ -250,6 +255,8 @@ class Store:
                     source="--db",
                 )
             if not create:
+                if self.readonly and self.empty_ok:
+                    return  # user SQL on a file with no torsim schema (yet): its own answer
                 what = "is empty" if not tables else "was left half-created (no schema version)"
                 raise TorsimInputError(
                     f"'{self.url}' {what}; `torsim campaign run` creates or completes it",
