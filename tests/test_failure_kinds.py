@@ -13,16 +13,10 @@ from torsim.errors import SimulationFailed, failed_outside
 
 from .inprocess import invoke
 
-SPEC = {
-    "name": "kinds",
-    "scenario": "adhesion_step",
-    "set": {"scenario.duration": 0.2},
-    "cases": [
-        {"scenario.adhesion_drop": 0.3},
-        # diverges by its physics: 1 MNm on the rotor, 40 times what the rail can take
-        {"vehicle.control.kind": "constant_torque", "vehicle.control.torque": 1e6},
-    ],
-}
+# a case that diverges by its physics: 1 MNm on the rotor, 40 times what the rail can take
+RUNS_AWAY = {"vehicle.control.kind": "constant_torque", "vehicle.control.torque": 1e6}
+SPEC = {"name": "kinds", "scenario": "adhesion_step", "set": {"scenario.duration": 0.2}}
+SPEC["cases"] = [{"scenario.adhesion_drop": 0.3}, RUNS_AWAY]
 
 
 def _numpy_memory_error() -> BaseException:

@@ -52,9 +52,10 @@ from torsim.errors import ResourceExhausted, TorsimInputError
 
 DEFAULT_DB = "torsim.db"
 SQLITE_BUSY_TIMEOUT_S = 60.0
-# PRAGMA quick_check on open (O(file size), ~10 ms per MiB) up to this size [bytes]; a damaged
-# page of a larger file is still met as an error when it is read (:func:`damage_error`)
-QUICK_CHECK_MAX_BYTES = 256 * 2**20
+# PRAGMA quick_check on open (O(file size): ~9 ms per MiB measured, 0.6 s at the limit) up to
+# this size [bytes]; a damaged page of a larger file is met as an error where it is read
+# (:func:`damage_error`)
+QUICK_CHECK_MAX_BYTES = 64 * 2**20
 _SQLITE_URL = re.compile(r"sqlite(\+\w+)?://(?P<slash>/?)(?P<database>[^?]*)(?P<query>\?.*)?$")
 
 
