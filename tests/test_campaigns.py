@@ -424,7 +424,8 @@ def free_port() -> int:
 
 def test_killed_dask_scheduler_is_one_clean_line_and_resumes(tmp_path):
     """A real scheduler and worker (``dask scheduler``, ``dask worker``); the scheduler is
-    killed mid-run: the command ends with one error line, and the next run stores the rest."""
+    killed mid-run: the command ends with one error line saying how many cases are stored, exit
+    1 (a lost resource), and the next run stores the rest."""
     pytest.importorskip("dask.distributed")
     dask_cli = Path(sys.executable).parent / "dask"
     if not dask_cli.exists():
@@ -461,10 +462,11 @@ def test_killed_dask_scheduler_is_one_clean_line_and_resumes(tmp_path):
             proc.wait()
     stored = count_runs(db)
     assert 1 <= stored < 8, "the campaign finished before the scheduler was killed"
-    assert run.returncode == 2, err
+    assert run.returncode == 1, err  # a resource that went away, as a lost database server
     assert "Traceback" not in err, err
     errors = [line for line in err.splitlines() if "error" in line.lower()]
-    assert len(errors) == 1 and "--scheduler" in errors[0] and "run the campaign again" in errors[0]
+    assert len(errors) == 1 and "lost the Dask cluster" in errors[0], errors
+    assert f"{stored} of 8 cases are stored — run the campaign again" in errors[0], errors
     again = run_cli("campaign", "run", str(spec), "--db", str(db), "--workers", "2")
     assert again.returncode == 0, again.stderr
     assert f"{stored} already stored" in again.stdout

@@ -188,8 +188,11 @@ def test_a_worker_that_dies_fails_its_case_and_the_campaign_goes_on(
         "2 worker processes died running this case, the last one running it alone"
     )
     assert (runs.drop(index=0.4)["status"] == "done").all()
-    again = run_campaign(spec, store, workers=2)  # stored as failed: not run again
-    assert (again.skipped, again.done, again.failed) == (8, 0, 0)
+    # failed for an outside reason: run again by a plain rerun (and dies again), its row
+    # replaced, once
+    again = run_campaign(spec, store, workers=2)
+    assert (again.skipped, again.done, again.failed) == (7, 0, 1)
+    assert len(store.runs("dies")) == 8
 
 
 @linux
@@ -243,11 +246,11 @@ def test_every_case_accounted_for_when_the_store_fails(tmp_path, monkeypatch):
     real = Store.add_result
     calls = []
 
-    def add_then_fail(self, campaign_id, result):
+    def add_then_fail(self, campaign_id, result, **kwargs):
         calls.append(1)
         if len(calls) == 2:
             raise DiskFull(tmp_path / "s.db", "the database")
-        return real(self, campaign_id, result)
+        return real(self, campaign_id, result, **kwargs)
 
     monkeypatch.setattr(Store, "add_result", add_then_fail)
     with pytest.raises(ResourceExhausted, match=r"the disk is full .*; 1 of 3 cases are stored"):
