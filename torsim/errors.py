@@ -53,5 +53,5 @@ OUTSIDE_FAILURES = ("WorkerDied:", "MemoryError:")
 
 def failed_outside(error: str | None) -> bool:
     """Whether a stored failed case's ``error`` names a reason outside the case
-    (:data:`OUTSIDE_FAILURES`)."""
+    (``OUTSIDE_FAILURES``)."""
     return (error or "").startswith(OUTSIDE_FAILURES)

@@ -22,9 +22,12 @@ Resources that run out (see README "Database"):
 * ``worker_memory`` caps each worker's address space (``RLIMIT_AS``): a case that needs more
   gets a ``MemoryError`` in its worker, stored as ``failed``, instead of the kernel's
   out-of-memory killer picking a process.
-* A store that cannot write (a full disk, a lost database server, after the store's bounded
-  retries) stops the workers and ends the campaign with one line saying how many cases are
-  stored; running it again completes the rest.
+* A store that cannot write (a full disk, a lost database server after the store's retry
+  window ``retry_for``) stops the workers and ends the campaign with one line saying how many
+  cases are stored; running it again completes the rest. So does a lost Dask cluster.
+* Failed cases are of two kinds (``torsim.errors.OUTSIDE_FAILURES``): one that failed for
+  a reason outside it (its worker died, the memory cap) runs again when the campaign is run
+  again; one that failed by its own physics or input only with ``retry_failed``.
 """
 
 from __future__ import annotations
@@ -188,7 +191,7 @@ def run_campaign(
     """Run every case of ``spec`` that is not stored yet, in parallel, and store each.
 
     A case stored as failed for a reason outside it (a worker that died, the memory cap:
-    :data:`torsim.errors.OUTSIDE_FAILURES`) is run again, and its row replaced; one that
+    ``torsim.errors.OUTSIDE_FAILURES``) is run again, and its row replaced; one that
     failed by its own physics or input only with ``retry_failed``.
 
     Parameters

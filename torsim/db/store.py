@@ -619,7 +619,7 @@ class Store:
     def failure_kinds(self, name: str) -> dict[str, int]:
         """Failed runs of campaign ``name`` by kind: ``outside`` (a dead worker, the memory cap:
         run again by a plain rerun) and ``own`` (the case's physics or input: ``--retry-failed``);
-        see :data:`torsim.errors.OUTSIDE_FAILURES`."""
+        see ``torsim.errors.OUTSIDE_FAILURES``."""
         frame = self._read(
             "select r.error from runs r join campaigns c on c.id = r.campaign_id"
             " where c.name = :name and r.status = 'failed'",
