@@ -38,6 +38,7 @@ import logging
 import multiprocessing
 import os
 import pickle
+import signal
 import sys
 import time
 import traceback
@@ -539,7 +540,6 @@ def _alone_main(parent_pid: int, writer, payload: dict, memory: int | None) -> N
 
 def _exit_text(code: int | None) -> str:
     """What ended a worker process, from its exit code, with a hint at the likely cause."""
-    import signal
 
     if code is None or code >= 0:
         return f"exited with code {code} before returning a result"
@@ -631,14 +631,15 @@ def die_with_parent(parent_pid: int) -> None:
     (macOS, Windows) this is a no-op: the pool's own management ends the workers on a clean
     exit, not on a kill.
     """
-    import signal
-
     # Ctrl-C reaches the whole process group; the campaign process handles it (stops the pool,
     # keeps what is stored). A worker interrupted inside the pool's queue would print a
     # traceback and could leave the pool waiting for it at exit.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    # the command line's SIGTERM handler (say what is stored) is the parent's business
+    # the command line's SIGTERM handler (say what is stored) is the parent's business; the
+    # fork happened with both blocked (frozen_for_fork)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)
     if not sys.platform.startswith("linux"):
         return
     import ctypes
@@ -659,12 +660,34 @@ def frozen_for_fork():
     are unfrozen again after the fork unless the caller had frozen them (the command line
     does: its process ends with the campaign)."""
     frozen_before = gc.get_freeze_count() > 0
+    # Ctrl-C or SIGTERM during a fork would raise inside the interpreter's at-fork callbacks
+    # (logging's lock release), where Python ignores the exception ("Exception ignored in
+    # _releaseLock") and the campaign runs on: the signals wait until the fork is done
+    # (the workers unblock them, :func:`die_with_parent`)
+    old_mask = _block(_STOP_SIGNALS)
     gc.freeze()
     try:
         yield
     finally:
         if not frozen_before:
             gc.unfreeze()
+        _set_mask(old_mask)  # a signal that came meanwhile is raised here
+
+
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+def _block(signals: set[signal.Signals]) -> set[int | signal.Signals] | None:
+    """Block ``signals`` in this thread; returns the mask before (None where there are no
+    POSIX signal masks)."""
+    if not hasattr(signal, "pthread_sigmask"):
+        return None
+    return signal.pthread_sigmask(signal.SIG_BLOCK, signals)
+
+
+def _set_mask(mask: set[int | signal.Signals] | None) -> None:
+    if mask is not None:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
 
 
 def _context():
