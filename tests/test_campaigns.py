@@ -204,7 +204,7 @@ def test_kill_and_resume(tmp_path, sig):
     spec = small_campaign(tmp_path, "killme", drops, duration=1.0)  # ~0.3 s per case
     db = tmp_path / "k.db"
     proc = subprocess.Popen(
-        campaign_cmd(spec, db), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+        campaign_cmd(spec, db), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
     )
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and count_runs(db) < 2 and proc.poll() is None:
@@ -212,7 +212,10 @@ def test_kill_and_resume(tmp_path, sig):
     workers = children_of(proc.pid)
     assert proc.poll() is None and len(workers) == 2, "runner finished before it could be killed"
     os.kill(proc.pid, sig)
-    proc.wait()
+    _, err = proc.communicate()
+    if sig == signal.SIGTERM:  # one line saying what is stored, exit 128 + 15
+        assert proc.returncode == 143 and "Traceback" not in err, err
+        assert "terminated (SIGTERM): " in err and " of 6 cases are stored" in err, err
     # the kernel ends the workers as their parent dies (PR_SET_PDEATHSIG); wait for it, with
     # a generous bound that only a broken implementation reaches
     deadline = time.monotonic() + 30
@@ -421,7 +424,8 @@ def free_port() -> int:
 
 def test_killed_dask_scheduler_is_one_clean_line_and_resumes(tmp_path):
     """A real scheduler and worker (``dask scheduler``, ``dask worker``); the scheduler is
-    killed mid-run: the command ends with one error line, and the next run stores the rest."""
+    killed mid-run: the command ends with one error line saying how many cases are stored, exit
+    1 (a lost resource), and the next run stores the rest."""
     pytest.importorskip("dask.distributed")
     dask_cli = Path(sys.executable).parent / "dask"
     if not dask_cli.exists():
@@ -458,10 +462,11 @@ def test_killed_dask_scheduler_is_one_clean_line_and_resumes(tmp_path):
             proc.wait()
     stored = count_runs(db)
     assert 1 <= stored < 8, "the campaign finished before the scheduler was killed"
-    assert run.returncode == 2, err
+    assert run.returncode == 1, err  # a resource that went away, as a lost database server
     assert "Traceback" not in err, err
     errors = [line for line in err.splitlines() if "error" in line.lower()]
-    assert len(errors) == 1 and "--scheduler" in errors[0] and "run the campaign again" in errors[0]
+    assert len(errors) == 1 and "lost the Dask cluster" in errors[0], errors
+    assert f"{stored} of 8 cases are stored — run the campaign again" in errors[0], errors
     again = run_cli("campaign", "run", str(spec), "--db", str(db), "--workers", "2")
     assert again.returncode == 0, again.stderr
     assert f"{stored} already stored" in again.stdout

@@ -7,6 +7,7 @@ Each asserts the one line, the exit code, what is stored (or written) and the re
 from __future__ import annotations
 
 import errno
+import re
 import sqlite3
 import sys
 from pathlib import Path
@@ -187,8 +188,11 @@ def test_a_worker_that_dies_fails_its_case_and_the_campaign_goes_on(
         "2 worker processes died running this case, the last one running it alone"
     )
     assert (runs.drop(index=0.4)["status"] == "done").all()
-    again = run_campaign(spec, store, workers=2)  # stored as failed: not run again
-    assert (again.skipped, again.done, again.failed) == (8, 0, 0)
+    # failed for an outside reason: run again by a plain rerun (and dies again), its row
+    # replaced, once
+    again = run_campaign(spec, store, workers=2)
+    assert (again.skipped, again.done, again.failed) == (7, 0, 1)
+    assert len(store.runs("dies")) == 8
 
 
 @linux
@@ -242,11 +246,11 @@ def test_every_case_accounted_for_when_the_store_fails(tmp_path, monkeypatch):
     real = Store.add_result
     calls = []
 
-    def add_then_fail(self, campaign_id, result):
+    def add_then_fail(self, campaign_id, result, **kwargs):
         calls.append(1)
         if len(calls) == 2:
             raise DiskFull(tmp_path / "s.db", "the database")
-        return real(self, campaign_id, result)
+        return real(self, campaign_id, result, **kwargs)
 
     monkeypatch.setattr(Store, "add_result", add_then_fail)
     with pytest.raises(ResourceExhausted, match=r"the disk is full .*; 1 of 3 cases are stored"):
@@ -348,7 +352,7 @@ def test_postgres_server_stopped_mid_campaign_is_one_line_and_resumes(own_postgr
     gate = tmp_path / "gate"
     proc = subprocess.Popen(
         [sys.executable, "-c", FAULTY_CLI, "gate", "campaign", "run", str(spec), "--db", url,
-         "--workers", "2"],
+         "--workers", "2", "--retry-for", "2"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         env={**os.environ, "TORSIM_TEST_GATE": str(gate)},
     )  # fmt: skip
@@ -367,7 +371,7 @@ def test_postgres_server_stopped_mid_campaign_is_one_line_and_resumes(own_postgr
     line = one_error_line(err)
     stored = pg_count(url)
     assert f"lost the database server 127.0.0.1:{own_postgres.port}/torsim" in line, line
-    assert "after 4 attempts over" in line, line
+    assert re.search(r"after \d+ attempts over [0-9.]+ s", line), line
     assert 1 <= stored < 4 and f"{stored} of 4 cases are stored" in line, line
     assert pg_rows(url, "select count(*) from runs where status <> 'done'") == [(0,)]
     again = run_cli("campaign", "run", str(spec), "--db", url, "--workers", "2")
@@ -397,8 +401,8 @@ def test_a_retried_commit_that_had_reached_the_server_stores_the_case_once(
     real = Store._add_result
     lost = []
 
-    def commit_then_lose_connection(self, campaign_id, result, retry):
-        stored = real(self, campaign_id, result, retry)
+    def commit_then_lose_connection(self, campaign_id, result, retry, replace):
+        stored = real(self, campaign_id, result, retry, replace)
         if not lost:
             lost.append(result["case_index"])
             raise OperationalError(
@@ -407,7 +411,7 @@ def test_a_retried_commit_that_had_reached_the_server_stores_the_case_once(
         return stored
 
     monkeypatch.setattr(Store, "_add_result", commit_then_lose_connection)
-    monkeypatch.setattr(store_module, "RETRY_WAITS_S", (0.0,))
+    monkeypatch.setattr(store_module, "RETRY_FIRST_WAIT_S", 0.0)
     report = run_campaign(spec, store, workers=1)
     assert (report.done, report.stored_elsewhere) == (2, 0)
     rows = pg_rows(url, "select c.name, count(*) from runs r join campaigns c on c.id = "

@@ -304,8 +304,10 @@ def test_more_rides_run_only_the_new_ones_and_too_few_are_refused(first_study, t
     result = invoke("study", "max-torque", "--programme", prog, "--db", db, "--rides", "20",
                     "--workers", "2", "--bootstrap", "200", "--json")  # fmt: skip
     assert result.exit_code == 0, result.stderr
-    assert "r00016-00019: 4 case(s) to run, 0 stored" in result.stderr
-    assert "r00000-00015" not in result.stderr.replace("r00000-00015: 0 case(s)", "")
+    for model in ("steady", "transient"):  # the new block's 4 rides run, the stored one is kept
+        assert f"{model}.r00016-00019: 0/4 cases" in result.stderr
+        assert f"{model}.r00000-00015: 16 cases already stored: skipped" in result.stderr
+    assert "r00000-00015: 0/" not in result.stderr
     numbers = json.loads(result.stdout)
     assert numbers["models"]["steady"]["groups"]["60"]["rides"] == 20
     text = Path(prog).read_text(encoding="utf-8").replace("values = [60.0]", "values = [20, 60]")

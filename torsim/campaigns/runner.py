@@ -22,9 +22,12 @@ Resources that run out (see README "Database"):
 * ``worker_memory`` caps each worker's address space (``RLIMIT_AS``): a case that needs more
   gets a ``MemoryError`` in its worker, stored as ``failed``, instead of the kernel's
   out-of-memory killer picking a process.
-* A store that cannot write (a full disk, a lost database server, after the store's bounded
-  retries) stops the workers and ends the campaign with one line saying how many cases are
-  stored; running it again completes the rest.
+* A store that cannot write (a full disk, a lost database server after the store's retry
+  window ``retry_for``) stops the workers and ends the campaign with one line saying how many
+  cases are stored; running it again completes the rest. So does a lost Dask cluster.
+* Failed cases are of two kinds (``torsim.errors.OUTSIDE_FAILURES``): one that failed for
+  a reason outside it (its worker died, the memory cap) runs again when the campaign is run
+  again; one that failed by its own physics or input only with ``retry_failed``.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ import logging
 import multiprocessing
 import os
 import pickle
+import signal
 import sys
 import time
 import traceback
@@ -46,7 +50,7 @@ from typing import TYPE_CHECKING, Any
 
 from torsim.campaigns import check_reach_workers, check_worker_options, worker_count
 from torsim.campaigns.spec import CampaignSpec, Case, expand_cases
-from torsim.errors import ResourceExhausted, SimulationFailed, TorsimInputError
+from torsim.errors import ResourceExhausted, SimulationFailed, TorsimInputError, failed_outside
 
 if TYPE_CHECKING:  # the store is the caller's: SQLAlchemy is imported where it is opened
     from torsim.db.store import Store
@@ -113,16 +117,31 @@ def run_case(payload: dict) -> dict:
 
 
 def _out_of_memory(exc: BaseException) -> bool:
-    """A MemoryError, or what an allocation refused under ``RLIMIT_AS`` looks like elsewhere:
-    a library imported lazily whose segments cannot be mapped (ImportError "failed to map
-    segment from shared object"), an OSError ENOMEM."""
+    """A refused allocation, whichever layer raised it, also as the cause or context of
+    another error: a MemoryError (numpy's ``_ArrayMemoryError`` is one, but pybind11 turns it
+    into a ``TypeError`` "Unable to convert function return value" when a user function
+    returned it), Exudyn's "MatrixBase::Allocation failed" (wrapped in SimulationFailed),
+    C++'s ``std::bad_alloc``, a library imported lazily whose segments cannot be mapped
+    (ImportError "failed to map segment from shared object"), an OSError ENOMEM."""
     import errno
 
-    if isinstance(exc, MemoryError):
-        return True
-    if isinstance(exc, ImportError) and "failed to map segment" in str(exc):
-        return True
-    return isinstance(exc, OSError) and exc.errno == errno.ENOMEM
+    seen: set[int] = set()
+    link: BaseException | None = exc
+    while link is not None and id(link) not in seen:
+        seen.add(id(link))
+        text = str(link)
+        if isinstance(link, MemoryError) or any(m in text for m in _MEMORY_TEXTS):
+            return True
+        if isinstance(link, ImportError) and "failed to map segment" in text:
+            return True
+        if isinstance(link, OSError) and link.errno == errno.ENOMEM:
+            return True
+        link = link.__cause__ or link.__context__
+    return False
+
+
+# what a refused allocation says where it is not a MemoryError (see _out_of_memory)
+_MEMORY_TEXTS = ("Allocation failed", "_ArrayMemoryError", "bad_alloc", "Unable to allocate")
 
 
 @dataclass
@@ -167,8 +186,13 @@ def run_campaign(
     cases: list[Case] | None = None,
     worker_memory: int | None = None,
     pool: LocalPool | None = None,
+    retry_failed: bool = False,
 ) -> CampaignReport:
     """Run every case of ``spec`` that is not stored yet, in parallel, and store each.
+
+    A case stored as failed for a reason outside it (a worker that died, the memory cap:
+    ``torsim.errors.OUTSIDE_FAILURES``) is run again, and its row replaced; one that
+    failed by its own physics or input only with ``retry_failed``.
 
     Parameters
     ----------
@@ -193,6 +217,8 @@ def run_campaign(
     pool : LocalPool, optional
         Local workers started already (:func:`local_workers`, with the same ``workers`` and
         ``worker_memory``), used for the first cases.
+    retry_failed : bool, default False
+        Run every case stored as failed again, also those that failed by their own physics.
 
     Returns
     -------
@@ -222,13 +248,15 @@ def run_campaign(
             campaign_id = store.campaign_id(
                 spec.name, spec.description, spec.model_dump(mode="json"), fresh=fresh
             )
-            stored = store.stored_hashes(campaign_id)
+            failed = store.failed_hashes(campaign_id)
+            again = {h for h, e in failed.items() if retry_failed or failed_outside(e)}
+            stored = store.stored_hashes(campaign_id) - again
             todo = [c for c in cases if c.param_hash not in stored]
             if on_start is not None:
                 on_start(len(todo), len(cases) - len(todo))
 
             def keep(result: dict) -> None:
-                if store.add_result(campaign_id, result):
+                if store.add_result(campaign_id, result, replace=again):
                     counts[result["status"]] += 1
                 else:
                     counts["elsewhere"] += 1
@@ -338,6 +366,12 @@ def start_pool(workers: int, memory: int | None = None) -> LocalPool:
     """Fork ``workers`` worker processes now (capped at ``memory`` bytes each). Each imports
     what a case needs beyond this process's imports (:func:`_warm_up`) at once, so that the
     command line can open the store meanwhile (:func:`local_workers`)."""
+    if memory is not None:
+        # whether the compiled coupling loads is checked here, not in each worker, where the
+        # cap can refuse mapping it and the check would blame the build (the forks inherit it)
+        from torsim.run import native
+
+        native.use_compiled(True)
     ctx = _context()
     slots = ctx.Array("q", [IDLE] * workers, lock=False)
     counter = ctx.Value("i", 0)  # hands out the slots
@@ -505,7 +539,6 @@ def _alone_main(parent_pid: int, writer, payload: dict, memory: int | None) -> N
 
 def _exit_text(code: int | None) -> str:
     """What ended a worker process, from its exit code, with a hint at the likely cause."""
-    import signal
 
     if code is None or code >= 0:
         return f"exited with code {code} before returning a result"
@@ -597,12 +630,15 @@ def die_with_parent(parent_pid: int) -> None:
     (macOS, Windows) this is a no-op: the pool's own management ends the workers on a clean
     exit, not on a kill.
     """
-    import signal
-
     # Ctrl-C reaches the whole process group; the campaign process handles it (stops the pool,
     # keeps what is stored). A worker interrupted inside the pool's queue would print a
     # traceback and could leave the pool waiting for it at exit.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # the command line's SIGTERM handler (say what is stored) is the parent's business; the
+    # fork happened with both blocked (frozen_for_fork)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)
     if not sys.platform.startswith("linux"):
         return
     import ctypes
@@ -623,12 +659,34 @@ def frozen_for_fork():
     are unfrozen again after the fork unless the caller had frozen them (the command line
     does: its process ends with the campaign)."""
     frozen_before = gc.get_freeze_count() > 0
+    # Ctrl-C or SIGTERM during a fork would raise inside the interpreter's at-fork callbacks
+    # (logging's lock release), where Python ignores the exception ("Exception ignored in
+    # _releaseLock") and the campaign runs on: the signals wait until the fork is done
+    # (the workers unblock them, :func:`die_with_parent`)
+    old_mask = _block(_STOP_SIGNALS)
     gc.freeze()
     try:
         yield
     finally:
         if not frozen_before:
             gc.unfreeze()
+        _set_mask(old_mask)  # a signal that came meanwhile is raised here
+
+
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+def _block(signals: set[signal.Signals]) -> set[int | signal.Signals] | None:
+    """Block ``signals`` in this thread; returns the mask before (None where there are no
+    POSIX signal masks)."""
+    if not hasattr(signal, "pthread_sigmask"):
+        return None
+    return signal.pthread_sigmask(signal.SIG_BLOCK, signals)
+
+
+def _set_mask(mask: set[int | signal.Signals] | None) -> None:
+    if mask is not None:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
 
 
 def _context():
@@ -672,11 +730,9 @@ def _run_dask(payloads: list[dict], client, keep: Callable[[dict], None]) -> Non
             try:
                 result = fut.result()
             except Exception as exc:  # run_case never raises: the cluster itself failed
-                raise TorsimInputError(
-                    f"lost the Dask cluster at {address} ({type(exc).__name__}: "
-                    f"{_first_line(exc)}); finished cases are stored — run the campaign "
-                    "again to finish it",
-                    source="--scheduler",
+                # a resource that went away, not bad input: exit 1, run_campaign adds the count
+                raise ResourceExhausted(
+                    f"lost the Dask cluster at {address} ({type(exc).__name__}: {_first_line(exc)})"
                 ) from None
             keep(result)
     except BaseException:

@@ -14,10 +14,13 @@ from torsim.cli.common import (
     DB_HELP,
     clean_errors,
     collected_after_startup,
+    interrupted_code,
     output_dir,
     parse_sets,
     parse_size,
     print_json,
+    print_notes,
+    terminated_as_interrupt,
 )
 from torsim.cli.progress import Progress, console, run_with_progress
 from torsim.errors import TorsimInputError
@@ -58,13 +61,38 @@ def run(
         help="cap each worker process's memory (address space), e.g. 1GiB: a case needing more "
         "is stored as failed with a MemoryError (README 'Database')",
     ),
+    retry_failed: bool = typer.Option(
+        False,
+        "--retry-failed",
+        help="run again the cases stored as failed by their own physics (diverged, ran away); "
+        "those failed for an outside reason (a dead worker, the memory cap) run again anyway",
+    ),
+    retry_for: float = typer.Option(
+        60.0,
+        "--retry-for",
+        help="how long to wait for a lost database server [s] (a restart, a failover) before "
+        "the campaign stops; the cases stored stay",
+    ),
 ) -> None:
     """Run every case of a campaign that is not stored yet; store peak torques and events.
 
     Progress goes to stderr: a bar on a terminal, otherwise (a pipe, a log file) a plain line
     at the start, at every 5 % of the cases or 8 s, and at the end."""
     with collected_after_startup() as startup_done, contextlib.ExitStack() as stack:
-        _run(campaign, db, sets, workers, scheduler, fresh, worker_memory, startup_done, stack)
+        stack.enter_context(terminated_as_interrupt())  # SIGTERM: say what is stored
+        options = {"retry_failed": retry_failed, "retry_for": retry_for}
+        _run(
+            campaign,
+            db,
+            sets,
+            workers,
+            scheduler,
+            fresh,
+            worker_memory,
+            startup_done,
+            stack,
+            options,
+        )
 
 
 def _run(
@@ -77,6 +105,7 @@ def _run(
     worker_memory: str | None,
     startup_done: Callable[[], None],
     stack: contextlib.ExitStack,
+    options: dict,
 ) -> None:
     from torsim.campaigns.spec import load_campaign, overrides_text, with_run_overrides
 
@@ -98,10 +127,11 @@ def _run(
     pool = stack.enter_context(local_workers(workers, memory, len(cases), scheduler))
     from torsim.db.store import Store
 
-    store = Store(db)
+    store = Store(db, retry_for=options.pop("retry_for"))
     label = " ".join([spec.name, *(["--set", overrides_text(spec.overrides)] if sets else [])])
     # started once the campaign is checked (definition, scheduler), so a refusal is one line
     progress = stack.enter_context(Progress(label))
+    store.on_wait = progress.say  # a lost server: the waiting, line by line
     if store.upgraded_from is not None:
         progress.say(f"database upgraded in place: schema {store.upgraded_from} -> {store.version}")
 
@@ -117,11 +147,13 @@ def _run(
             cases=cases,
             worker_memory=memory,
             pool=pool,
+            **options,
         )
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         progress.stop()
-        progress.say("interrupted: finished cases are stored; run again to resume")
-        raise typer.Exit(130) from None
+        how = "terminated (SIGTERM)" if interrupted_code(exc) != 130 else "interrupted"
+        progress.say(f"{how}: {progress.stored_text(len(cases))}")
+        raise typer.Exit(interrupted_code(exc)) from None
     progress.stop()
     if report.stored_elsewhere:
         progress.say(
@@ -150,6 +182,7 @@ def _open(db: str | None, name: str):
     from torsim.db.store import Store
 
     store = Store(db, readonly=True)  # status, report, plot: never write to the database
+    print_notes(store)
     if not store.has_campaign(name):
         raise TorsimInputError(
             f"no campaign '{name}' in {store.url}; run it first", source="campaign"
@@ -205,12 +238,15 @@ def status(
     others = Counter(t for t, m in zip(texts, mine, strict=True) if not m)
     if others:  # runs of the same campaign with other overrides (or none)
         data["other_overrides"] = {t or "none": n for t, n in sorted(others.items())}
+    if counts.get("failed"):  # outside: a plain rerun runs them again; own: --retry-failed
+        kinds = store.failure_kinds(name)
+        data.update(failed_outside=kinds["outside"], failed_own=kinds["own"])
     if as_json:
         print_json(data)
         return
     for key, value in data.items():
         if key != "other_overrides":
-            typer.echo(f"{key:10s} {value}")
+            typer.echo(f"{key:14s} {value}{_STATUS_NOTES.get(key, '')}")
     for text, n in data.get("other_overrides", {}).items():
         typer.echo(
             f"also stored: {n} run(s) with --set {text}"
@@ -224,6 +260,12 @@ def _params(stored) -> dict:
     import json
 
     return json.loads(stored) if isinstance(stored, str) else stored or {}
+
+
+_STATUS_NOTES = {
+    "failed_outside": "  (a dead worker, the memory cap: a plain rerun runs them again)",
+    "failed_own": "  (their own physics or input: run again with --retry-failed)",
+}
 
 
 MU_HELP = (
@@ -492,7 +534,9 @@ def query(
         raise TorsimInputError(
             f"unknown format '{fmt}'; expected table, csv or json", source="--format"
         )
-    frame = Store(db, readonly=True).query(sql, timeout=timeout)
+    store = Store(db, readonly=True, empty_ok=True)  # an empty file: SQL answers on it
+    print_notes(store)
+    frame = store.query(sql, timeout=timeout)
     if fmt == "csv":
         typer.echo(frame.to_csv(index=False), nl=False)
     elif fmt == "json":

@@ -89,6 +89,7 @@ class Progress:
         self.plain = not self.err.is_terminal if plain is None else plain
         self._write = write or (lambda line: (sys.stderr.write(line + "\n"), sys.stderr.flush()))
         self.total: int | None = None
+        self.skipped: int | None = None  # items done before this run: known once started
         self.done = self.failed = 0
         self.t0 = self._last_line = clock()
         self._last_done = 0
@@ -107,7 +108,7 @@ class Progress:
 
     def start(self, total: int, skipped: int = 0) -> None:
         """``total`` items to do (``skipped`` of them were done before: said once)."""
-        self.total, self.t0 = total, self.clock()
+        self.total, self.skipped, self.t0 = total, skipped, self.clock()
         if skipped:
             self.say(f"{self.label}: {skipped} {self.unit} already stored: skipped")
         if total == 0:
@@ -152,6 +153,16 @@ class Progress:
                 self._bar.console.print(text, soft_wrap=True, markup=False, highlight=False)
             else:
                 self._write(text)
+
+    def stored_text(self, of: int) -> str:
+        """What is stored, said after an interruption: "N of ``of`` cases are stored; …" (the
+        skipped and the finished), or that none was, before the run started."""
+        if self.skipped is None:
+            return "before any case ran: no case stored by this run"
+        return (
+            f"{self.skipped + self.done} of {of} {self.unit} are stored; run the campaign again "
+            "to finish it"
+        )
 
     def stop(self) -> None:
         """End the ticker and the bar; a last plain line if anything was done since."""
