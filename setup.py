@@ -1,4 +1,5 @@
-"""The optional compiled coupling (torsim/native/_coupling.cpp), built by the ordinary install.
+"""The optional compiled coupling (torsim/native/_coupling.cpp) and transient patch
+(torsim/native/_patch.cpp), built by the ordinary install.
 
 Everything else is declared in pyproject.toml. The extension is optional: where it cannot be
 built (no C++ compiler, no Python headers), the install warns and goes on, and torsim runs its
@@ -59,6 +60,15 @@ if Pybind11Extension is not None:
             cxx_std=17,
             # the Python coupling's floating-point operations exactly: no fused multiply-add,
             # no value-changing optimisation (bit-identical results, tests/test_native.py)
+            extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math"],
+        )
+    )
+    # the transient patch's step (torsim/model/transient_patch.py; optional like the coupling)
+    ext_modules.append(
+        Pybind11Extension(
+            "torsim.native._patch",
+            ["torsim/native/_patch.cpp"],
+            cxx_std=17,
             extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math"],
         )
     )

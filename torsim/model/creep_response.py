@@ -1,0 +1,129 @@
+"""The creep force's frequency response to a small slip oscillation, for the three contact
+models: the steady law (quasi-static), the first-order relaxation (``contact.transient``) and
+the transient patch (model/transient_patch.py).
+
+For a slip velocity w(t) = w0 + Δw sin(ωt) about a steady point w0 at rolling speed V, the
+force's first harmonic is Δw |H| sin(ωt + arg H); H(ω) [N s/m] is the transfer function:
+
+* steady law: H = ∂F/∂w at (w0, V) — real, frequency independent (the law's ``fast_slopes``);
+* relaxation σ ξ' + V_reg ξ = w, F = F(ξ, V_reg ξ) (docs/contact.md): linearised about
+  ξ0 = w0 / V_reg, H = (F_ξ + V_reg F_w) / (V_reg + iωσ) — the steady slope filtered by
+  1/(1 + iωσ/V_reg) (F_ξ, F_w the law's ``fast_creep_slopes``);
+* transient patch: simulated — settled at w0, then oscillated for whole periods, H the least
+  squares fit of the force's first harmonic (no linearisation: Δw small enough that the
+  response is linear, checked by the tests).
+
+Re H < 0 at the wheelset mode is negative damping: it feeds the swing-up (docs/max_torque.md).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from torsim.model.transient_patch import TransientPatch
+
+SETTLE_TRANSITS = 4  # the patch rolls this many contact lengths 2a at w0 before oscillating
+SETTLE_TIME = 0.02  # [s] and at least this long
+STEPS_PER_PERIOD = 200  # the patch's step resolves the oscillation at least this finely
+MAX_STEP = 1e-4  # [s] the time simulation's step (docs/contact.md)
+
+
+def steady_response(law, w0: float, speed: float, c1: float = 1.0) -> float:
+    """H of the steady law: ∂F/∂w [N s/m] at (w0, V), the law's own slope."""
+    return float(law.fast_slopes(w0, speed, c1)[0])
+
+
+def relaxation_response(
+    law, w0: float, speed: float, freq, sigma: float, c1: float = 1.0
+) -> np.ndarray:
+    """H(f) [N s/m] of the first-order relaxation model with relaxation length σ [m] at the
+    frequencies ``freq`` [Hz] (module docstring)."""
+    v_reg = math.hypot(speed, law.v_min)
+    f_xi, f_w = law.fast_creep_slopes(w0 / v_reg, w0, c1)
+    omega = 2.0 * math.pi * np.asarray(freq, float)
+    return (f_xi + v_reg * f_w) / (v_reg + 1j * omega * sigma)
+
+
+def first_harmonic(t: np.ndarray, y: np.ndarray, omega: float) -> complex:
+    """Least-squares c of y ≈ y0 + Im(c e^{iωt}) over samples (t, y): c = Re + i Im such that
+    y1 = Re c · sin ωt + Im c · cos ωt."""
+    basis = np.column_stack([np.ones_like(t), np.sin(omega * t), np.cos(omega * t)])
+    coef = np.linalg.lstsq(basis, y, rcond=None)[0]
+    return complex(coef[1], coef[2])
+
+
+def patch_response(
+    model: TransientPatch,
+    w0: float,
+    speed: float,
+    freq: float,
+    amplitude: float,
+    periods: int = 4,
+    c1: float = 1.0,
+) -> complex:
+    """H(f) [N s/m] of the transient patch at (w0, V) for a slip oscillation of ``amplitude``
+    Δw [m/s] at ``freq`` [Hz]: settle, then fit the force's first harmonic over ``periods``
+    whole periods (the slip is taken at each step's midpoint, the force at its end: the
+    force of a step answers to the slip over that step)."""
+    period = 1.0 / freq
+    steps_per_period = max(STEPS_PER_PERIOD, math.ceil(period / MAX_STEP))
+    h = period / steps_per_period
+    transit = 2.0 * model.grid.a / speed if speed > 0 else 0.0
+    settle = max(SETTLE_TRANSITS * transit, SETTLE_TIME)
+    settle_steps = math.ceil(settle / h)
+    model.reset()
+    model.run(np.full(settle_steps, w0), speed, h, c1)
+    n = periods * steps_per_period
+    t_end = h * np.arange(1, n + 1)
+    omega = 2.0 * math.pi * freq
+    w = w0 + amplitude * np.sin(omega * (t_end - 0.5 * h))
+    force = model.run(w, speed, h, c1)
+    return first_harmonic(t_end, force, omega) / amplitude
+
+
+@dataclass(frozen=True)
+class ResponseRow:
+    """H of the three models at one operating point and frequency (SI: N s/m, Hz, m/s)."""
+
+    speed_kmh: float
+    point: str  # "maximum" or "falling"
+    slip_velocity: float  # w0 [m/s]
+    freq: float  # [Hz]
+    steady: complex
+    relaxation: complex
+    patch: complex
+
+
+def response_table(
+    law, model: TransientPatch, speeds_kmh, freqs, points, sigma: float, amplitude: float
+) -> list[ResponseRow]:
+    """H of the three models for every speed [km/h], operating point (name -> w0(V) [m/s],
+    a callable of V [m/s]) and frequency [Hz]; slip oscillation Δw = ``amplitude`` [m/s]."""
+    rows = []
+    for v_kmh in speeds_kmh:
+        v = v_kmh / 3.6
+        for name, where in points.items():
+            w0 = float(where(v))
+            relax = relaxation_response(law, w0, v, freqs, sigma)
+            steady = steady_response(law, w0, v)
+            for k, f in enumerate(freqs):
+                rows.append(
+                    ResponseRow(
+                        v_kmh,
+                        name,
+                        w0,
+                        float(f),
+                        complex(steady),
+                        complex(relax[k]),
+                        patch_response(model, w0, v, float(f), amplitude),
+                    )
+                )
+    return rows
+
+
+def phase_deg(h: complex) -> float:
+    """arg H [°] in (−180, 180]: 0 in phase with the slip, ±180 opposed (a falling branch)."""
+    return math.degrees(math.atan2(h.imag, h.real)) if h != 0 else float("nan")

@@ -1,0 +1,66 @@
+"""The optional compiled step of the transient patch (``_patch.cpp``): the arithmetic of
+:func:`torsim.model.transient_patch.step_numpy` in C++, for the accepted-step update of every
+element of one wheel's patch. Where the extension was not built (no compiler at install time)
+:func:`available` is False and the patch runs its numpy step.
+
+Friction: the C++ step evaluates Polach's μ(w_s) = μ0 C1 ((1 − A) e^(−B w_s) + A) from the
+condition's μ0, A, B itself (it cannot call Python per element); tests/test_transient_patch.py
+holds it to :meth:`torsim.model.contact.PolachLaw.mu_array` through the steps' agreement.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from torsim.model.contact import AdhesionCondition
+    from torsim.model.transient_patch import PatchGrid, PatchState
+
+try:
+    from torsim.native import _patch
+except ImportError:  # not built: the numpy step runs
+    _patch = None
+
+
+def available() -> bool:
+    """Whether the compiled step was built and imports."""
+    return _patch is not None
+
+
+def _args(grid: PatchGrid, condition: AdhesionCondition) -> tuple:
+    return (
+        grid.elements,
+        np.ascontiguousarray(grid.element_length, dtype=float),
+        np.ascontiguousarray(grid.edge_shape, dtype=float),
+        grid.strip_width,
+        grid.flexibility,
+        grid.pressure_peak,
+        grid.hertzian,
+        condition.mu0,
+        condition.polach_a,
+        condition.polach_b,
+    )
+
+
+def step(
+    grid: PatchGrid,
+    state: PatchState,
+    condition: AdhesionCondition,
+    slip_velocity: float,
+    speed: float,
+    h: float,
+    c1: float = 1.0,
+) -> float:
+    """One accepted step (as ``step_numpy``), ``state`` updated in place; F [N]."""
+    assert _patch is not None
+    return _patch.step(state.u, state.phase, *_args(grid, condition), slip_velocity, speed, h, c1)
+
+
+def run(grid, state, condition, slip_velocity, speed, h: float, c1: float = 1.0) -> np.ndarray:
+    """Steps over histories of w and V [m/s] (equal lengths); forces [N] after each step."""
+    assert _patch is not None
+    w = np.ascontiguousarray(slip_velocity, dtype=float)
+    v = np.ascontiguousarray(speed, dtype=float)
+    return _patch.run(state.u, state.phase, *_args(grid, condition), w, v, h, c1)
