@@ -1,4 +1,5 @@
-"""``torsim contact curves``: adhesion characteristics μ(w) per vehicle speed (Figs. 5 and 9)."""
+"""``torsim contact curves``: adhesion characteristics μ(w) per vehicle speed (Figs. 5 and 9);
+``torsim contact response``: the creep force's frequency response of the three contact models."""
 
 from __future__ import annotations
 
@@ -107,5 +108,85 @@ def curves(
     for c in result:
         table.add_row(
             c.law, f"{c.speed_kmh:g}", f"{c.mu_max:.4f}", f"{c.slip_velocity_at_max_ms:.3f}"
+        )
+    Console().print(table)
+
+
+@app.command("response")
+@clean_errors
+def response(
+    speeds: str = typer.Option("10,20,40,60", "--speeds", help="vehicle speeds, km/h"),
+    freqs: str = typer.Option(
+        ",".join(f"{f:g}" for f in (5, 7, 10, 14, 20, 30, 40, 50.8, 60, 80, 100, 140, 200)),
+        "--freqs",
+        help="frequencies of the slip oscillation, Hz",
+    ),
+    amplitude: float = typer.Option(
+        0.005, "--amplitude", help="amplitude of the slip oscillation, m/s"
+    ),
+    strips: int = typer.Option(20, "--strips", help="strips of the transient patch"),
+    elements: int = typer.Option(40, "--elements", help="elements per strip of the patch"),
+    condition: str = typer.Option(None, "--condition", help="adhesion condition name or TOML"),
+    vehicle: str = typer.Option("br120", "--vehicle", help="vehicle name or TOML file"),
+    sets: list[str] = typer.Option(None, "--set", help="parameter override KEY=VALUE"),
+    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
+    plot: Path = typer.Option(None, "--plot", help="write the response to this PNG"),
+) -> None:
+    """Creep force's response ΔF/Δw to a slip oscillation: steady law, relaxation, patch."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from torsim.model.contact import PolachLaw, contact_patch, resolve_condition
+    from torsim.model.creep_laws import initial_reduction
+    from torsim.model.creep_response import response_study
+    from torsim.model.parameters import load_vehicle
+    from torsim.model.transient_patch import TransientPatch
+    from torsim.stability import relaxation_length
+
+    plot = image_file(plot, "--plot")
+    kmh = parse_floats(speeds, "--speeds", 0.0, 600.0, "km/h", low_open=True)
+    hz = parse_floats(freqs, "--freqs", 0.0, 5000.0, "Hz", low_open=True)
+    check_number(amplitude, "--amplitude", 1e-6, 1.0, "m/s")
+    check_number(strips, "--strips", 1, 400)
+    check_number(elements, "--elements", 1, 400)
+    veh = load_vehicle(vehicle, parse_sets(sets))
+    cond = resolve_condition(veh.contact, condition)
+    patch = contact_patch(veh.wheel)
+    law = PolachLaw(patch, cond, veh.contact.v_min)
+    model = TransientPatch(patch, cond, strips, elements, reduction=initial_reduction(cond))
+    sigma = relaxation_length(veh, patch, True)
+    assert sigma is not None  # transient=True: always a length
+    study = response_study(law, model, sigma, kmh, hz, amplitude)
+    study["condition"] = cond.__dict__
+    if plot is not None:
+        from torsim.response_plots import plot_creep_response
+
+        plot_creep_response(study, plot, title=f"condition '{cond.name}'")
+    if as_json:
+        print_json(study)
+        return
+    table = Table(title=f"Creep force at 50.8 Hz (wheelset mode), condition '{cond.name}'")
+    for col in (
+        "V \\[km/h]",
+        "point",
+        "w0 \\[m/s]",
+        "model",
+        "|H| \\[kN s/m]",
+        "Re H \\[kN s/m]",
+        "phase \\[°]",
+        "lag \\[°]",
+    ):
+        table.add_column(col, justify="right")
+    for r in study["phase_at_50_8_hz"]:
+        lag = "—" if r["lag_deg"] is None else f"{r['lag_deg']:.1f}"
+        table.add_row(
+            f"{r['speed_kmh']:g}",
+            r["point"],
+            f"{r['slip_velocity_ms']:.3f}",
+            r["model"],
+            f"{r['amplitude_n_s_per_m'] / 1e3:.2f}",
+            f"{r['re_n_s_per_m'] / 1e3:.2f}",
+            f"{r['phase_deg']:.1f}",
+            lag,
         )
     Console().print(table)

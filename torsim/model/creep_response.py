@@ -66,8 +66,8 @@ def patch_response(
 ) -> complex:
     """H(f) [N s/m] of the transient patch at (w0, V) for a slip oscillation of ``amplitude``
     Δw [m/s] at ``freq`` [Hz]: settle, then fit the force's first harmonic over ``periods``
-    whole periods (the slip is taken at each step's midpoint, the force at its end: the
-    force of a step answers to the slip over that step)."""
+    whole periods after a first one (the slip is taken at each step's midpoint, the force at
+    its end: the force of a step answers to the slip over that step)."""
     period = 1.0 / freq
     steps_per_period = max(STEPS_PER_PERIOD, math.ceil(period / MAX_STEP))
     h = period / steps_per_period
@@ -76,12 +76,13 @@ def patch_response(
     settle_steps = math.ceil(settle / h)
     model.reset()
     model.run(np.full(settle_steps, w0), speed, h, c1)
-    n = periods * steps_per_period
+    n = (periods + 1) * steps_per_period  # the first period lets the start die out
     t_end = h * np.arange(1, n + 1)
     omega = 2.0 * math.pi * freq
     w = w0 + amplitude * np.sin(omega * (t_end - 0.5 * h))
     force = model.run(w, speed, h, c1)
-    return first_harmonic(t_end, force, omega) / amplitude
+    tail = slice(steps_per_period, None)
+    return first_harmonic(t_end[tail], force[tail], omega) / amplitude
 
 
 @dataclass(frozen=True)
@@ -127,3 +128,87 @@ def response_table(
 def phase_deg(h: complex) -> float:
     """arg H [°] in (−180, 180]: 0 in phase with the slip, ±180 opposed (a falling branch)."""
     return math.degrees(math.atan2(h.imag, h.real)) if h != 0 else float("nan")
+
+
+WHEELSET_MODE_HZ = 50.8  # the class 120 wheelset mode (docs/max_torque.md)
+DEFAULT_FREQS = (5.0, 7.0, 10.0, 14.0, 20.0, 30.0, 40.0, 50.8, 60.0, 80.0, 100.0, 140.0, 200.0)
+FALLING_FACTOR = 3.0  # the falling-branch point: this many times the maximum's slip velocity
+FLAT = 1e-3  # |H(0)| below this × F0/w0: the point is flat, a phase lag is not defined
+
+
+def operating_points(law, speed: float) -> dict[str, float]:
+    """Slip velocities [m/s] of the two operating points at V [m/s] on the steady law's curve:
+    its adhesion maximum and the falling branch at ``FALLING_FACTOR`` times that slip."""
+    from torsim.model.contact import adhesion_maximum
+
+    w_max = adhesion_maximum([(law, 1.0)], speed, refine=True)[0]
+    return {"maximum": w_max, "falling": FALLING_FACTOR * w_max}
+
+
+def patch_steady_slope(model: TransientPatch, w0: float, speed: float) -> float:
+    """∂F/∂w [N s/m] of the patch's steady force at (w0, V), by central differences (±1 %)."""
+    dw = 0.01 * w0
+    plus, minus = model.steady_force(w0 + dw, speed), model.steady_force(w0 - dw, speed)
+    return (plus - minus) / (2.0 * dw)
+
+
+def lag_deg(h: complex, h0: float, secant: float) -> float | None:
+    """How far H lags the model's own quasi-static response h0 [°] (0 … 180: behind); None
+    where the point is flat (|h0| < FLAT · ``secant`` F0/w0)."""
+    if abs(h0) < FLAT * abs(secant):
+        return None
+    return -math.degrees(math.atan2(h0 * h.imag, h0 * h.real))
+
+
+def response_study(
+    law,
+    model: TransientPatch,
+    sigma: float,
+    speeds_kmh=(10.0, 20.0, 40.0, 60.0),
+    freqs=DEFAULT_FREQS,
+    amplitude: float = 0.005,
+) -> dict:
+    """The frequency response of the three models at each speed [km/h] at the steady law's
+    adhesion maximum and on its falling branch, with relaxation length σ [m] and slip
+    amplitude Δw [m/s]; a dict of plain numbers (SI; H in N s/m, phases in degrees)."""
+    rows, table = [], []
+    for v_kmh in speeds_kmh:
+        v = v_kmh / 3.6
+        for name, w0 in operating_points(law, v).items():
+            secant = law.force(w0, v) / w0
+            quasi = {"steady": steady_response(law, w0, v), "patch": 0.0}
+            quasi["relaxation"] = quasi["steady"]
+            quasi["patch"] = patch_steady_slope(model, w0, v)
+            every = list(freqs) + ([WHEELSET_MODE_HZ] if WHEELSET_MODE_HZ not in freqs else [])
+            relax = relaxation_response(law, w0, v, every, sigma)
+            for k, f in enumerate(every):
+                hs = {
+                    "steady": complex(quasi["steady"]),
+                    "relaxation": complex(relax[k]),
+                    "patch": patch_response(model, w0, v, f, amplitude),
+                }
+                for m, h in hs.items():
+                    row = {
+                        "speed_kmh": v_kmh,
+                        "point": name,
+                        "slip_velocity_ms": w0,
+                        "freq_hz": f,
+                        "model": m,
+                        "re_n_s_per_m": h.real,
+                        "im_n_s_per_m": h.imag,
+                        "amplitude_n_s_per_m": abs(h),
+                        "phase_deg": phase_deg(h),
+                        "quasi_static_n_s_per_m": quasi[m],
+                        "lag_deg": lag_deg(h, quasi[m], secant),
+                    }
+                    if f in freqs:
+                        rows.append(row)
+                    if f == WHEELSET_MODE_HZ:
+                        table.append(row)
+    return {
+        "relaxation_length_m": sigma,
+        "amplitude_ms": amplitude,
+        "grid": {"strips": model.grid.strips, "elements": model.grid.elements},
+        "rows": rows,
+        "phase_at_50_8_hz": table,
+    }

@@ -68,7 +68,7 @@ import numpy as np
 from torsim.model.contact import AdhesionCondition, ContactPatch, PolachLaw
 
 DEFAULT_STRIPS = 20  # lateral strips (convergence study: docs/contact.md)
-DEFAULT_ELEMENTS = 20  # elements per strip along the rolling direction (the same study)
+DEFAULT_ELEMENTS = 40  # elements per strip along the rolling direction (the same study)
 PRESSURES = ("hertz", "parabolic")
 NEWTON_ITERATIONS = 30  # at most, for an element's sliding velocity (converges in 3–6)
 
@@ -274,7 +274,7 @@ class TransientPatch:
     condition : AdhesionCondition
         The rail: μ(w_s) = μ0 C1 ((1 − A) e^(−B w_s) + A) per element (Polach's C3).
     strips, elements : int
-        Grid (default 20 × 20, from the convergence study in docs/contact.md).
+        Grid (default 20 strips × 40 elements, from the convergence study in docs/contact.md).
     reduction : float
         Factor on Kalker's c11 (1: Kalker's flexibility; Polach's (kA + kS)/2 gives the
         condition's initial slope, as the FASTSIM law of the time simulation uses).
@@ -328,10 +328,12 @@ class TransientPatch:
         per step (arrays or scalars, broadcast)."""
         w, v = np.broadcast_arrays(np.asarray(slip_velocity, float), np.asarray(speed, float))
         if self.compiled:
-            return self._native.run(self.grid, self.state, self.law.condition, w, v, h, c1)
-        return np.array(
-            [self.step(wk, vk, h, c1) for wk, vk in zip(w.tolist(), v.tolist(), strict=True)]
-        )
+            out = self._native.run(self.grid, self.state, self.law.condition, w, v, h, c1)
+        else:
+            pairs = zip(w.ravel().tolist(), v.ravel().tolist(), strict=True)
+            out = np.array([self.step(wk, vk, h, c1) for wk, vk in pairs])
+        self.force = float(out[-1]) if out.size else self.force
+        return out
 
     def steady_force(self, slip_velocity: float, speed: float, c1: float = 1.0) -> float:
         """F [N] in steady rolling: from unstrained, roll until every element has been

@@ -1,7 +1,7 @@
 """Type information of the compiled transient patch (_patch.cpp's PYBIND11_MODULE), for mypy.
 
 The extension is built by the install (setup.py) and may be absent. Keep it in step with the
-``m.def`` lines of _patch.cpp; the arguments are those of torsim/native/patch.py's ``_args``.
+``m.def`` lines of _patch.cpp (torsim/native/patch.py calls them).
 """
 
 import numpy as np

@@ -21,7 +21,7 @@ if TYPE_CHECKING:
 try:
     from torsim.native import _patch
 except ImportError:  # not built: the numpy step runs
-    _patch = None
+    _patch = None  # type: ignore[assignment]
 
 
 def available() -> bool:
@@ -29,7 +29,7 @@ def available() -> bool:
     return _patch is not None
 
 
-def _args(grid: PatchGrid, condition: AdhesionCondition) -> tuple:
+def _grid(grid: PatchGrid) -> tuple[int, np.ndarray, np.ndarray, float, float, float, bool]:
     return (
         grid.elements,
         np.ascontiguousarray(grid.element_length, dtype=float),
@@ -38,9 +38,6 @@ def _args(grid: PatchGrid, condition: AdhesionCondition) -> tuple:
         grid.flexibility,
         grid.pressure_peak,
         grid.hertzian,
-        condition.mu0,
-        condition.polach_a,
-        condition.polach_b,
     )
 
 
@@ -55,7 +52,12 @@ def step(
 ) -> float:
     """One accepted step (as ``step_numpy``), ``state`` updated in place; F [N]."""
     assert _patch is not None
-    return _patch.step(state.u, state.phase, *_args(grid, condition), slip_velocity, speed, h, c1)
+    n, length, shape, width, flex, peak, hertzian = _grid(grid)
+    c = condition
+    return _patch.step(
+        state.u, state.phase, n, length, shape, width, flex, peak, hertzian,
+        c.mu0, c.polach_a, c.polach_b, slip_velocity, speed, h, c1,
+    )  # fmt: skip
 
 
 def run(grid, state, condition, slip_velocity, speed, h: float, c1: float = 1.0) -> np.ndarray:
@@ -63,4 +65,9 @@ def run(grid, state, condition, slip_velocity, speed, h: float, c1: float = 1.0)
     assert _patch is not None
     w = np.ascontiguousarray(slip_velocity, dtype=float)
     v = np.ascontiguousarray(speed, dtype=float)
-    return _patch.run(state.u, state.phase, *_args(grid, condition), w, v, h, c1)
+    n, length, shape, width, flex, peak, hertzian = _grid(grid)
+    c = condition
+    return _patch.run(
+        state.u, state.phase, n, length, shape, width, flex, peak, hertzian,
+        c.mu0, c.polach_a, c.polach_b, w, v, h, c1,
+    )  # fmt: skip
