@@ -192,7 +192,7 @@ def test_cli_response_json_and_plot(tmp_path):
     data = json.loads(result.output)
     rows = data["rows"]
     assert {r["model"] for r in rows} == {"steady", "relaxation", "patch"}
-    assert {r["point"] for r in rows} == {"maximum", "falling"}
+    assert {r["point"] for r in rows} == {"adhesion", "patch maximum", "law maximum", "falling"}
     lag = {(r["model"], r["point"]): r for r in data["phase_at_50_8_hz"]}
     relax = lag[("relaxation", "falling")]
     sigma = data["relaxation_length_m"]

@@ -1,7 +1,7 @@
 """The creep force's frequency response of the three contact models (``torsim contact
 response --plot``): amplitude |H| and phase arg H of H = ΔF/Δw over frequency, one column per
-operating point (the steady law's adhesion maximum, its falling branch), one colour per speed,
-one line style per model (torsim/model/creep_response.py)."""
+operating point (adhesion, the patch's and the steady law's maxima, the falling branch), one
+colour per speed, one line style per model (torsim/model/creep_response.py)."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ def plot_creep_response(study: dict, path: Path, title: str = "") -> Path:
     points = list(dict.fromkeys(r["point"] for r in rows))
     speeds = list(dict.fromkeys(r["speed_kmh"] for r in rows))
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    fig, axes = plt.subplots(2, len(points), figsize=(6 * len(points), 7), squeeze=False)
+    fig, axes = plt.subplots(2, len(points), figsize=(5 * len(points), 7), squeeze=False)
     for col, point in enumerate(points):
         amp_ax, ph_ax = axes[0][col], axes[1][col]
         here = [r for r in rows if r["point"] == point]
@@ -31,7 +31,9 @@ def plot_creep_response(study: dict, path: Path, title: str = "") -> Path:
                 f = [r["freq_hz"] for r in sel]
                 amp = [r["amplitude_n_s_per_m"] / 1e3 for r in sel]
                 phase = [
-                    r["phase_deg"] if r["amplitude_n_s_per_m"] > 0.01 * largest else float("nan")
+                    r["phase_deg"] % 360.0  # 0 … 360: a falling branch's 180 ° does not wrap
+                    if r["amplitude_n_s_per_m"] > 0.01 * largest
+                    else float("nan")
                     for r in sel
                 ]
                 colour = colours[k % len(colours)]
@@ -42,11 +44,14 @@ def plot_creep_response(study: dict, path: Path, title: str = "") -> Path:
             ax.set_xscale("log")
             ax.axvline(50.8, color="0.6", lw=0.8)
             ax.grid(True, which="both", alpha=0.3)
-        amp_ax.set_title(f"{point}" + (f" — {title}" if title else ""))
+        names = {"falling": "on the falling branch", "adhesion": "in adhesion (creepage 2e-4)"}
+        amp_ax.set_title(
+            names.get(point, f"at the {point}") + (f", {title}" if title else ""), fontsize=10
+        )
         amp_ax.set_ylabel("|ΔF/Δw| [kN s/m]")
         ph_ax.set_ylabel("phase of ΔF/Δw [°]")
-        ph_ax.set_xlabel("frequency of the slip oscillation [Hz] (grey: wheelset mode 50.8 Hz)")
-        ph_ax.set_ylim(-185, 185)
-        ph_ax.set_yticks(range(-180, 181, 45))
+        ph_ax.set_xlabel("slip oscillation frequency [Hz] (grey: 50.8 Hz)")
+        ph_ax.set_ylim(-5, 365)
+        ph_ax.set_yticks(range(0, 361, 45))
     axes[0][-1].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.0), ncol=1)
     return _save(fig, path)

@@ -19,7 +19,6 @@ Re H < 0 at the wheelset mode is negative damping: it feeds the swing-up (docs/m
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -29,6 +28,7 @@ SETTLE_TRANSITS = 4  # the patch rolls this many contact lengths 2a at w0 before
 SETTLE_TIME = 0.02  # [s] and at least this long
 STEPS_PER_PERIOD = 200  # the patch's step resolves the oscillation at least this finely
 MAX_STEP = 1e-4  # [s] the time simulation's step (docs/contact.md)
+FIT_TIME = 0.1  # [s] the first harmonic is fitted over at least this long (and 4 periods)
 
 
 def steady_response(law, w0: float, speed: float, c1: float = 1.0) -> float:
@@ -61,14 +61,17 @@ def patch_response(
     speed: float,
     freq: float,
     amplitude: float,
-    periods: int = 4,
+    periods: int | None = None,
     c1: float = 1.0,
 ) -> complex:
     """H(f) [N s/m] of the transient patch at (w0, V) for a slip oscillation of ``amplitude``
     Δw [m/s] at ``freq`` [Hz]: settle, then fit the force's first harmonic over ``periods``
-    whole periods after a first one (the slip is taken at each step's midpoint, the force at
-    its end: the force of a step answers to the slip over that step)."""
+    whole periods (default: 4 and at least FIT_TIME) after a first one (the slip is taken at
+    each step's midpoint, the force at its end: the force of a step answers to the slip over
+    that step)."""
     period = 1.0 / freq
+    if periods is None:  # ≥ FIT_TIME: averages out the elements' passing ripple, aliased
+        periods = max(4, math.ceil(FIT_TIME * freq))
     steps_per_period = max(STEPS_PER_PERIOD, math.ceil(period / MAX_STEP))
     h = period / steps_per_period
     transit = 2.0 * model.grid.a / speed if speed > 0 else 0.0
@@ -85,46 +88,6 @@ def patch_response(
     return first_harmonic(t_end[tail], force[tail], omega) / amplitude
 
 
-@dataclass(frozen=True)
-class ResponseRow:
-    """H of the three models at one operating point and frequency (SI: N s/m, Hz, m/s)."""
-
-    speed_kmh: float
-    point: str  # "maximum" or "falling"
-    slip_velocity: float  # w0 [m/s]
-    freq: float  # [Hz]
-    steady: complex
-    relaxation: complex
-    patch: complex
-
-
-def response_table(
-    law, model: TransientPatch, speeds_kmh, freqs, points, sigma: float, amplitude: float
-) -> list[ResponseRow]:
-    """H of the three models for every speed [km/h], operating point (name -> w0(V) [m/s],
-    a callable of V [m/s]) and frequency [Hz]; slip oscillation Δw = ``amplitude`` [m/s]."""
-    rows = []
-    for v_kmh in speeds_kmh:
-        v = v_kmh / 3.6
-        for name, where in points.items():
-            w0 = float(where(v))
-            relax = relaxation_response(law, w0, v, freqs, sigma)
-            steady = steady_response(law, w0, v)
-            for k, f in enumerate(freqs):
-                rows.append(
-                    ResponseRow(
-                        v_kmh,
-                        name,
-                        w0,
-                        float(f),
-                        complex(steady),
-                        complex(relax[k]),
-                        patch_response(model, w0, v, float(f), amplitude),
-                    )
-                )
-    return rows
-
-
 def phase_deg(h: complex) -> float:
     """arg H [°] in (−180, 180]: 0 in phase with the slip, ±180 opposed (a falling branch)."""
     return math.degrees(math.atan2(h.imag, h.real)) if h != 0 else float("nan")
@@ -133,16 +96,35 @@ def phase_deg(h: complex) -> float:
 WHEELSET_MODE_HZ = 50.8  # the class 120 wheelset mode (docs/max_torque.md)
 DEFAULT_FREQS = (5.0, 7.0, 10.0, 14.0, 20.0, 30.0, 40.0, 50.8, 60.0, 80.0, 100.0, 140.0, 200.0)
 FALLING_FACTOR = 3.0  # the falling-branch point: this many times the maximum's slip velocity
-FLAT = 1e-3  # |H(0)| below this × F0/w0: the point is flat, a phase lag is not defined
+ADHESION_CREEPAGE = 2e-4  # [-] the adhesion-region point: all but the trailing edge adheres
+FLAT = 0.02  # |H(0)| below this × F0/w0: the point is flat, a phase lag is not defined
 
 
-def operating_points(law, speed: float) -> dict[str, float]:
-    """Slip velocities [m/s] of the two operating points at V [m/s] on the steady law's curve:
-    its adhesion maximum and the falling branch at ``FALLING_FACTOR`` times that slip."""
+def patch_maximum(model: TransientPatch, speed: float, upto: float) -> float:
+    """Slip velocity [m/s] of the patch's steady maximum at V [m/s], searched on 0 … ``upto``
+    (40 geometric points from upto/1000, then 21 between the best one's neighbours)."""
+    grid = np.geomspace(1e-3 * upto, upto, 40)
+    forces = [model.steady_force(w, speed) for w in grid]
+    k = int(np.argmax(forces))
+    fine = np.linspace(grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)], 21)
+    forces = [model.steady_force(w, speed) for w in fine]
+    return float(fine[int(np.argmax(forces))])
+
+
+def operating_points(law, model: TransientPatch, speed: float) -> dict[str, float]:
+    """Slip velocities [m/s] of the operating points at V [m/s], the same for every model:
+    the adhesion region (creepage ``ADHESION_CREEPAGE``), the patch's steady maximum, the
+    steady law's adhesion maximum, and its falling branch at ``FALLING_FACTOR`` times that
+    slip (on the falling branch of both curves)."""
     from torsim.model.contact import adhesion_maximum
 
     w_max = adhesion_maximum([(law, 1.0)], speed, refine=True)[0]
-    return {"maximum": w_max, "falling": FALLING_FACTOR * w_max}
+    return {
+        "adhesion": ADHESION_CREEPAGE * speed,
+        "patch maximum": patch_maximum(model, speed, w_max),
+        "law maximum": w_max,
+        "falling": FALLING_FACTOR * w_max,
+    }
 
 
 def patch_steady_slope(model: TransientPatch, w0: float, speed: float) -> float:
@@ -168,13 +150,13 @@ def response_study(
     freqs=DEFAULT_FREQS,
     amplitude: float = 0.005,
 ) -> dict:
-    """The frequency response of the three models at each speed [km/h] at the steady law's
-    adhesion maximum and on its falling branch, with relaxation length σ [m] and slip
-    amplitude Δw [m/s]; a dict of plain numbers (SI; H in N s/m, phases in degrees)."""
+    """The frequency response of the three models at each speed [km/h] at the operating points
+    of :func:`operating_points`, with relaxation length σ [m] and slip amplitude Δw [m/s] (at
+    most 5 % of w0); a dict of plain numbers (SI; H in N s/m, phases in degrees)."""
     rows, table = [], []
     for v_kmh in speeds_kmh:
         v = v_kmh / 3.6
-        for name, w0 in operating_points(law, v).items():
+        for name, w0 in operating_points(law, model, v).items():
             secant = law.force(w0, v) / w0
             quasi = {"steady": steady_response(law, w0, v), "patch": 0.0}
             quasi["relaxation"] = quasi["steady"]
@@ -185,7 +167,7 @@ def response_study(
                 hs = {
                     "steady": complex(quasi["steady"]),
                     "relaxation": complex(relax[k]),
-                    "patch": patch_response(model, w0, v, f, amplitude),
+                    "patch": patch_response(model, w0, v, f, min(amplitude, 0.05 * w0)),
                 }
                 for m, h in hs.items():
                     row = {
