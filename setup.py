@@ -1,9 +1,9 @@
-"""The optional compiled coupling (torsim/native/_coupling.cpp) and transient patch
-(torsim/native/_patch.cpp), built by the ordinary install.
+"""The optional compiled coupling (torsim/run/native/_coupling.cpp) and transient patch step
+(torsim/model/contact/_patch.cpp), built by the ordinary install.
 
 Everything else is declared in pyproject.toml. The extension is optional: where it cannot be
 built (no C++ compiler, no Python headers), the install warns and goes on, and torsim runs its
-Python coupling (torsim/native/__init__.py says so once per process). pybind11 (>= 2.10, < 3:
+Python coupling (torsim/run/native/__init__.py says so once per process). pybind11 (>= 2.10, < 3:
 the versions that hand Exudyn the compiled function itself, see docs/performance.md) is a build
 requirement in pyproject.toml's [build-system].
 """
@@ -55,19 +55,19 @@ ext_modules = []
 if Pybind11Extension is not None:
     ext_modules.append(
         Pybind11Extension(
-            "torsim.native._coupling",
-            ["torsim/native/_coupling.cpp"],
+            "torsim.run.native._coupling",
+            ["torsim/run/native/_coupling.cpp"],
             cxx_std=17,
             # the Python coupling's floating-point operations exactly: no fused multiply-add,
             # no value-changing optimisation (bit-identical results, tests/test_native.py)
             extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math"],
         )
     )
-    # the transient patch's step (torsim/model/transient_patch.py; optional like the coupling)
+    # the transient patch's step (torsim/model/contact/transient_patch.py; optional as well)
     ext_modules.append(
         Pybind11Extension(
-            "torsim.native._patch",
-            ["torsim/native/_patch.cpp"],
+            "torsim.model.contact._patch",
+            ["torsim/model/contact/_patch.cpp"],
             cxx_std=17,
             extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math"],
         )

@@ -24,24 +24,24 @@ from pathlib import Path
 import numpy as np
 
 from tests.patch_reference import ReferencePatch
-from torsim.model.contact import (
+from torsim.analysis.response_plots import plot_creep_response
+from torsim.analysis.stability import relaxation_length
+from torsim.config.parameters import load_vehicle
+from torsim.model.contact.creep_laws import initial_reduction
+from torsim.model.contact.creep_response import (
+    patch_response,
+    patch_steady_slope,
+    relaxation_response,
+    response_study,
+)
+from torsim.model.contact.patch import (
     AdhesionCondition,
     PolachLaw,
     contact_patch,
     fastsim_force,
     resolve_condition,
 )
-from torsim.model.creep_laws import initial_reduction
-from torsim.model.creep_response import (
-    patch_response,
-    patch_steady_slope,
-    relaxation_response,
-    response_study,
-)
-from torsim.model.parameters import load_vehicle
-from torsim.model.transient_patch import TransientPatch, low_frequency_relaxation_length
-from torsim.response_plots import plot_creep_response
-from torsim.stability import relaxation_length
+from torsim.model.contact.transient_patch import TransientPatch, low_frequency_relaxation_length
 
 ROOT = Path(__file__).parent.parent
 FIGURE = ROOT / "docs" / "figures" / "creep_force_response.png"

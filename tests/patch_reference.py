@@ -1,6 +1,6 @@
 """An independent transient patch for the tests: plain Python, one material point at a time.
 
-Written apart from torsim/model/transient_patch.py (and _patch.cpp) from the same physics
+Written apart from torsim/model/contact/transient_patch.py (and _patch.cpp) from the same physics
 (docs/contact.md, "The transient patch"), but with other bookkeeping and other numerics:
 
 * each material point is named by an integer k and located by the rolled distance s: it sits

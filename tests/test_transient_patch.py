@@ -1,4 +1,4 @@
-"""The transient patch (model/transient_patch.py) against closed forms and independent code:
+"""The transient patch (model/contact/transient_patch.py) against closed forms and independent code:
 steady rolling is FASTSIM, a slow small slip oscillation is a first-order lag with the patch's
 own relaxation length, the grid converges, an independent plain-Python patch agrees on a slip
 step and a 50 Hz oscillation, and the compiled step is the numpy step."""
@@ -12,16 +12,16 @@ import math
 import numpy as np
 import pytest
 
-from torsim.model.contact import (
+from torsim.model.contact import compiled_patch as native_patch
+from torsim.model.contact.creep_response import patch_response, relaxation_response
+from torsim.model.contact.patch import (
     AdhesionCondition,
     PolachLaw,
     contact_patch,
     fastsim_force,
     load_condition,
 )
-from torsim.model.creep_response import patch_response, relaxation_response
-from torsim.model.transient_patch import TransientPatch, low_frequency_relaxation_length
-from torsim.native import patch as native_patch
+from torsim.model.contact.transient_patch import TransientPatch, low_frequency_relaxation_length
 
 from .inprocess import assert_clean_error, invoke
 from .patch_reference import ReferencePatch

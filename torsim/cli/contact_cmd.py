@@ -42,9 +42,9 @@ def curves(
     from rich.console import Console
     from rich.table import Table
 
-    from torsim.model.contact import adhesion_curve, contact_patch, resolve_condition
-    from torsim.model.laws import contact_law_names, make_contact_law
-    from torsim.model.parameters import load_vehicle
+    from torsim.config.parameters import load_vehicle
+    from torsim.model.contact.laws import contact_law_names, make_contact_law
+    from torsim.model.contact.patch import adhesion_curve, contact_patch, resolve_condition
 
     plot, csv = image_file(plot, "--plot"), output_file(csv, "--csv")
     kmh = parse_floats(speeds, "--speeds", 0.0, 600.0, "km/h")
@@ -64,7 +64,7 @@ def curves(
     built = {name: make_contact_law(name, patch, cond, veh.contact) for name in laws}
     result = [adhesion_curve(built[name], name, v, grid) for name in laws for v in kmh]
     if plot is not None:
-        from torsim.plots import plot_adhesion_curves
+        from torsim.analysis.plots import plot_adhesion_curves
 
         plot_adhesion_curves(result, plot, title=f"condition '{cond.name}'")
     if csv is not None:
@@ -136,12 +136,12 @@ def response(
     from rich.console import Console
     from rich.table import Table
 
-    from torsim.model.contact import PolachLaw, contact_patch, resolve_condition
-    from torsim.model.creep_laws import initial_reduction
-    from torsim.model.creep_response import response_study
-    from torsim.model.parameters import load_vehicle
-    from torsim.model.transient_patch import TransientPatch
-    from torsim.stability import relaxation_length
+    from torsim.analysis.stability import relaxation_length
+    from torsim.config.parameters import load_vehicle
+    from torsim.model.contact.creep_laws import initial_reduction
+    from torsim.model.contact.creep_response import response_study
+    from torsim.model.contact.patch import PolachLaw, contact_patch, resolve_condition
+    from torsim.model.contact.transient_patch import TransientPatch
 
     plot = image_file(plot, "--plot")
     kmh = parse_floats(speeds, "--speeds", 0.0, 600.0, "km/h", low_open=True)
@@ -159,7 +159,7 @@ def response(
     study = response_study(law, model, sigma, kmh, hz, amplitude)
     study["condition"] = cond.__dict__
     if plot is not None:
-        from torsim.response_plots import plot_creep_response
+        from torsim.analysis.response_plots import plot_creep_response
 
         plot_creep_response(study, plot, title=f"condition '{cond.name}'")
     if as_json:
