@@ -63,15 +63,8 @@ if Pybind11Extension is not None:
             extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math"],
         )
     )
-    # the transient patch's step (torsim/model/contact/transient_patch.py; optional as well)
-    ext_modules.append(
-        Pybind11Extension(
-            "torsim.model.contact._patch",
-            ["torsim/model/contact/_patch.cpp"],
-            cxx_std=17,
-            extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math"],
-        )
-    )
+    patch_step = ["torsim/model/contact/_patch.cpp"]  # the transient patch (optional as well)
+    ext_modules.append(Pybind11Extension("torsim.model.contact._patch", patch_step, cxx_std=17))
 else:
     print("WARNING: pybind11 is not installed; torsim's compiled coupling is not built.")
 

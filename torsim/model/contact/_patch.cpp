@@ -117,15 +117,6 @@ Grid make_grid(Arr& u, Arr& phase, int elements, const Arr& element_length,
                 strip_width, flexibility, pressure_peak, hertzian, mu0, a_inf, b};
 }
 
-double py_step(Arr u, Arr phase, int elements, Arr element_length, Arr edge_shape,
-               double strip_width, double flexibility, double pressure_peak, bool hertzian,
-               double mu0, double a_inf, double b, double w, double speed, double h, double c1) {
-    Grid G = make_grid(u, phase, elements, element_length, edge_shape, strip_width, flexibility,
-                       pressure_peak, hertzian, mu0, a_inf, b);
-    std::vector<double> buf(elements + 1);
-    return step(G, u.mutable_data(), phase.mutable_data(), w, speed, h, c1, buf);
-}
-
 Arr py_run(Arr u, Arr phase, int elements, Arr element_length, Arr edge_shape,
            double strip_width, double flexibility, double pressure_peak, bool hertzian,
            double mu0, double a_inf, double b, Arr w, Arr speed, double h, double c1) {
@@ -148,6 +139,5 @@ Arr py_run(Arr u, Arr phase, int elements, Arr element_length, Arr edge_shape,
 
 PYBIND11_MODULE(_patch, m) {
     m.doc() = "torsim's transient contact patch: the accepted-step update (transient_patch.py)";
-    m.def("step", &py_step, "one accepted step; u and phase updated in place; F [N]");
     m.def("run", &py_run, "steps over histories of w and V; forces [N] after each step");
 }

@@ -6,25 +6,6 @@ The extension is built by the install (setup.py) and may be absent. Keep it in s
 
 import numpy as np
 
-def step(
-    u: np.ndarray,
-    phase: np.ndarray,
-    elements: int,
-    element_length: np.ndarray,
-    edge_shape: np.ndarray,
-    strip_width: float,
-    flexibility: float,
-    pressure_peak: float,
-    hertzian: bool,
-    mu0: float,
-    a_inf: float,
-    b: float,
-    w: float,
-    speed: float,
-    h: float,
-    c1: float,
-    /,
-) -> float: ...
 def run(
     u: np.ndarray,
     phase: np.ndarray,

@@ -51,13 +51,8 @@ def step(
     c1: float = 1.0,
 ) -> float:
     """One accepted step (as ``step_numpy``), ``state`` updated in place; F [N]."""
-    assert _patch is not None
-    n, length, shape, width, flex, peak, hertzian = _grid(grid)
-    c = condition
-    return _patch.step(
-        state.u, state.phase, n, length, shape, width, flex, peak, hertzian,
-        c.mu0, c.polach_a, c.polach_b, slip_velocity, speed, h, c1,
-    )  # fmt: skip
+    one = np.array([slip_velocity], dtype=float)
+    return float(run(grid, state, condition, one, np.array([speed], dtype=float), h, c1)[0])
 
 
 def run(grid, state, condition, slip_velocity, speed, h: float, c1: float = 1.0) -> np.ndarray:
