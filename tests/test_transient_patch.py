@@ -207,7 +207,18 @@ def test_cli_response_json_and_plot(tmp_path):
         (["--freqs", "0,50"], ["--freqs", "Hz"]),
         (["--speeds", "-5"], ["--speeds", "km/h"]),
         (["--amplitude", "nan"], ["--amplitude", "m/s"]),
+        (["--strips", "0"], ["--strips"]),
     ],
 )
 def test_cli_response_bad_input(args, needles):
     assert_clean_error(invoke("contact", "response", *args), *needles)
+
+
+def test_cli_response_table_names_the_units():
+    result = invoke(
+        "contact", "response", "--speeds", "40", "--freqs", "50.8", "--strips", "6",
+        "--elements", "8",
+    )  # fmt: skip
+    assert result.exit_code == 0, result.output
+    for needle in ("50.8 Hz", "kN", "Re H", "lag", "falling", "patch"):
+        assert needle in result.output

@@ -166,19 +166,12 @@ def response(
         print_json(study)
         return
     table = Table(title=f"Creep force at 50.8 Hz (wheelset mode), condition '{cond.name}'")
-    for col in (
-        "V \\[km/h]",
-        "point",
-        "w0 \\[m/s]",
-        "model",
-        "|H| \\[kN s/m]",
-        "Re H \\[kN s/m]",
-        "phase \\[°]",
-        "lag \\[°]",
-    ):
+    for col in ("V \\[km/h]", "point", "w0 \\[m/s]", "model"):
+        table.add_column(col, justify="right", no_wrap=col in ("point", "model"))
+    for col in ("|H| \\[kN s/m]", "Re H \\[kN s/m]", "phase \\[°]", "lag \\[°]"):
         table.add_column(col, justify="right")
     for r in study["phase_at_50_8_hz"]:
-        lag = "—" if r["lag_deg"] is None else f"{r['lag_deg']:.1f}"
+        lag = "—" if r["lag_deg"] is None else f"{r['lag_deg'] + 0.0:.1f}"  # no "-0.0"
         table.add_row(
             f"{r['speed_kmh']:g}",
             r["point"],
