@@ -222,3 +222,14 @@ def test_cli_response_table_names_the_units():
     assert result.exit_code == 0, result.output
     for needle in ("50.8 Hz", "kN", "Re H", "lag", "falling", "patch"):
         assert needle in result.output
+
+
+def test_braking_is_traction_mirrored(patch, article):
+    """The patch is odd in the slip: a step history and its negative give opposite forces."""
+    model = TransientPatch(patch, article, strips=10, elements=20)
+    w = np.where(np.arange(120) < 40, 0.02, 0.6)
+    ahead = model.run(w, V20, 1e-4)
+    model.reset()
+    assert np.allclose(model.run(-w, V20, 1e-4), -ahead, rtol=1e-12, atol=1e-9)
+    with pytest.raises(ValueError, match="speed > 0"):
+        model.steady_force(0.1, 0.0)

@@ -339,6 +339,8 @@ class TransientPatch:
         """F [N] in steady rolling: from unstrained, roll until every element has been
         renewed, in steps of one element length of the middle strip (elements at FASTSIM's
         centres there)."""
+        if not speed > 0.0:
+            raise ValueError(f"steady rolling needs a speed > 0 m/s, got {speed}")
         self.reset()
         h = float(np.max(self.grid.element_length)) / speed
         steps = 2 * (self.grid.elements + 2)
