@@ -172,6 +172,10 @@ OPTION_CASES = {
     "negative speed": (["contact", "curves", "--speeds", "-5"], ["--speeds", ">= 0", "km/h"]),
     "no law": (["contact", "curves", "--law", ","], ["--law", "polach"]),
     "nan max slip": (["contact", "curves", "--max-slip", "nan"], ["--max-slip", "m/s"]),
+    "zero response frequency": (["contact", "response", "--freqs", "0,50"], ["--freqs", "Hz"]),
+    "negative response speed": (["contact", "response", "--speeds", "-5"], ["--speeds", "km/h"]),
+    "nan slip amplitude": (["contact", "response", "--amplitude", "nan"], ["--amplitude", "m/s"]),
+    "no patch strips": (["contact", "response", "--strips", "0"], ["--strips"]),
     "negative targets": (
         ["identify", "--targets", "-21,50.76,181.77,238.28,307.24"],
         ["--targets", "> 0", "Hz", "-21"],

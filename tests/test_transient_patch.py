@@ -23,7 +23,7 @@ from torsim.model.contact.patch import (
 )
 from torsim.model.contact.transient_patch import TransientPatch, low_frequency_relaxation_length
 
-from .inprocess import assert_clean_error, invoke
+from .inprocess import invoke
 from .patch_reference import ReferencePatch
 
 CONSTANT = AdhesionCondition("constant", mu0=0.36, k_a=1.0, k_s=1.0, polach_a=1.0, polach_b=0.0)
@@ -199,19 +199,6 @@ def test_cli_response_json_and_plot(tmp_path):
     expected = math.degrees(math.atan(2 * math.pi * 50.8 * sigma / (20 / 3.6)))
     assert relax["lag_deg"] == pytest.approx(expected, abs=0.1)
     assert png.stat().st_size > 10_000
-
-
-@pytest.mark.parametrize(
-    "args, needles",
-    [
-        (["--freqs", "0,50"], ["--freqs", "Hz"]),
-        (["--speeds", "-5"], ["--speeds", "km/h"]),
-        (["--amplitude", "nan"], ["--amplitude", "m/s"]),
-        (["--strips", "0"], ["--strips"]),
-    ],
-)
-def test_cli_response_bad_input(args, needles):
-    assert_clean_error(invoke("contact", "response", *args), *needles)
 
 
 def test_cli_response_table_names_the_units():
