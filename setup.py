@@ -1,4 +1,5 @@
-"""The optional compiled coupling (torsim/run/native/_coupling.cpp), built by the ordinary install.
+"""The optional compiled coupling (torsim/run/native/_coupling.cpp) and transient patch step
+(torsim/model/contact/_patch.cpp), built by the ordinary install.
 
 Everything else is declared in pyproject.toml. The extension is optional: where it cannot be
 built (no C++ compiler, no Python headers), the install warns and goes on, and torsim runs its
@@ -62,6 +63,8 @@ if Pybind11Extension is not None:
             extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math"],
         )
     )
+    patch_step = ["torsim/model/contact/_patch.cpp"]  # the transient patch (optional as well)
+    ext_modules.append(Pybind11Extension("torsim.model.contact._patch", patch_step, cxx_std=17))
 else:
     print("WARNING: pybind11 is not installed; torsim's compiled coupling is not built.")
 
