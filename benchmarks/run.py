@@ -1,4 +1,4 @@
-"""torsim benchmarks B1–B7 and B9 (run on demand, not part of the test suite).
+"""torsim benchmarks B1–B7, B9 and B10 (run on demand, not part of the test suite).
 
     .venv/bin/pip install -e ".[bench,dask]" && .venv/bin/python -m benchmarks.run
     .venv/bin/python -m benchmarks.run --only B2,B3 [--baseline COMMIT|none]
@@ -30,7 +30,12 @@ B7  the whole locomotive: the acceleration scenario, 20 s, on br120_loco (four w
     other sessions on a shared machine);
 
 B9  a 20 s acceleration run with the control in the loop as an FMU against the native one, in
-    the same run, interleaved (benchmarks/fmu_loop.py; target ≤ 1.5×).
+    the same run, interleaved (benchmarks/fmu_loop.py; target ≤ 1.5×);
+B10 the shipped max_torque test-ride programme on br120_loco and br120, 4 rides per contact
+    model, whole ``torsim study max-torque`` on 2 workers: seconds of run time per simulated
+    second per worker, rides per hour, the extrapolation to 1000 rides per model; against its
+    own baseline commit (``--b10-baseline``, default 90a31d7), and a profile of the costliest
+    wet ride beside B7's case (benchmarks/b10_programme.py; target ≤ 0.29 s/s, issue 35).
 
 Timings are medians, ratios are taken within the same run. Results are printed as a table and
 written to benchmarks/results/<date>.json (``--only``: <date>-B2-B3.json) with a description of
@@ -58,7 +63,7 @@ from pathlib import Path
 import exudyn
 
 import torsim
-from benchmarks import fmu_loop
+from benchmarks import b10_programme, fmu_loop
 from benchmarks.trees import AccelerationRunner, Tree, baseline_tree, current_tree
 from torsim.campaigns.spec import load_campaign
 from torsim.model.contact import PolachLaw, contact_patch, load_condition
@@ -67,7 +72,7 @@ from torsim.scenario import load_scenario
 from torsim.simulation import Simulation
 
 RESULTS = Path(__file__).parent / "results"
-ALL = ("B1", "B2", "B3", "B4", "B5", "B6", "B7", "B9")
+ALL = ("B1", "B2", "B3", "B4", "B5", "B6", "B7", "B9", "B10")
 BASELINE = "4661e9d"  # main before issue 25 (the compiled coupling)
 
 
@@ -555,6 +560,11 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
         help=f"commit whose B1 and B6 are measured in the same run (default {BASELINE}; "
         "'none': skip)",
     )
+    parser.add_argument(
+        "--b10-baseline",
+        default=b10_programme.BASELINE,
+        help=f"B10's baseline commit (default {b10_programme.BASELINE}; 'none': skip)",
+    )
     args = parser.parse_args(argv)
     names = [n.strip().upper() for n in [*args.names, *args.only.split(",")] if n.strip()]
     unknown = sorted(set(names) - set(ALL))
@@ -586,6 +596,8 @@ def main(argv: list[str] | None = None) -> None:
                 results["B2"] = b2(results.get("B1"))
             elif name == "B6":
                 results["B6"] = b6(trees)
+            elif name == "B10":
+                results["B10"] = b10_programme.b10(args.b10_baseline)
             else:
                 results[name] = {"B3": b3, "B4": b4, "B5": b5, "B7": b7, "B9": fmu_loop.b9}[name]()
             print(name, json.dumps(results[name]), flush=True)
@@ -731,6 +743,8 @@ def _rows(r: dict, trees: list[Tree]) -> list[tuple[str, str, str]]:
             )
     if "B9" in r:
         rows += fmu_loop.rows(r["B9"])
+    if "B10" in r:
+        rows += b10_programme.rows(r["B10"])
     return rows
 
 
