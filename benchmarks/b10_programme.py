@@ -109,14 +109,9 @@ def ensure_compiled(tree: Tree) -> str:
                 check=True,
                 capture_output=True,
             )
-    return subprocess.run(
-        [sys.executable, "-c", "import torsim.native as n; print(n.status())"],
-        env=tree.env(),
-        cwd=tree.root,
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout.strip()
+    probe = [sys.executable, "-c", "import torsim.native as n; print(n.status())"]
+    where = {"env": tree.env(), "cwd": tree.root, "check": True}
+    return subprocess.run(probe, capture_output=True, text=True, **where).stdout.strip()
 
 
 def programme_file(tree: Tree, vehicle: str, folder: Path) -> Path:
@@ -624,7 +619,7 @@ def b10(
         if with_profile and "br120_loco" in vehicles:
             out["profile"] = profile(out, trees[0])
         out["load_average"].append(list(_load()))
-    return out
+    return _without_paths(out)
 
 
 def rows(r: dict) -> list[tuple[str, str, str]]:
@@ -727,8 +722,23 @@ def main(argv: list[str] | None = None) -> None:
 def _write(results: dict) -> Path:
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / f"{datetime.now(UTC):%Y-%m-%d}-B10.json"
-    path.write_text(json.dumps(results, indent=2))
+    path.write_text(json.dumps(_without_paths(results), indent=2))
     return path
+
+
+def _without_paths(value, key: str = ""):
+    """``value`` with this machine's paths cut to what names the file: a programme copy
+    (``programme``) and each tree's torsim/__init__.py (``torsim_file``, checked in-process
+    to lie in the tree's root)."""
+    if key == "torsim_file" and isinstance(value, dict):
+        return {k: "/".join(Path(v).parts[-2:]) for k, v in value.items()}
+    if key == "programme" and isinstance(value, str):
+        return Path(value).name
+    if isinstance(value, dict):
+        return {k: _without_paths(v, k) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_without_paths(v) for v in value]
+    return value
 
 
 def _load() -> tuple[float, float, float]:
