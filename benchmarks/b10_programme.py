@@ -50,6 +50,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import zipfile
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -70,9 +71,10 @@ def ensure_compiled(tree: Tree) -> str:
     """The tree's compiled coupling, built if missing (a baseline worktree is a bare checkout:
     without it the baseline would run the Python coupling). Where the extension's sources and
     setup.py are the same as this checkout's, this checkout's build is copied (the same
-    compiler and flags: the same binary); else it is built in place with pybind11 < 3 (the
-    build requirement, pyproject.toml) installed into a temporary folder. Returns the tree's
-    ``torsim.native.status()`` as its processes see it."""
+    compiler and flags: the same binary); else ``pip wheel`` builds the tree (its own build
+    requirements, pyproject.toml, in pip's isolated build environment) and the extension is
+    taken from the wheel. Returns the tree's ``torsim.native.status()`` as its processes see
+    it."""
     native = tree.root / "torsim" / "native"
     if not list(native.glob("_coupling*.so")):
         ours = CURRENT_ROOT / "torsim" / "native"
@@ -85,30 +87,15 @@ def ensure_compiled(tree: Tree) -> str:
         built = list(ours.glob("_coupling*.so"))
         if same and built:
             shutil.copy2(built[0], native / built[0].name)
-        else:
-            folder = Path(tempfile.mkdtemp(prefix="torsim-pybind11-"))
-            subprocess.run(
-                [
-                    sys.executable,
-                    "-m",
-                    "pip",
-                    "install",
-                    "-q",
-                    "--target",
-                    str(folder),
-                    "pybind11>=2.10,<3",
-                ],
-                check=True,
-            )
-            env = tree.env()
-            env["PYTHONPATH"] = os.pathsep.join([str(folder), env["PYTHONPATH"]])
-            subprocess.run(
-                [sys.executable, "setup.py", "-q", "build_ext", "--inplace"],
-                env=env,
-                cwd=tree.root,
-                check=True,
-                capture_output=True,
-            )
+        else:  # pip builds a wheel with the tree's own build requirements, isolated
+            folder = Path(tempfile.mkdtemp(prefix="torsim-wheel-"))
+            build = [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(folder)]
+            subprocess.run([*build, str(tree.root)], check=True, capture_output=True)
+            with zipfile.ZipFile(next(folder.glob("*.whl"))) as wheel:
+                for name in wheel.namelist():
+                    if name.startswith("torsim/native/_coupling") and name.endswith(".so"):
+                        (native / Path(name).name).write_bytes(wheel.read(name))
+            shutil.rmtree(folder, ignore_errors=True)
     probe = [sys.executable, "-c", "import torsim.native as n; print(n.status())"]
     where = {"env": tree.env(), "cwd": tree.root, "check": True}
     return subprocess.run(probe, capture_output=True, text=True, **where).stdout.strip()
