@@ -305,16 +305,19 @@ def programme(trees: list[Tree], vehicles=VEHICLES, rides=RIDES, workers=WORKERS
 
 
 @contextlib.contextmanager
-def solver_counters():
+def solver_counters(newton: dict | None = None):
     """Exudyn's solver statistics of every solve inside: ``exudyn.SolveDynamic`` wrapped so
-    that it keeps its timers on (``displayComputationTime``) and hands back the solver that
-    it stores in ``mbs.sys['dynamicSolver']``."""
+    that it keeps its timers on (``show.computationTime``) and hands back the solver that it
+    stores in ``mbs.sys['dynamicSolver']``; ``newton``: settings of
+    ``timeIntegration.newton`` to try instead of torsim's (an experiment, not torsim's run)."""
     import exudyn
 
     original, solves = exudyn.SolveDynamic, []
 
     def counted(mbs, settings, *args, **kwargs):
         settings.show.computationTime = True
+        for key, value in (newton or {}).items():
+            setattr(settings.timeIntegration.newton, key, value)
         try:
             return original(mbs, settings, *args, **kwargs)
         finally:
@@ -455,8 +458,10 @@ def _profiled(vehicle, scenario) -> dict:
     }
 
 
-def profile_ride(label: str, vehicle, scenario, with_cprofile: bool = True) -> dict:
-    with solver_counters() as solves:
+def profile_ride(
+    label: str, vehicle, scenario, with_cprofile: bool = True, newton: dict | None = None
+) -> dict:
+    with solver_counters(newton) as solves:
         run = _worker_run(vehicle, scenario)
     out = {"case": label, **run, **solves[-1]}
     c, steps = out["counters"], max(out["counters"]["currentStepIndex"], 1)
@@ -478,6 +483,51 @@ def profile_ride(label: str, vehicle, scenario, with_cprofile: bool = True) -> d
     if with_cprofile:
         out["profile"] = _profiled(vehicle, scenario)
     return out
+
+
+# Jacobian policies to try on one ride (remedy "fewer Jacobian renewals"): torsim renews the
+# Jacobian after one modified-Newton iteration that does not contract (solver_settings)
+NEWTON_POLICIES = {
+    "torsim (renew after 1 failing iteration)": {},
+    "renew after 2": {"maxModifiedNewtonIterations": 2},
+    "renew after 3": {"maxModifiedNewtonIterations": 3},
+}
+
+
+def jacobian_policies(vehicle, scenario) -> dict:
+    """The ride under each of NEWTON_POLICIES: counters, CPU, and how far its results move
+    (peak axle torque, controller switches, the events' largest total torque)."""
+    out = {}
+    for name, newton in NEWTON_POLICIES.items():
+        print(f"B10 Jacobian policy: {name} …", flush=True)
+        with solver_counters(newton) as solves:
+            import torsim
+
+            cpu = time.process_time()
+            result = torsim.Simulation(vehicle, scenario).run()
+            cpu = time.process_time() - cpu
+            events = torsim.torsional_events(result)
+        summary, c = result.summary(), solves[-1]["counters"]
+        out[name] = {
+            "run_cpu_s": cpu,
+            "newton_per_step": c["newtonStepsCount"] / c["currentStepIndex"],
+            "jacobians_per_step": c["newtonJacobiCount"] / c["currentStepIndex"],
+            "step_reductions": result.metadata["solver"]["step_reductions"],
+            "axle_torque_peak_nm": summary["axle_torque_peak_nm"],
+            "controller_switches": summary["controller_switches"],
+            "events": len(events),
+        }
+    return out
+
+
+def jacobian_experiment(rides=(("steady", 1), ("transient", 1))) -> dict:
+    """``jacobian_policies`` on br120_loco's programme rides ``rides`` (model, ride): the steady
+    20 km/h ride renews its Jacobian most often (0.52 a step, 2026-12-22)."""
+    programme_path = programme_file(current_tree(), "br120_loco", Path(tempfile.mkdtemp()))
+    return {
+        f"{model} ride {ride}": jacobian_policies(*_case("", str(programme_path), model, ride))
+        for model, ride in rides
+    }
 
 
 # what the command's process and a worker import for a ride (the worker: only _warm_up's part,
@@ -686,6 +736,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--vehicles", default=",".join(VEHICLES))
     parser.add_argument("--repeats", type=int, default=1, help="commands per vehicle and tree")
     parser.add_argument("--no-profile", action="store_true", help="skip the profile")
+    parser.add_argument(
+        "--jacobian-policies",
+        action="store_true",
+        help="also: br120_loco's 20 km/h rides under other Jacobian-renewal settings",
+    )
     args = parser.parse_args(argv)
     if args.rides < 1 or args.repeats < 1:
         parser.error("--rides and --repeats must be at least 1")
@@ -700,6 +755,8 @@ def main(argv: list[str] | None = None) -> None:
     results["B10"] = b10(
         args.baseline, args.rides, vehicles, args.repeats, not args.no_profile, keep
     )
+    if args.jacobian_policies:
+        results["B10"]["jacobian_policies"] = jacobian_experiment()
     path = _write(results)
     for row in rows(results["B10"]):
         print(f"{row[0]:44s} {row[1]:>16s}   {row[2]}")
