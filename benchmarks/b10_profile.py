@@ -248,6 +248,37 @@ def jacobian_policies(vehicle, scenario) -> dict:
     return out
 
 
+# output steps to try on one ride (remedy "the collected output"): the wet_ride scenario's is
+# 2e-4 s; Exudyn's solve is the same, what is written, collected and analysed is not
+OUTPUT_STEPS = (2e-4, 5e-4, 1e-3)
+
+
+def output_steps(vehicle, scenario) -> dict:
+    """The ride at each of OUTPUT_STEPS: CPU of the run and of the events analysis, and how
+    far the events move (largest |M_t| and largest dynamic swing over the events [Nm])."""
+    import torsim
+
+    out = {}
+    for step in OUTPUT_STEPS:
+        print(f"B10 output step {step:g} s …", flush=True)
+        sc = torsim.Scenario.model_validate({**scenario.model_dump(), "output_step": step})
+        cpu0 = time.process_time()
+        result = torsim.Simulation(vehicle, sc).run()
+        cpu1 = time.process_time()
+        events = torsim.torsional_events(result)
+        cpu2 = time.process_time()
+        out[f"{step:g}"] = {
+            "run_cpu_s": cpu1 - cpu0,
+            "analysis_cpu_s": cpu2 - cpu1,
+            "events": len(events),
+            "largest_abs_mt_nm": max((e.mt_abs_max for e in events), default=None),
+            "largest_dynamic_mt_nm": max((e.mt_dynamic for e in events), default=None),
+        }
+    return out
+
+
+# what the command's process and a worker import for a ride (the worker: only _warm_up's part,
+# forked from the command's process), each with what it imports first itself [s]
 START_UP_MODULES = (
     "numpy",
     "pandas",

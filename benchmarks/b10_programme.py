@@ -25,8 +25,8 @@ The profile (benchmarks/b10_profile.py; this checkout, in this process): every b
 of the programme once more with Exudyn's solver counters and timers, the costliest per
 simulated second (CPU: the workers' wall clocks measure the machine's other load) under
 cProfile, beside the same ride without water and B7's case, the 20 s acceleration run of
-br120_loco; the start-up of a worker (``python -X importtime``). ``--jacobian-policies``: the
-20 km/h rides under other Jacobian-renewal settings (an experiment for a remedy).
+br120_loco; the start-up of a worker (``python -X importtime``). ``--experiments``: the 20 km/h
+rides under other Jacobian-renewal settings and output steps (two remedies tried).
 
 Results go to benchmarks/results/<date>-B10.json and are printed as a table.
 """
@@ -50,7 +50,7 @@ import zipfile
 from datetime import UTC, datetime
 from pathlib import Path
 
-from benchmarks.b10_profile import jacobian_policies, profile, ride_case
+from benchmarks.b10_profile import jacobian_policies, output_steps, profile, ride_case
 from benchmarks.trees import CURRENT_ROOT, Tree, baseline_tree, current_tree
 
 RESULTS = Path(__file__).parent / "results"
@@ -298,19 +298,18 @@ def programme(trees: list[Tree], vehicles=VEHICLES, rides=RIDES, workers=WORKERS
     return out
 
 
-def jacobian_experiment(rides=(("steady", 1), ("transient", 1))) -> dict:
-    """``jacobian_policies`` on br120_loco's programme rides ``rides`` (model, ride): the steady
-    20 km/h ride renews its Jacobian most often (0.52 a step, 2026-12-22)."""
+def experiments(rides=(("steady", 1), ("transient", 1))) -> dict:
+    """Two remedies tried on br120_loco's programme rides ``rides`` (model, ride; the steady
+    20 km/h ride renews its Jacobian most often, 0.52 a step, 2026-12-22): other Jacobian
+    renewal settings (``jacobian_policies``) and coarser output (``output_steps``, the first
+    ride only)."""
     programme_path = programme_file(current_tree(), "br120_loco", Path(tempfile.mkdtemp()))
+    cases = {f"{m} ride {r}": ride_case("", str(programme_path), m, r) for m, r in rides}
+    first = next(iter(cases))
     return {
-        f"{model} ride {ride}": jacobian_policies(*ride_case("", str(programme_path), model, ride))
-        for model, ride in rides
+        "jacobian_policies": {name: jacobian_policies(*case) for name, case in cases.items()},
+        "output_steps": {first: output_steps(*cases[first])},
     }
-
-
-# what the command's process and a worker import for a ride (the worker: only _warm_up's part,
-# forked from the command's process), each with what it imports first itself [s]
-# ------------------------------------------------------------------ B10 as a whole, the table
 
 
 def b10(
@@ -417,9 +416,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=1, help="commands per vehicle and tree")
     parser.add_argument("--no-profile", action="store_true", help="skip the profile")
     parser.add_argument(
-        "--jacobian-policies",
+        "--experiments",
         action="store_true",
-        help="also: br120_loco's 20 km/h rides under other Jacobian-renewal settings",
+        help="also: br120_loco's 20 km/h rides under other Jacobian-renewal settings and "
+        "output steps",
     )
     args = parser.parse_args(argv)
     if args.rides < 1 or args.repeats < 1:
@@ -435,8 +435,8 @@ def main(argv: list[str] | None = None) -> None:
     results["B10"] = b10(
         args.baseline, args.rides, vehicles, args.repeats, not args.no_profile, keep
     )
-    if args.jacobian_policies:
-        results["B10"]["jacobian_policies"] = jacobian_experiment()
+    if args.experiments:
+        results["B10"]["experiments"] = experiments()
     path = _write(results)
     for row in rows(results["B10"]):
         print(f"{row[0]:44s} {row[1]:>16s}   {row[2]}")
