@@ -283,8 +283,14 @@ def test_simulation_is_build_solve_collect_in_short_functions():
     assert {"_build", "_solve", "_collect"} <= calls
 
 
-# the contact kernel's files (issue 31's kernel part rewrites them): not held to the limit yet
-LONG_FUNCTIONS_KERNEL = ("run/coupling.py", "run/native/coupling.py", "analysis/stability.py")
+# The two functions over the limit, by name: coupling_functions builds the per-step user
+# functions (called ~10^5 times a run) as closures over one scope, so that the hot loops read
+# locals, not attributes — split, they would pay that per call; native/coupling's __init__
+# binds the compiled coupling's arrays once. Any other long function fails.
+LONG_FUNCTIONS_ALLOWED = {
+    ("run/coupling.py", "coupling_functions"),
+    ("run/native/coupling.py", "__init__"),
+}
 
 
 def test_no_function_in_run_or_model_over_60_lines():
@@ -293,8 +299,13 @@ def test_no_function_in_run_or_model_over_60_lines():
     for folder in ("run", "model"):
         for path in sorted((PACKAGE_DIR / folder).rglob("*.py")):
             rel = path.relative_to(PACKAGE_DIR).as_posix()
-            if rel not in LONG_FUNCTIONS_KERNEL and _long_functions(path.read_text(), 60):
-                long[rel] = _long_functions(path.read_text(), 60)
+            found = [
+                (name, n)
+                for name, n in _long_functions(path.read_text(), 60)
+                if (rel, name) not in LONG_FUNCTIONS_ALLOWED
+            ]
+            if found:
+                long[rel] = found
     assert long == {}
 
 
@@ -454,12 +465,6 @@ SIDE_WORDS_ALLOWED = (
     "torsim/analysis/stability_plots.py",
     "torsim/studies/report_html.py",
 )
-# the contact kernel's files (issue 31's other part): contacts become (wheelset, side) arrays there
-SIDE_WORDS_KERNEL = (
-    "torsim/run/coupling.py",
-    "torsim/analysis/stability.py",
-    "torsim/model/contact/",
-)
 
 
 def side_words(source: str) -> int:
@@ -500,16 +505,8 @@ def test_side_words_counter_counts_literals_only():
 def test_right_and_left_only_where_a_person_reads_them():
     """Issue 31: contacts are indexed by (wheelset, side); the words right and left appear only
     in the input files, the result's column names, the database, ride channel maps, the
-    command line and report text (the contact kernel's files: the next test)."""
+    command line and report text (the contact kernel's files included)."""
     elsewhere = {
-        m: n
-        for m, n in _side_word_counts().items()
-        if not m.startswith(SIDE_WORDS_ALLOWED) and not m.startswith(SIDE_WORDS_KERNEL)
+        m: n for m, n in _side_word_counts().items() if not m.startswith(SIDE_WORDS_ALLOWED)
     }
     assert elsewhere == {}
-
-
-@pytest.mark.xfail(reason="the contact kernel's files (issue 31, its kernel part) still name sides")
-def test_right_and_left_not_in_the_contact_kernel():
-    kernel = {m: n for m, n in _side_word_counts().items() if m.startswith(SIDE_WORDS_KERNEL)}
-    assert kernel == {}
