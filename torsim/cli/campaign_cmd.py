@@ -11,7 +11,10 @@ import typer
 
 from torsim.campaigns import check_worker_options
 from torsim.cli.common import (
-    DB_HELP,
+    DB_OPTION,
+    SCHEDULER_OPTION,
+    WORKERS_OPTION,
+    check_workers,
     clean_errors,
     collected_after_startup,
     interrupted_code,
@@ -41,14 +44,10 @@ RUN_SET_HELP = (
 @clean_errors
 def run(
     campaign: str = typer.Argument(..., help="built-in campaign name or a campaign TOML file"),
-    db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP),
+    db: str = DB_OPTION,
     sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=RUN_SET_HELP),
-    workers: int = typer.Option(
-        None, "--workers", metavar="N", help="local worker processes (default: cores)"
-    ),
-    scheduler: str = typer.Option(
-        None, "--scheduler", metavar="ADDRESS", help="Dask scheduler address"
-    ),
+    workers: int = WORKERS_OPTION,
+    scheduler: str = SCHEDULER_OPTION,
     fresh: bool = typer.Option(
         False,
         "--fresh",
@@ -109,8 +108,7 @@ def _run(
 ) -> None:
     from torsim.campaigns.spec import load_campaign, overrides_text, with_run_overrides
 
-    if workers is not None and workers < 1:
-        raise TorsimInputError(f"must be at least 1, got {workers}", source="--workers")
+    check_workers(workers)
     memory = parse_size(worker_memory, "--worker-memory")
     check_worker_options(workers, memory, scheduler, shown=worker_memory or "")
     spec = load_campaign(campaign)
@@ -194,7 +192,7 @@ def _open(db: str | None, name: str):
 @clean_errors
 def status(
     name: str = typer.Argument(...),
-    db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP),
+    db: str = DB_OPTION,
     sets: list[str] = typer.Option(
         None,
         "--set",
@@ -305,7 +303,7 @@ def _events(db: str | None, names: list[str]):
 @clean_errors
 def report(
     names: list[str] = typer.Argument(..., help="one campaign, or several to compare"),
-    db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP),
+    db: str = DB_OPTION,
     mu: str = typer.Option("auto", "--mu", help=MU_HELP),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
@@ -446,7 +444,7 @@ def _number(value: float | None, spec: str) -> str:
 @clean_errors
 def plot(
     names: list[str] = typer.Argument(..., help="one campaign, or several to overlay"),
-    db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP),
+    db: str = DB_OPTION,
     out: Path = typer.Option(Path("figures"), "--out", help="directory for the PNGs"),
     mu: str = typer.Option("auto", "--mu", help=MU_HELP),
 ) -> None:
@@ -521,7 +519,7 @@ def plot(
 @clean_errors
 def query(
     sql: str = typer.Argument(..., help="SQL (read-only)"),
-    db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP),
+    db: str = DB_OPTION,
     fmt: str = typer.Option("table", "--format", help="table | csv | json"),
     timeout: float = typer.Option(30.0, "--timeout", help="time limit of the query [s]"),
 ) -> None:
@@ -552,7 +550,7 @@ def query(
 
 @db_app.command("upgrade")
 @clean_errors
-def upgrade(db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP)) -> None:
+def upgrade(db: str = DB_OPTION) -> None:
     """Upgrade the database's schema to this torsim's, in place, in one transaction.
 
     Nothing stored is changed; writing commands (campaign run, ride import) do the same when

@@ -27,6 +27,20 @@ SET_HELP = (
     "override a parameter by dotted path, e.g. drivetrain.springs.wheelset_axle.stiffness=7e6"
 )
 DB_HELP = "database: SQLAlchemy URL or SQLite file (default TORSIM_DB or ./torsim.db)"
+# options several commands take, each written once (typer reads an option's default only)
+DB_OPTION = typer.Option(None, "--db", metavar="URL", help=DB_HELP)
+WORKERS_OPTION = typer.Option(
+    None, "--workers", metavar="N", help="local worker processes (default: cores)"
+)
+SCHEDULER_OPTION = typer.Option(
+    None, "--scheduler", metavar="ADDRESS", help="Dask scheduler address"
+)
+
+
+def check_workers(workers: int | None) -> None:
+    """``--workers``: None (the cores) or at least 1."""
+    if workers is not None and workers < 1:
+        raise TorsimInputError(f"must be at least 1, got {workers}", source="--workers")
 
 
 def one_line(text: object) -> str:

@@ -12,7 +12,14 @@ from pathlib import Path
 
 import typer
 
-from torsim.cli.common import DB_HELP, clean_errors, output_dir
+from torsim.cli.common import (
+    DB_OPTION,
+    SCHEDULER_OPTION,
+    WORKERS_OPTION,
+    check_workers,
+    clean_errors,
+    output_dir,
+)
 from torsim.cli.progress import console, run_with_progress
 
 
@@ -21,7 +28,7 @@ def max_torque(
     programme: str = typer.Option(
         "max_torque", "--programme", help="programme: a shipped name or a TOML file path"
     ),
-    db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP),
+    db: str = DB_OPTION,
     rides: int = typer.Option(None, "--rides", help="rides per contact model (default: file's)"),
     seed: int = typer.Option(None, "--seed", help="seed of the draws (default: the file's)"),
     return_rides: float = typer.Option(
@@ -31,12 +38,8 @@ def max_torque(
     measured: str = typer.Option(
         None, "--measured", help="campaign of imported rides to set against the prediction"
     ),
-    workers: int = typer.Option(
-        None, "--workers", metavar="N", help="local worker processes (default: cores)"
-    ),
-    scheduler: str = typer.Option(
-        None, "--scheduler", metavar="ADDRESS", help="Dask scheduler address"
-    ),
+    workers: int = WORKERS_OPTION,
+    scheduler: str = SCHEDULER_OPTION,
     run: bool = typer.Option(True, "--run/--no-run", help="run missing rides first"),
     json_out: bool = typer.Option(False, "--json", help="print the numbers as JSON"),
     out: Path = typer.Option(None, "--out", help="folder for max_torque.html and .json"),
@@ -54,8 +57,7 @@ def max_torque(
         raise TorsimInputError(f"must exceed 1 ride, got {return_rides}", source="--return-rides")
     if not 50 <= bootstrap <= 100_000:
         raise TorsimInputError(f"must be within 50 … 100000, got {bootstrap}", source="--bootstrap")
-    if workers is not None and workers < 1:
-        raise TorsimInputError(f"must be at least 1, got {workers}", source="--workers")
+    check_workers(workers)
     out = output_dir(out, "--out")
 
     from torsim.config.parameters import load_vehicle

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from torsim.cli.common import DB_HELP, VEHICLE_HELP, clean_errors, print_json
+from torsim.cli.common import DB_OPTION, VEHICLE_HELP, clean_errors, print_json
 from torsim.cli.progress import Progress, console
 from torsim.errors import TorsimInputError
 
@@ -23,7 +23,7 @@ def import_(
     campaign: str = typer.Option(..., "--campaign", help="campaign the rides are stored in"),
     channels: Path = typer.Option(..., "--channels", help=MAP_HELP),
     vehicle: str = typer.Option("br120", "--vehicle", metavar="NAME|FILE", help=VEHICLE_HELP),
-    db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP),
+    db: str = DB_OPTION,
     as_json: bool = typer.Option(
         False, "--json", help='print one JSON object (several files: {"rides": [one each]})'
     ),

@@ -12,19 +12,19 @@ from pathlib import Path
 import typer
 
 from torsim.cli import maxtorque_cmd
-from torsim.cli.common import DB_HELP, clean_errors, print_json
+from torsim.cli.common import DB_OPTION, WORKERS_OPTION, check_workers, clean_errors, print_json
 from torsim.cli.progress import console, run_with_progress
-from torsim.errors import TorsimInputError
 
 app = typer.Typer(no_args_is_help=True)
+RUN_OPTION = typer.Option(True, "--run/--no-run", help="run missing cases first")
+JSON_OPTION = typer.Option(False, "--json", help="print JSON")
 app.command("max-torque")(maxtorque_cmd.max_torque)  # torsim/cli/maxtorque_cmd.py
 
 
 def _run(name: str, db: str | None, workers: int | None, run: bool):
     from torsim.db.store import Store
 
-    if workers is not None and workers < 1:
-        raise TorsimInputError(f"must be at least 1, got {workers}", source="--workers")
+    check_workers(workers)
     store = Store(db, create=run)
     if run:
         from torsim.campaigns.spec import load_campaign
@@ -74,12 +74,10 @@ def _fmt(value) -> str:
 @app.command("working-point")
 @clean_errors
 def working_point(
-    db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP),
-    workers: int = typer.Option(
-        None, "--workers", metavar="N", help="local worker processes (default: cores)"
-    ),
-    run: bool = typer.Option(True, "--run/--no-run", help="run missing cases first"),
-    json_out: bool = typer.Option(False, "--json", help="print JSON"),
+    db: str = DB_OPTION,
+    workers: int = WORKERS_OPTION,
+    run: bool = RUN_OPTION,
+    json_out: bool = JSON_OPTION,
     out: Path = typer.Option(None, "--out", help="folder for the figure working_point.png"),
 ) -> None:
     """Does the working point decide the swing-up? Growth rate and peak torque against the
@@ -132,12 +130,10 @@ def working_point(
 @app.command("protection")
 @clean_errors
 def protection(
-    db: str = typer.Option(None, "--db", metavar="URL", help=DB_HELP),
-    workers: int = typer.Option(
-        None, "--workers", metavar="N", help="local worker processes (default: cores)"
-    ),
-    run: bool = typer.Option(True, "--run/--no-run", help="run missing cases first"),
-    json_out: bool = typer.Option(False, "--json", help="print JSON"),
+    db: str = DB_OPTION,
+    workers: int = WORKERS_OPTION,
+    run: bool = RUN_OPTION,
+    json_out: bool = JSON_OPTION,
     out: Path = typer.Option(None, "--out", help="folder for the figure protection.png"),
 ) -> None:
     """Can the drive control prevent the swing-up? Peak dynamic torque, its reduction and the
