@@ -48,6 +48,28 @@ def _peaked(slip: float) -> bool:
     return slip < 0.999 * 5.0
 
 
+def _speed_json(kmh: float, maximum: tuple[float, float], critical: float | None) -> dict:
+    """One speed's JSON entry: the adhesion maximum (slip velocity [m/s], μ [-]; None where
+    the law has none, :func:`_peaked`) and the critical slip velocity [m/s] (None: stable)."""
+    peaked = _peaked(maximum[0])
+    return {
+        "speed_kmh": kmh,
+        "adhesion_max_slip_ms": maximum[0] if peaked else None,
+        "mu_max": maximum[1] if peaked else None,
+        "critical_slip_ms": critical,
+    }
+
+
+def _speed_cells(maximum: tuple[float, float], critical: float | None) -> tuple[str, str, str]:
+    """The table's cells of :func:`_speed_json`: adhesion maximum's slip, μ_max, ζ = 0 at w."""
+    peaked = _peaked(maximum[0])
+    return (
+        f"{maximum[0]:.3f}" if peaked else "none (μ rises up to 5 m/s)",
+        f"{maximum[1]:.3f}" if peaked else "—",
+        "stable over the range" if critical is None else f"{critical:.3f}",
+    )
+
+
 def _footnote(wheelsets: bool = False) -> None:
     """What the stability tables' words and empty cells mean."""
     typer.echo(
@@ -114,7 +136,6 @@ def stability(
     mode = wheelset_mode(frame)
     crit = critical_slip(frame, mode)
     maxima = {v: adhesion_maximum(veh, v, condition) for v in kmh}
-    peaked = {v: _peaked(maxima[v][0]) for v in kmh}
     if plot is not None:
         from torsim.analysis import plots
 
@@ -124,15 +145,7 @@ def stability(
         print_json(
             {
                 "wheelset_mode": mode,
-                "speeds": [
-                    {
-                        "speed_kmh": v,
-                        "adhesion_max_slip_ms": maxima[v][0] if peaked[v] else None,
-                        "mu_max": maxima[v][1] if peaked[v] else None,
-                        "critical_slip_ms": crit.get(v),
-                    }
-                    for v in kmh
-                ],
+                "speeds": [_speed_json(v, maxima[v], crit.get(v)) for v in kmh],
                 "points": frame.to_dict(orient="records"),
             }
         )
@@ -141,13 +154,7 @@ def stability(
     for col in ("V \\[km/h]", "adhesion max at w \\[m/s]", "μ_max \\[-]", "ζ = 0 at w \\[m/s]"):
         table.add_column(col, justify="right")
     for v in kmh:
-        c = crit.get(v)
-        table.add_row(
-            f"{v:g}",
-            f"{maxima[v][0]:.3f}" if peaked[v] else "none (μ rises up to 5 m/s)",
-            f"{maxima[v][1]:.3f}" if peaked[v] else "—",
-            "stable over the range" if c is None else f"{c:.3f}",
-        )
+        table.add_row(f"{v:g}", *_speed_cells(maxima[v], crit.get(v)))
     console().print(table)
     _footnote()
 
@@ -170,7 +177,6 @@ def _report_wheelsets(veh, frame, kmh, condition, hold_speed, plot, as_json) -> 
     crit = {w: critical_slip(frame, m) for w, m in modes.items()}
     per_speed = {v: wheelset_adhesion_maxima(veh, v, condition, hold_speed) for v in kmh}
     maxima = {w: {v: per_speed[v][j] for v in kmh} for j, w in enumerate(names)}
-    peaked = {w: {v: _peaked(maxima[w][v][0]) for v in kmh} for w in names}
     loads = {
         w: {v: wheel_load_at(frame, m, v, crit[w].get(v)) for v in kmh} for w, m in modes.items()
     }
@@ -191,10 +197,7 @@ def _report_wheelsets(veh, frame, kmh, condition, hold_speed, plot, as_json) -> 
                         "mode": m,
                         "speeds": [
                             {
-                                "speed_kmh": v,
-                                "adhesion_max_slip_ms": maxima[w][v][0] if peaked[w][v] else None,
-                                "mu_max": maxima[w][v][1] if peaked[w][v] else None,
-                                "critical_slip_ms": crit[w].get(v),
+                                **_speed_json(v, maxima[w][v], crit[w].get(v)),
                                 "wheel_load_at_critical_n": loads[w][v],
                             }
                             for v in kmh
@@ -224,14 +227,12 @@ def _report_wheelsets(veh, frame, kmh, condition, hold_speed, plot, as_json) -> 
         table.add_column(col, justify="right")
     for v in kmh:
         for w, m in modes.items():
-            c, q = crit[w].get(v), loads[w][v]
+            q = loads[w][v]
             table.add_row(
                 f"{v:g}",
                 w,
                 m,
-                f"{maxima[w][v][0]:.3f}" if peaked[w][v] else "none (μ rises up to 5 m/s)",
-                f"{maxima[w][v][1]:.3f}" if peaked[w][v] else "—",
-                "stable over the range" if c is None else f"{c:.3f}",
+                *_speed_cells(maxima[w][v], crit[w].get(v)),
                 "—" if q is None else f"{q / 1e3:.1f}",
             )
     console().print(table)
