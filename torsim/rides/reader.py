@@ -193,15 +193,7 @@ def _read_table(path: Path, fmt: str, cmap: ChannelMap) -> dict[str, RawChannel]
             key="time",
         )
     time = _numeric(frame[cmap.time], path, "time") * unit_factor(cmap.time_unit)
-    steps = np.diff(time)
-    if not np.all(steps > 0):
-        k = int(np.flatnonzero(~(steps > 0))[0])
-        raise TorsimInputError(
-            f"time column '{cmap.time}' is not strictly increasing: data row {k + 2} "
-            f"(t = {time[k + 1]:.9g} s) follows data row {k + 1} (t = {time[k]:.9g} s)",
-            source=str(path),
-            key="time",
-        )
+    _check_increasing(time, f"time column '{cmap.time}'", "data row", path, "time")
     out = {}
     for quantity, ch in cmap.channels.mapped().items():
         if ch.name not in frame:
@@ -231,20 +223,26 @@ def _numeric(column: pd.Series, path: Path, key: str) -> np.ndarray:
 # ----------------------------------------------------------------------------- checks
 
 
+def _check_increasing(time: np.ndarray, what: str, unit: str, path: Path, key: str) -> None:
+    """``time`` [s] strictly increasing, else one message naming ``what`` and the first
+    sample that is not, counted from 1 as ``unit`` ("data row", "sample")."""
+    steps = np.diff(time)
+    if not np.all(steps > 0):
+        k = int(np.flatnonzero(~(steps > 0))[0])
+        raise TorsimInputError(
+            f"{what} is not strictly increasing: {unit} {k + 2} (t = {time[k + 1]:.9g} s) "
+            f"follows {unit} {k + 1} (t = {time[k]:.9g} s)",
+            source=str(path),
+            key=key,
+        )
+
+
 def _check_channel(path: Path, quantity: str, ch, raw: RawChannel) -> None:
     key = f"channels.{quantity}"
     t = raw.time
     if len(t) < 2:
         raise TorsimInputError(f"channel '{ch.name}' has fewer than 2 samples", str(path), key)
-    steps = np.diff(t)
-    if not np.all(steps > 0):
-        k = int(np.flatnonzero(~(steps > 0))[0])
-        raise TorsimInputError(
-            f"time base of channel '{ch.name}' is not strictly increasing: sample {k + 1} at "
-            f"t = {t[k + 1]:.9g} s follows t = {t[k]:.9g} s",
-            str(path),
-            key,
-        )
+    _check_increasing(t, f"time base of channel '{ch.name}'", "sample", path, key)
     values = np.asarray(raw.values, float)
     if not np.all(np.isfinite(values)):
         raise TorsimInputError(f"channel '{ch.name}' has non-finite samples", str(path), key)
