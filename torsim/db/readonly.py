@@ -26,6 +26,7 @@ import math
 import re
 import sqlite3
 import time
+from typing import Any, TypeVar
 
 import pandas as pd
 from sqlalchemy.engine import Engine
@@ -35,6 +36,7 @@ from torsim.errors import TorsimInputError
 
 SOURCE = "db query"
 READ_KEYWORDS = ("select", "with", "values", "explain")
+_C = TypeVar("_C")  # a driver's connection class
 
 # SQLite pragmas that only report, whatever their argument (a table name), usable as the
 # table-valued functions of a SELECT: "select * from pragma_table_info('runs')"
@@ -101,13 +103,23 @@ def _sqlite_authorizer(action, arg1, arg2, _db, _trigger):
     return sqlite3.SQLITE_DENY
 
 
-def query_sqlite(engine: Engine, sql: str, timeout: float) -> pd.DataFrame:
-    """User SQL on a read-only SQLite engine (``mode=ro``)."""
+def _connection(engine: Engine, kind: type[_C], name: str, invalidate: bool) -> tuple[Any, _C]:
+    """A pooled connection of ``engine`` and its driver's connection, which must be a ``kind``
+    (else the pooled one is closed, or dropped where ``invalidate``, and a RuntimeError)."""
     raw = engine.raw_connection()
     con = raw.driver_connection
-    if not isinstance(con, sqlite3.Connection):  # None only for a closed pooled connection
-        raw.close()
-        raise RuntimeError(f"expected a sqlite3 connection, got {type(con).__name__}")
+    if not isinstance(con, kind):  # None only for a closed pooled connection
+        if invalidate:
+            raw.invalidate()
+        else:
+            raw.close()
+        raise RuntimeError(f"expected a {name} connection, got {type(con).__name__}")
+    return raw, con
+
+
+def query_sqlite(engine: Engine, sql: str, timeout: float) -> pd.DataFrame:
+    """User SQL on a read-only SQLite engine (``mode=ro``)."""
+    raw, con = _connection(engine, sqlite3.Connection, "sqlite3", invalidate=False)
     deadline = time.monotonic() + timeout
     try:
         con.execute("PRAGMA query_only = ON")
@@ -136,11 +148,7 @@ def query_postgres(engine: Engine, sql: str, timeout: float) -> pd.DataFrame:
     """User SQL on PostgreSQL in a read-only transaction with a statement timeout."""
     import psycopg
 
-    raw = engine.raw_connection()
-    con = raw.driver_connection
-    if not isinstance(con, psycopg.Connection):  # None only for a closed pooled connection
-        raw.invalidate()
-        raise RuntimeError(f"expected a psycopg connection, got {type(con).__name__}")
+    raw, con = _connection(engine, psycopg.Connection, "psycopg", invalidate=True)
     try:
         con.rollback()
         con.autocommit = False
