@@ -143,30 +143,33 @@ class EventRow(Base):
     metrics: Mapped[list[EventMetric]] = relationship(cascade="all, delete-orphan")
 
 
-class RunMetric(Base):
-    """A further per-run metric (:mod:`torsim.db.metrics`): a number in ``value`` or a text."""
+class _Metric:
+    """The columns of a further metric (:mod:`torsim.db.metrics`) after its owner's key: a
+    number in ``value`` or a text, and its unit. ``sort_order``: after the owner's key, as the
+    migrations create them."""
+
+    name: Mapped[str] = mapped_column(String(200), sort_order=1)
+    value: Mapped[float | None] = mapped_column(Float, nullable=True, sort_order=1)
+    text: Mapped[str | None] = mapped_column(Text, nullable=True, sort_order=1)
+    unit: Mapped[str] = mapped_column(String(40), sort_order=1)
+
+
+class RunMetric(_Metric, Base):
+    """A further per-run metric."""
 
     __tablename__ = "run_metrics"
     __table_args__ = (UniqueConstraint("run_id", "name"),)
     id: Mapped[int] = mapped_column(primary_key=True)
     run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"), index=True)
-    name: Mapped[str] = mapped_column(String(200))
-    value: Mapped[float | None] = mapped_column(Float, nullable=True)
-    text: Mapped[str | None] = mapped_column(Text, nullable=True)
-    unit: Mapped[str] = mapped_column(String(40))
 
 
-class EventMetric(Base):
-    """A further per-event metric (:mod:`torsim.db.metrics`): a number in ``value`` or a text."""
+class EventMetric(_Metric, Base):
+    """A further per-event metric."""
 
     __tablename__ = "event_metrics"
     __table_args__ = (UniqueConstraint("event_id", "name"),)
     id: Mapped[int] = mapped_column(primary_key=True)
     event_id: Mapped[int] = mapped_column(ForeignKey("events.id", ondelete="CASCADE"), index=True)
-    name: Mapped[str] = mapped_column(String(200))
-    value: Mapped[float | None] = mapped_column(Float, nullable=True)
-    text: Mapped[str | None] = mapped_column(Text, nullable=True)
-    unit: Mapped[str] = mapped_column(String(40))
 
 
 class RunWheelset(Base):
