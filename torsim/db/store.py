@@ -642,34 +642,35 @@ class Store:
     def events(self, name: str) -> pd.DataFrame:
         """Every event of campaign ``name`` with its run's columns and its further metrics
         (``event_metrics``, one column each)."""
-        frame = self._read(
+        return self._with_metrics(
+            name,
             "select e.*, r.speed_kmh, r.adhesion_drop, r.train_mass_t, r.condition, r.params,"
             " r.case_index from events e join runs r on r.id = e.run_id join campaigns c"
             " on c.id = r.campaign_id where c.name = :name and r.status = 'done'"
             " order by r.case_index, e.time_s",
-            {"name": name},
-        )
-        further = self._read(
             "select m.event_id as owner, m.name, m.value, m.text from event_metrics m"
-            " join events e on e.id = m.event_id join runs r on r.id = e.run_id"
-            " join campaigns c on c.id = r.campaign_id where c.name = :name",
-            {"name": name},
+            " join events e on e.id = m.event_id join runs r on r.id = e.run_id",
         )
-        return _with_further(frame, further)
 
     @_reported
     def runs(self, name: str) -> pd.DataFrame:
         """Every run of campaign ``name`` with its further metrics (``run_metrics``)."""
-        frame = self._read(
+        return self._with_metrics(
+            name,
             "select r.* from runs r join campaigns c on c.id = r.campaign_id"
             " where c.name = :name order by r.case_index",
-            {"name": name},
-        )
-        further = self._read(
             "select m.run_id as owner, m.name, m.value, m.text from run_metrics m"
-            " join runs r on r.id = m.run_id join campaigns c on c.id = r.campaign_id"
-            " where c.name = :name",
-            {"name": name},
+            " join runs r on r.id = m.run_id",
+        )
+
+    def _with_metrics(self, name: str, rows: str, metrics: str) -> pd.DataFrame:
+        """The rows of campaign ``name`` that the SELECT ``rows`` reads, with their further
+        metrics (one column each, :func:`_with_further`): ``metrics`` selects (owner, name,
+        value, text) up to the owner's run ``r``; here joined on to the campaign."""
+        params = {"name": name}
+        frame = self._read(rows, params)
+        further = self._read(
+            f"{metrics} join campaigns c on c.id = r.campaign_id where c.name = :name", params
         )
         return _with_further(frame, further)
 
