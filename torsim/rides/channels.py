@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Literal
+from typing import ClassVar, Literal
 
 from pydantic import Field, field_validator, model_validator
 
@@ -67,6 +67,14 @@ class Channel(_Strict):
         None, ge=0, description="MDF 4 data group, where the name occurs in several"
     )
 
+    # the units a kind of channel may be in (unit → factor to SI); None: not checked
+    units: ClassVar[dict[str, float] | None] = None
+
+    @field_validator("unit")
+    @classmethod
+    def _unit(cls, v: str) -> str:
+        return v if cls.units is None else _check_unit(v, cls.units)
+
     @field_validator("scale", "offset")
     @classmethod
     def _finite(cls, v: float) -> float:
@@ -80,26 +88,17 @@ class Channel(_Strict):
 
 
 class TorqueChannel(Channel):
-    @field_validator("unit")
-    @classmethod
-    def _unit(cls, v: str) -> str:
-        return _check_unit(v, TORQUE_UNITS)
+    units: ClassVar[dict[str, float]] = TORQUE_UNITS
 
 
 class WheelSpeedChannel(Channel):
     """Angular speed (rad/s, rpm) or circumferential speed ω r (m/s, km/h) of one wheel."""
 
-    @field_validator("unit")
-    @classmethod
-    def _unit(cls, v: str) -> str:
-        return _check_unit(v, {**ANGULAR_UNITS, **CIRCUMFERENTIAL_UNITS})
+    units: ClassVar[dict[str, float]] = {**ANGULAR_UNITS, **CIRCUMFERENTIAL_UNITS}
 
 
 class VehicleSpeedChannel(Channel):
-    @field_validator("unit")
-    @classmethod
-    def _unit(cls, v: str) -> str:
-        return _check_unit(v, SPEED_UNITS)
+    units: ClassVar[dict[str, float]] = SPEED_UNITS
 
 
 class MotorTorqueChannel(TorqueChannel):
@@ -109,17 +108,14 @@ class MotorTorqueChannel(TorqueChannel):
 
 
 class MotorCurrentChannel(Channel):
+    units: ClassVar[dict[str, float]] = CURRENT_UNITS
     torque_constant: float = Field(
         gt=0, description="motor torque per ampere on the motor shaft [Nm/A] (linear range)"
     )
 
-    @field_validator("unit")
-    @classmethod
-    def _unit(cls, v: str) -> str:
-        return _check_unit(v, CURRENT_UNITS)
-
 
 class SprayingChannel(Channel):
+    units: ClassVar[dict[str, float]] = FLAG_UNITS
     unit: str = "-"
     threshold: float = Field(0.5, description="spraying is on where the value exceeds this")
     lead: float = Field(
@@ -131,11 +127,6 @@ class SprayingChannel(Channel):
     rails: Literal["both", "right", "left"] = Field(
         "both", description="the rail(s) the nozzles spray: whose wheels see the changes"
     )
-
-    @field_validator("unit")
-    @classmethod
-    def _unit(cls, v: str) -> str:
-        return _check_unit(v, FLAG_UNITS)
 
 
 class Channels(_Strict):
