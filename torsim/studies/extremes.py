@@ -355,23 +355,15 @@ def return_level_curve(
 # The reported interval's coverage (nominal 0.90), (n, ξ, fraction), as measured by
 # benchmarks/coverage.py into benchmarks/results/coverage.json ("union"); the report names the
 # cells below 0.85. tests/test_extremes.py checks these against that file.
-COVERAGE: tuple[tuple[int, float, float], ...] = (
-    (20, -0.3, 0.92),
-    (20, -0.1, 0.9),
-    (20, 0.1, 0.96),
-    (20, 0.2, 0.94),
-    (40, -0.3, 0.935),
-    (40, -0.1, 0.905),
-    (40, 0.1, 0.96),
-    (40, 0.2, 0.945),
-    (75, -0.3, 0.96),
-    (75, -0.1, 0.95),
-    (75, 0.1, 0.935),
-    (75, 0.2, 0.93),
-    (150, -0.3, 0.965),
-    (150, -0.1, 0.95),
-    (150, 0.1, 0.935),
-    (150, 0.2, 0.95),
+_COVERAGE_XI = (-0.3, -0.1, 0.1, 0.2)  # the shapes ξ of the study, one column each
+_COVERAGE_BY_N = {  # sample size n: the coverage at each ξ
+    20: (0.92, 0.9, 0.96, 0.94),
+    40: (0.935, 0.905, 0.96, 0.945),
+    75: (0.96, 0.95, 0.935, 0.93),
+    150: (0.965, 0.95, 0.935, 0.95),
+}
+COVERAGE: tuple[tuple[int, float, float], ...] = tuple(
+    (n, xi, c) for n, row in _COVERAGE_BY_N.items() for xi, c in zip(_COVERAGE_XI, row, strict=True)
 )
 
 XI_BOUNDS = (-0.95, 1.0)  # the shape's range of the likelihood fits (below −1 it is irregular)
