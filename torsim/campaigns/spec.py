@@ -46,12 +46,11 @@ from pydantic import Discriminator, Field, PrivateAttr, Tag, field_validator, mo
 
 from torsim.config.parameters import (
     _Strict,
+    load_toml,
     load_vehicle,
     named_toml,
     names_in,
-    read_toml,
     stable_hash,
-    validate,
     with_overrides,
 )
 from torsim.errors import TorsimInputError
@@ -218,7 +217,7 @@ def load_campaign(name_or_path: str) -> CampaignSpec:
         Naming the file and the key on a missing file, an unknown key or a bad value.
     """
     path = campaign_path(name_or_path)
-    spec = validate(CampaignSpec, read_toml(path), source=str(path))
+    spec = load_toml(CampaignSpec, path)
     spec._source = str(path)
     return spec
 

@@ -596,6 +596,12 @@ def validate(model: type[BaseModel], data: dict, source: str) -> Any:
         raise TorsimInputError(describe_validation_error(exc, model), source=source) from None
 
 
+def load_toml(model: type[M], path: str | Path) -> M:
+    """The TOML file ``path`` validated as ``model``; a missing or malformed file, an unknown key
+    or a bad value is one TorsimInputError naming the file."""
+    return validate(model, read_toml(Path(path)), source=str(path))
+
+
 def describe_validation_error(exc: ValidationError, model: type[BaseModel] | None = None) -> str:
     """All pydantic errors on one line: 'key: what was expected (got …) — description [unit]'.
 
@@ -729,7 +735,7 @@ def load_vehicle(name_or_path: str = "br120", overrides: Iterable[tuple[str, Any
     """
     path = vehicle_path(name_or_path)
     with files_relative_to(path.parent):  # e.g. an FMU file named in the vehicle file
-        vehicle = validate(Vehicle, read_toml(path), source=str(path))
+        vehicle = load_toml(Vehicle, path)
     if overrides:
         vehicle = with_overrides(vehicle, overrides, source=f"{path} with --set")
     return vehicle

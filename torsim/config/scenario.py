@@ -46,9 +46,9 @@ from torsim.config.parameters import (
     ConditionName,
     _Strict,
     builtin_conditions,
+    load_toml,
     named_toml,
     names_in,
-    read_toml,
     validate,
     with_overrides,
 )
@@ -418,7 +418,7 @@ def load_scenario(name_or_path: str, overrides: Iterable[tuple[str, object]] = (
         Naming the file and the key on a missing file, an unknown key or a bad value.
     """
     path = scenario_path(name_or_path)
-    scenario = validate(Scenario, read_toml(path), source=str(path))
+    scenario = load_toml(Scenario, path)
     overrides = [(k.removeprefix("scenario."), v) for k, v in overrides]
     if overrides:
         scenario = with_overrides(

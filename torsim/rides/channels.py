@@ -35,7 +35,7 @@ from typing import ClassVar, Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from torsim.config.parameters import _Strict, read_toml, validate
+from torsim.config.parameters import _Strict, load_toml
 
 # unit → factor to SI, per kind of quantity. "circumferential" wheel speeds (v = ω r) are
 # divided by the wheel radius when read.
@@ -175,7 +175,7 @@ class ChannelMap(_Strict):
 
 def load_channel_map(path: str | Path) -> ChannelMap:
     """Read and validate a channel map TOML; any problem is one TorsimInputError."""
-    return validate(ChannelMap, read_toml(Path(path)), source=str(path))
+    return load_toml(ChannelMap, path)
 
 
 def unit_factor(unit: str) -> float:

@@ -54,7 +54,7 @@ from typing import Any, Literal, TypeVar
 import numpy as np
 from pydantic import Field, PrivateAttr, model_validator
 
-from torsim.config.parameters import _Strict, named_toml, names_in, read_toml, validate
+from torsim.config.parameters import _Strict, load_toml, named_toml, names_in, validate
 from torsim.errors import TorsimInputError
 
 PROGRAMME_DIR = Path(__file__).parent.parent / "campaigns" / "programmes"
@@ -290,7 +290,7 @@ def builtin_programmes() -> list[str]:
 
 def load_programme(name_or_path: str) -> Programme:
     path = programme_path(name_or_path)
-    programme = validate(Programme, read_toml(path), source=str(path))
+    programme = load_toml(Programme, path)
     programme._source = str(path)
     return programme
 
