@@ -18,9 +18,10 @@ MU_LABEL = "adhesion coefficient μ = F/Q [-]"
 
 
 def _finish(
-    fig, ax, path: Path, xlabel: str, ylabel: str, title: str, legend_size: float | None = None
+    ax, path: Path, xlabel: str, ylabel: str, title: str, legend_size: float | None = None
 ) -> Path:
-    """Axis labels (with units), title, grid and legend, then save."""
+    """Axis labels (with units), title, grid and legend, then save ``ax``'s figure."""
+    fig = ax.figure
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
@@ -114,7 +115,6 @@ def plot_adhesion_curves(curves, path: Path, title: str = "") -> Path:
     ax.set_ylim(0, 1.15 * ymax)
     ax.set_xlim(0, max(c.slip_velocity_ms.max() for c in curves))
     return _finish(
-        fig,
         ax,
         path,
         SLIP_LABEL,
@@ -135,7 +135,7 @@ def plot_speeds(result, path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(8, 4.5))
     ax.plot(d["time"], _kmh(d["rotor_speed"] * r), label="rotor (ω_rotor · r, via gear ratio)")
     ax.plot(d["time"], _kmh(d["vehicle_speed"]), "--", label="vehicle")
-    return _finish(fig, ax, path, "time t [s]", "speed [km/h]", "Rotor and vehicle speed")
+    return _finish(ax, path, "time t [s]", "speed [km/h]", "Rotor and vehicle speed")
 
 
 def plot_mu_over_slip(result, path: Path) -> Path:
@@ -152,7 +152,6 @@ def plot_mu_over_slip(result, path: Path) -> Path:
         )
     ax.set_xlim(left=min(0.0, ax.get_xlim()[0]))
     return _finish(
-        fig,
         ax,
         path,
         SLIP_LABEL,
@@ -173,7 +172,7 @@ def plot_forces(result, path: Path) -> Path:
     set_value = result.scenario.traction_force / 1e3
     ax.axhline(set_value, color="k", ls=":", label=f"traction set value {set_value:.0f} kN")
     return _finish(
-        fig, ax, path, "time t [s]", "tangential force [kN]", "Transmitted tangential forces", 8
+        ax, path, "time t [s]", "tangential force [kN]", "Transmitted tangential forces", 8
     )
 
 
@@ -340,7 +339,6 @@ def plot_dmu_over_dvs(
         ys.append(y[ok])
     _zoom(ax, xs, ys)
     return _finish(
-        fig,
         ax,
         path,
         "change of slip velocity dv_s [m/s]",
@@ -472,7 +470,6 @@ def plot_peak_torque_over_speed(events, path: Path, title: str = "") -> Path:
         )
     ax.set_ylim(bottom=0)
     return _finish(
-        fig,
         ax,
         path,
         "vehicle speed V [km/h]",
@@ -514,7 +511,6 @@ def plot_stability(
     ax.axhline(0, color="k", lw=0.8)
     ax.set_ylim(-5, 10)
     return _finish(
-        fig,
         ax,
         path,
         "steady slip velocity w0 [m/s]  (dotted: adhesion maximum)",
@@ -533,7 +529,6 @@ def plot_critical_slip(critical: dict, maxima: dict, path: Path, title: str = ""
     ax.plot(speeds, [maxima[v][0] for v in speeds], "s--", label="adhesion maximum")
     ax.set_ylim(bottom=0)
     return _finish(
-        fig,
         ax,
         path,
         "vehicle speed V [km/h]",
@@ -560,23 +555,15 @@ def plot_working_point(table, curves, per_speed: dict, path: Path, title: str = 
         )
         top.plot(g["working_point"], g["static_nm"] / 1e3, ":", color=c, lw=1)
         curve = curves[curves["speed_kmh"] == kmh]
-        bottom.plot(
-            curve["working_point"],
-            curve["growth_rate"],
-            "-",
-            color=c,
-            lw=1.2,
-            label=f"stability map, {kmh:g} km/h",
-        )
-        bottom.plot(
-            g["working_point"],
-            g["growth_rate"],
-            "o",
-            color=c,
-            ms=7,
-            mfc="none",
-            label=f"simulation, {kmh:g} km/h",
-        )
+        # the growth rate over the working point: the map's line, the simulations' points
+        for rows, fmt, style, what in (
+            (curve, "-", {"lw": 1.2}, "stability map"),
+            (g, "o", {"ms": 7, "mfc": "none"}, "simulation"),
+        ):
+            label = f"{what}, {kmh:g} km/h"
+            bottom.plot(
+                rows["working_point"], rows["growth_rate"], fmt, color=c, label=label, **style
+            )
         crit, w_max = info.get("critical_slip_ms"), info.get("adhesion_max_slip_ms")
         if crit is not None and w_max:
             for ax in (top, bottom):
@@ -650,7 +637,6 @@ def plot_peak_torque_by_wheelset(events, path: Path, title: str = "") -> Path:
                 )  # fmt: skip
     ax.set_ylim(bottom=0)
     return _finish(
-        fig,
         ax,
         path,
         "vehicle speed V [km/h]",
