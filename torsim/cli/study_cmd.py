@@ -136,7 +136,7 @@ def protection(
     json_out: bool = JSON_OPTION,
     out: Path = typer.Option(None, "--out", help="folder for the figure protection.png"),
 ) -> None:
-    """Can the drive control prevent the swing-up? Peak dynamic torque, its reduction and the
+    """Can the drive control prevent the swing-up? Peak total axle torque, its reduction and the
     traction lost per speed and protection setting (campaign protection)."""
     from torsim.studies.article import protection_table
 
