@@ -28,7 +28,14 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchmarks.reliability import NUMBERS, count_runs, live_processes, rows
+from benchmarks.probes import (
+    NUMBERS,
+    count_runs,
+    live_processes,
+    new_server_database,
+    rows,
+    write_campaign,
+)
 
 NOTE: list[str] = []  # what the last trial saw (printed with its outcome)
 
@@ -134,17 +141,7 @@ def full_disk_trial(k: int, folder: Path, spec: Path, figures_db: Path, rng) -> 
 
 
 def lost_server_trial(server, k: int, spec: Path, reference: list[tuple]) -> str | None:
-    from sqlalchemy import create_engine, make_url, text
-
-    base = make_url(server.url)
-    name = f"probe_{k}"
-    admin = create_engine(base, isolation_level="AUTOCOMMIT")
-    with admin.connect() as conn:
-        conn.execute(text(f'drop database if exists "{name}" with (force)'))
-        conn.execute(text(f'create database "{name}"'))
-    admin.dispose()
-    url = base.set(database=name).render_as_string(hide_password=False)
-
+    url = new_server_database(server.url, f"probe_{k}")
     proc = subprocess.Popen(_cli("campaign", "run", str(spec), "--db", url, "--workers", "2"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
     deadline = time.monotonic() + 300
@@ -229,8 +226,6 @@ def dying_case_trial(folder: Path, k: int, spec: Path, fault: str) -> str | None
 
 def run_probes(args, folder: Path, rng, summary: dict) -> int:
     """R3–R6, ``args.repeat`` trials each; returns the number of failed trials."""
-    from benchmarks.reliability import write_campaign
-
     failed = 0
     spec = write_campaign(folder, "probe_full", [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8], 0.3)
 

@@ -29,7 +29,6 @@ import json
 import os
 import random
 import signal
-import sqlite3
 import subprocess
 import sys
 import tempfile
@@ -37,28 +36,17 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
-RESULTS = Path(__file__).parent / "results"
-CAMPAIGN = """
-name = "{name}"
-description = "reliability probe: short adhesion drops"
-scenario = "adhesion_step"
-[set]
-"scenario.duration" = {duration}
-"scenario.output_step" = 2.0e-4
-[grid]
-"scenario.adhesion_drop" = {drops}
-"""
-NUMBERS = (
-    "select r.param_hash, r.status, r.axle_torque_peak_nm, e.wheel, e.time_s, e.d_mu, e.d_vs,"
-    " e.dt_max, e.mt_first_max, e.mt_abs_max, e.frequency_hz, e.vogel_mt, e.stress_mpa"
-    " from runs r left join events e on e.run_id = r.id order by r.param_hash, e.wheel, e.time_s"
+from benchmarks.probes import (
+    NUMBERS,
+    count_runs,
+    has_schema,
+    live_processes,
+    new_server_database,
+    rows,
+    write_campaign,
 )
 
-
-def write_campaign(folder: Path, name: str, drops: list[float], duration: float) -> Path:
-    path = folder / f"{name}.toml"
-    path.write_text(CAMPAIGN.format(name=name, drops=json.dumps(drops), duration=duration))
-    return path
+RESULTS = Path(__file__).parent / "results"
 
 
 def run_cmd(spec: Path, db: str, workers: int) -> list[str]:
@@ -70,39 +58,6 @@ def expected_hashes(spec: Path) -> list[str]:
     from torsim.campaigns.spec import expand_cases, load_campaign
 
     return sorted(c.param_hash for c in expand_cases(load_campaign(str(spec))))
-
-
-def rows(db: str | Path, sql: str) -> list[tuple]:
-    """Rows of ``sql`` on a SQLite path or a SQLAlchemy URL."""
-    db = str(db)
-    if "://" not in db:
-        con = sqlite3.connect(db, timeout=30)
-        try:
-            return con.execute(sql).fetchall()
-        finally:
-            con.close()
-    from sqlalchemy import create_engine, text
-
-    engine = create_engine(db)
-    try:
-        with engine.connect() as conn:
-            return [tuple(r) for r in conn.execute(text(sql))]
-    finally:
-        engine.dispose()
-
-
-def live_processes(field: int, value: int) -> list[int]:
-    """Live (non-zombie) processes whose /proc stat ``field`` (after the name: 0 state, 1 ppid,
-    2 pgrp, 3 session) is ``value`` (Linux /proc)."""
-    found = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[field]) == value and fields[0] != "Z":
-            found.append(int(stat.parent.name))
-    return found
 
 
 def session_alive(sid: int) -> list[int]:
@@ -147,42 +102,13 @@ def new_database(base: str | None, folder: Path, k: int) -> str:
     """A new, empty database: a SQLite path, or a database created on the PostgreSQL server."""
     if base is None:
         return str(folder / f"r2-{k}.db")
-    from sqlalchemy import create_engine, make_url, text
-
-    url = make_url(base)
-    name = f"torsim_reliability_{os.getpid()}_{k}"
-    engine = create_engine(url, isolation_level="AUTOCOMMIT")
-    with engine.connect() as conn:
-        conn.execute(text(f'drop database if exists "{name}" with (force)'))
-        conn.execute(text(f'create database "{name}"'))
-    engine.dispose()
-    return url.set(database=name).render_as_string(hide_password=False)
-
-
-def has_schema(db: str) -> bool:
-    try:
-        rows(db, "select 1 from schema_info")
-        return True
-    except Exception:  # noqa: BLE001 — not created yet
-        return False
+    return new_server_database(base, f"torsim_reliability_{os.getpid()}_{k}")
 
 
 def db_exists(db: str) -> bool:
-    if "://" not in db:
-        return Path(db).exists()
-    try:
-        rows(db, "select 1 from schema_info")
-        return True
-    except Exception:  # noqa: BLE001 — not created yet
-        return False
-
-
-def count_runs(db: str) -> int:
-    """Stored runs; 0 while the file or its schema does not exist (killed before creation)."""
-    try:
-        return rows(db, "select count(*) from runs")[0][0]
-    except Exception:  # noqa: BLE001 — no schema yet
-        return 0
+    """Whether the campaign has created its database yet: the SQLite file, or on a server the
+    schema."""
+    return Path(db).exists() if "://" not in db else has_schema(db)
 
 
 def kill_trial(

@@ -16,9 +16,9 @@ import matplotlib.image
 import pandas as pd
 import pytest
 
-from benchmarks.reliability import NUMBERS
-from benchmarks.reliability import count_runs as pg_count
-from benchmarks.reliability import rows as pg_rows
+from benchmarks.probes import NUMBERS
+from benchmarks.probes import count_runs as pg_count
+from benchmarks.probes import rows as pg_rows
 from torsim.campaigns.runner import run_campaign
 from torsim.campaigns.spec import expand_cases, load_campaign
 from torsim.db.store import Store
