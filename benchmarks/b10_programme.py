@@ -432,7 +432,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if args.rides < 1 or args.repeats < 1:
         parser.error("--rides and --repeats must be at least 1")
-    from benchmarks.run import machine
+    from benchmarks.machine import machine
 
     results: dict = {"machine": machine(), "date": datetime.now(UTC).isoformat()}
     vehicles = tuple(v.strip() for v in args.vehicles.split(",") if v.strip())

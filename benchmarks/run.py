@@ -48,8 +48,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import os
-import platform
 import sqlite3
 import statistics
 import subprocess
@@ -60,10 +58,8 @@ import timeit
 from datetime import UTC, datetime
 from pathlib import Path
 
-import exudyn
-
-import torsim
 from benchmarks import b10_programme, fmu_loop
+from benchmarks.machine import machine
 from benchmarks.trees import AccelerationRunner, Tree, baseline_tree, current_tree
 from torsim.campaigns.spec import load_campaign
 from torsim.config.parameters import load_vehicle
@@ -74,25 +70,6 @@ from torsim.run.simulation import Simulation
 RESULTS = Path(__file__).parent / "results"
 ALL = ("B1", "B2", "B3", "B4", "B5", "B6", "B7", "B9", "B10")
 BASELINE = "4661e9d"  # main before issue 25 (the compiled coupling)
-
-
-def machine() -> dict:
-    cpu = ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {
-        "cpu": cpu or platform.processor(),
-        "cores": os.cpu_count(),
-        "python": platform.python_version(),
-        "platform": platform.platform(),
-        "torsim": torsim.__version__,
-        "exudyn": exudyn.config.Version(),
-    }
 
 
 def _timed_run(veh, sc, **options) -> tuple[float, dict]:
