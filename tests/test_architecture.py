@@ -16,6 +16,7 @@ import pytest
 import torsim
 
 PACKAGE_DIR = Path(torsim.__file__).parent
+BENCHMARKS_DIR = PACKAGE_DIR.parent / "benchmarks"  # a package of its own, beside torsim
 
 
 def _module_name(path: Path, root: Path) -> str:
@@ -170,12 +171,14 @@ def test_no_circle_of_imports():
     assert find_cycle(top) is None, " → ".join(find_cycle(top))
 
 
-def test_no_circle_counting_imports_inside_functions():
+@pytest.mark.parametrize("root", [PACKAGE_DIR, BENCHMARKS_DIR], ids=["torsim", "benchmarks"])
+def test_no_circle_counting_imports_inside_functions(root):
     """Issue 31: an import inside a function is an import too — it runs on the first call and
     ties the two modules as much as one at the top (model/parameters ↔ laws ↔ plugins ↔
     control/base was a circle of them). Every import that runs, at the top or in a function —
-    and those for the type checker only (sampler ↔ simulation was one)."""
-    top, local = import_graph(typing=True)
+    and those for the type checker only (sampler ↔ simulation was one). The benchmarks'
+    modules as well (exhaustion ↔ reliability was one, through an import in a function)."""
+    top, local = import_graph(root, typing=True)
     every = {m: top[m] | local[m] for m in top}
     cycle = find_cycle(every)
     assert cycle is None, " → ".join(cycle)
