@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable
+from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 
@@ -17,6 +18,7 @@ from torsim.cli.common import (
     check_workers,
     clean_errors,
     collected_after_startup,
+    flag,
     interrupted_code,
     output_dir,
     parse_sets,
@@ -40,6 +42,21 @@ RUN_SET_HELP = (
 )
 
 
+@dataclass(frozen=True)
+class _RunRequest:
+    """What ``campaign run`` was asked for, as given on the command line."""
+
+    campaign: str
+    db: str | None
+    sets: list[str] | None
+    workers: int | None
+    scheduler: str | None
+    fresh: bool
+    worker_memory: str | None
+    retry_failed: bool
+    retry_for: float  # [s]
+
+
 @app.command("run")
 @clean_errors
 def run(
@@ -48,11 +65,9 @@ def run(
     sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=RUN_SET_HELP),
     workers: int = WORKERS_OPTION,
     scheduler: str = SCHEDULER_OPTION,
-    fresh: bool = typer.Option(
-        False,
+    fresh: bool = flag(
         "--fresh",
-        help="delete this campaign's runs first (those with any --set too) and store its new "
-        "definition",
+        "delete this campaign's runs first (those with any --set too) and store its new definition",
     ),
     worker_memory: str = typer.Option(
         None,
@@ -60,10 +75,9 @@ def run(
         help="cap each worker process's memory (address space), e.g. 1GiB: a case needing more "
         "is stored as failed with a MemoryError (README 'Database')",
     ),
-    retry_failed: bool = typer.Option(
-        False,
+    retry_failed: bool = flag(
         "--retry-failed",
-        help="run again the cases stored as failed by their own physics (diverged, ran away); "
+        "run again the cases stored as failed by their own physics (diverged, ran away); "
         "those failed for an outside reason (a dead worker, the memory cap) run again anyway",
     ),
     retry_for: float = typer.Option(
@@ -77,41 +91,24 @@ def run(
 
     Progress goes to stderr: a bar on a terminal, otherwise (a pipe, a log file) a plain line
     at the start, at every 5 % of the cases or 8 s, and at the end."""
+    request = _RunRequest(
+        campaign, db, sets, workers, scheduler, fresh, worker_memory, retry_failed, retry_for
+    )
     with collected_after_startup() as startup_done, contextlib.ExitStack() as stack:
         stack.enter_context(terminated_as_interrupt())  # SIGTERM: say what is stored
-        options = {"retry_failed": retry_failed, "retry_for": retry_for}
-        _run(
-            campaign,
-            db,
-            sets,
-            workers,
-            scheduler,
-            fresh,
-            worker_memory,
-            startup_done,
-            stack,
-            options,
-        )
+        _run(request, startup_done, stack)
 
 
 def _run(
-    campaign: str,
-    db: str | None,
-    sets: list[str] | None,
-    workers: int | None,
-    scheduler: str | None,
-    fresh: bool,
-    worker_memory: str | None,
-    startup_done: Callable[[], None],
-    stack: contextlib.ExitStack,
-    options: dict,
+    request: _RunRequest, startup_done: Callable[[], None], stack: contextlib.ExitStack
 ) -> None:
     from torsim.campaigns.spec import load_campaign, overrides_text, with_run_overrides
 
+    workers, scheduler, sets = request.workers, request.scheduler, request.sets
     check_workers(workers)
-    memory = parse_size(worker_memory, "--worker-memory")
-    check_worker_options(workers, memory, scheduler, shown=worker_memory or "")
-    spec = load_campaign(campaign)
+    memory = parse_size(request.worker_memory, "--worker-memory")
+    check_worker_options(workers, memory, scheduler, shown=request.worker_memory or "")
+    spec = load_campaign(request.campaign)
     if sets:
         spec = with_run_overrides(spec, parse_sets(sets))
     # pandas, Exudyn and SciPy once the definition is known to be good; the workers (forked)
@@ -125,7 +122,7 @@ def _run(
     pool = stack.enter_context(local_workers(workers, memory, len(cases), scheduler))
     from torsim.db.store import Store
 
-    store = Store(db, retry_for=options.pop("retry_for"))
+    store = Store(request.db, retry_for=request.retry_for)
     label = " ".join([spec.name, *(["--set", overrides_text(spec.overrides)] if sets else [])])
     # started once the campaign is checked (definition, scheduler), so a refusal is one line
     progress = stack.enter_context(Progress(label))
@@ -141,11 +138,11 @@ def _run(
             progress,
             workers=workers,
             scheduler=scheduler,
-            fresh=fresh,
+            fresh=request.fresh,
+            retry_failed=request.retry_failed,
             cases=cases,
             worker_memory=memory,
             pool=pool,
-            **options,
         )
     except KeyboardInterrupt as exc:
         progress.stop()

@@ -37,6 +37,11 @@ SCHEDULER_OPTION = typer.Option(
 )
 
 
+def flag(name: str, help: str) -> Any:  # noqa: A002 — typer's word for it
+    """A boolean option ``name`` (``--fresh``), off unless given."""
+    return typer.Option(False, name, help=help)
+
+
 def check_workers(workers: int | None) -> None:
     """``--workers``: None (the cores) or at least 1."""
     if workers is not None and workers < 1:
