@@ -38,11 +38,19 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
-from pydantic import BaseModel, ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError
 
 from torsim.config.layout import WHEELS
 from torsim.errors import TorsimInputError
 from torsim.plugins.registry import CONTROLLER_REGISTRY
+
+
+class ControllerParams(BaseModel):
+    """The base of a built-in controller's ``[control.params.<kind>]`` model: unknown keys
+    refused and finite numbers only, as in every input model (config/strict.py); unlike
+    there, values are coerced to the field's type (a TOML array to a tuple)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 @dataclass(slots=True)

@@ -40,9 +40,9 @@ import weakref
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import Field, field_validator
 
-from torsim.control.base import Measurement
+from torsim.control.base import ControllerParams, Measurement
 from torsim.control.fmu_file import (
     INTEGER_TYPES,
     KEY,
@@ -70,10 +70,8 @@ QUANTITIES: dict[str, tuple[str, bool, str]] = {
 }
 
 
-class FmuParams(BaseModel):
+class FmuParams(ControllerParams):
     """``[control.params.fmu]``: the FMU file and how torsim connects to it (units given)."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     file: str = Field(
         description="the FMU file (.fmu): an absolute path, or relative to the file that gives "

@@ -62,18 +62,16 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
-from torsim.control.base import Measurement, build_controller, controller_kinds
+from torsim.control.base import ControllerParams, Measurement, build_controller, controller_kinds
 from torsim.errors import TorsimInputError
 
 KIND = "vibration_protection"
 
 
-class ProtectionParams(BaseModel):
+class ProtectionParams(ControllerParams):
     """``[control.params.vibration_protection]``: the protection's parameters (units given)."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     enabled: bool = Field(
         True,
