@@ -214,7 +214,8 @@ def load_campaign(name_or_path: str) -> CampaignSpec:
     Raises
     ------
     TorsimInputError
-        Naming the file and the key on a missing file, an unknown key or a bad value.
+        An unknown built-in name (the message lists the built-in ones), or what
+        ``config.parameters.load_toml`` refuses in the file.
     """
     path = campaign_path(name_or_path)
     spec = load_toml(CampaignSpec, path)

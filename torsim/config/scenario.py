@@ -415,7 +415,9 @@ def load_scenario(name_or_path: str, overrides: Iterable[tuple[str, object]] = (
     Raises
     ------
     TorsimInputError
-        Naming the file and the key on a missing file, an unknown key or a bad value.
+        An unknown built-in name (the message lists the built-in ones), what
+        ``config.parameters.load_toml`` refuses in the file, or an override whose
+        key or value does not validate (the message names ``--set scenario``).
     """
     path = scenario_path(name_or_path)
     scenario = load_toml(Scenario, path)
