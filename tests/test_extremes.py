@@ -95,7 +95,7 @@ def test_anderson_darling_p_value_separates_gev_from_a_mixture():
 
 def test_convergence_over_n_narrows_the_interval():
     rng = np.random.default_rng(9)
-    rows = convergence(_sample(320, rng), RIDES, bootstrap=300, seed=0)
+    rows = convergence(_sample(320, rng), rides=RIDES, bootstrap=300, seed=0)
     assert [r["n"] for r in rows] == [20, 40, 80, 160, 320]
     widths = [r["gev"]["high"] - r["gev"]["low"] for r in rows]
     assert widths[-1] < 0.7 * widths[0] and widths[-1] < widths[1]

@@ -61,6 +61,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
+from typing import TypedDict, Unpack
 
 import numpy as np
 from scipy import special, stats
@@ -68,10 +69,28 @@ from scipy import special, stats
 EULER = 0.5772156649015329  # Euler–Mascheroni constant γ
 K_CLIP = 0.95
 MIN_SAMPLE = 10  # fewer maxima carry no information on a shape parameter
+RETURN_RIDES = 1000.0  # the return period N of a fit unless told [rides]
+LEVEL = 0.9  # the coverage of an interval unless told [-] (5 % … 95 %)
 
 
 class TooFewMaxima(ValueError):
     """A fit needs at least ``MIN_SAMPLE`` maxima with some spread."""
+
+
+def _check_sample(x: np.ndarray) -> None:
+    """TooFewMaxima unless each sample (along the last axis) has ``MIN_SAMPLE`` values or more
+    with some spread."""
+    if x.shape[-1] < MIN_SAMPLE or np.any(np.ptp(x, axis=-1) <= 0):
+        raise TooFewMaxima(f"{x.shape[-1]} maxima (need ≥ {MIN_SAMPLE} with some spread)")
+
+
+def _ride_maxima(maxima) -> np.ndarray:
+    """``maxima`` (one value per ride) sorted, NaN and inf left out, checked by
+    :func:`_check_sample`."""
+    x = np.sort(np.asarray(maxima, float))
+    x = x[np.isfinite(x)]
+    _check_sample(x)
+    return x
 
 
 def _lmoments(sorted_x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -203,8 +222,8 @@ def _interval(estimate, samples, level) -> Interval:
 
 def fit_extremes(
     maxima,
-    rides: float = 1000.0,
-    level: float = 0.9,
+    rides: float = RETURN_RIDES,
+    level: float = LEVEL,
     bootstrap: int = 1000,
     seed: int = 0,
     with_mle: bool = True,
@@ -215,11 +234,8 @@ def fit_extremes(
     same numbers) and the profile-likelihood one (module docstring); ``with_mle=False`` skips
     the likelihood fits, leaving the bootstrap interval alone (the convergence diagnostic) —
     and Anderson–Darling tests with bootstrap p-values."""
-    x = np.sort(np.asarray(maxima, float))
-    x = x[np.isfinite(x)]
+    x = _ride_maxima(maxima)
     n = len(x)
-    if n < MIN_SAMPLE or np.ptp(x) <= 0:
-        raise TooFewMaxima(f"{n} maxima (need ≥ {MIN_SAMPLE} with some spread)")
     p = return_period_probability(rides)
     rng = np.random.default_rng(seed)
     mu, sigma, xi = (float(v) for v in pwm_gev(x))
@@ -283,17 +299,21 @@ def fit_extremes(
     )
 
 
+class FitSettings(TypedDict, total=False):
+    """Keywords of :func:`fit_extremes` that a caller passes on to it (its defaults hold)."""
+
+    rides: float  # the return period N [rides]
+    level: float  # the intervals' coverage [-]
+    seed: int  # of the bootstrap's generator
+
+
 def convergence(
-    maxima,
-    rides: float = 1000.0,
-    level: float = 0.9,
-    bootstrap: int = 400,
-    seed: int = 0,
-    sizes=None,
+    maxima, *, sizes=None, bootstrap: int = 400, **fit: Unpack[FitSettings]
 ) -> list[dict]:
     """The GEV and Gumbel return levels with intervals from the first n maxima (in ride order)
     for growing n: how the estimate settles as rides are added. ``sizes`` default to
-    20, 40, 80, … and the whole sample."""
+    20, 40, 80, … and the whole sample; each size is one :func:`fit_extremes` with ``fit``
+    (``rides``, ``level``, ``seed``), ``bootstrap`` refits and no likelihood fit."""
     x = np.asarray(maxima, float)
     n = len(x)
     if sizes is None:
@@ -307,7 +327,7 @@ def convergence(
         if m < MIN_SAMPLE:
             continue
         try:
-            f = fit_extremes(x[:m], rides, level, bootstrap, seed, with_mle=False)
+            f = fit_extremes(x[:m], bootstrap=bootstrap, with_mle=False, **fit)
         except TooFewMaxima:
             continue
         out.append(
@@ -323,16 +343,13 @@ def convergence(
 
 
 def return_level_curve(
-    maxima, periods, level: float = 0.9, bootstrap: int = 1000, seed: int = 0
+    maxima, periods, level: float = LEVEL, bootstrap: int = 1000, seed: int = 0
 ) -> dict[str, np.ndarray]:
     """GEV return levels over ``periods`` [rides] with the pointwise parametric-bootstrap band
     (the same estimator and generator as :func:`fit_extremes`), and the sample's plotting
     positions: ``period``, ``estimate``, ``low``, ``high``, ``points_period``, ``points``."""
-    x = np.sort(np.asarray(maxima, float))
-    x = x[np.isfinite(x)]
+    x = _ride_maxima(maxima)
     n = len(x)
-    if n < MIN_SAMPLE or np.ptp(x) <= 0:
-        raise TooFewMaxima(f"{n} maxima (need ≥ {MIN_SAMPLE} with some spread)")
     periods = np.asarray(periods, float)
     p = 1.0 - 1.0 / periods
     mu, sigma, xi = (float(v) for v in pwm_gev(x))
@@ -462,7 +479,7 @@ def mle_fit(x) -> tuple[float, float, float, float]:
     return float(r.x[0] * scale), float(math.exp(r.x[1]) * scale), float(r.x[2]), float(r.fun)
 
 
-def profile_return_levels(samples, p: float, level: float = 0.9) -> dict[str, np.ndarray]:
+def profile_return_levels(samples, p: float, level: float = LEVEL) -> dict[str, np.ndarray]:
     """Maximum-likelihood return levels at non-exceedance ``p`` of each sample (rows) with
     their profile-likelihood intervals (Coles ch. 4.3.3; ch. 3.3.3 for the GEV): the levels z
     whose deviance 2 (ℓ_p(z) − ℓ̂) stays within χ²₁(``level``). Arrays: ``estimate``, ``low``,
@@ -471,8 +488,7 @@ def profile_return_levels(samples, p: float, level: float = 0.9) -> dict[str, np
     ``XI_BOUNDS``: the interval is then partly the clip's, not the likelihood's) and
     ``upper_end`` (μ − σ/ξ where ξ < 0: no ride of the fitted GEV exceeds it; else inf)."""
     x = np.sort(np.atleast_2d(np.asarray(samples, float)), axis=-1)
-    if x.shape[-1] < MIN_SAMPLE or np.any(np.ptp(x, axis=-1) <= 0):
-        raise TooFewMaxima(f"{x.shape[-1]} maxima (need ≥ {MIN_SAMPLE} with some spread)")
+    _check_sample(x)
     fits = np.array([mle_fit(row) for row in x])
     mu, sigma, xi, nll_hat = fits.T
     y_p = -math.log(p)

@@ -209,7 +209,13 @@ def study(
                 values = g[col].to_numpy(float)
                 entry[q] = _fit_row(values, return_rides, level, bootstrap, seed)
                 entry[q]["convergence"] = (
-                    convergence(values, return_rides, level, max(200, bootstrap // 4), seed)
+                    convergence(
+                        values,
+                        bootstrap=max(200, bootstrap // 4),
+                        rides=return_rides,
+                        level=level,
+                        seed=seed,
+                    )
                     if len(values) >= 20
                     else []
                 )
