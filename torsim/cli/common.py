@@ -12,6 +12,7 @@ import os
 import signal
 import sys
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, overload
 
@@ -252,6 +253,26 @@ def _jsonable(obj: Any) -> Any:
 def print_json(data: dict) -> None:
     """One JSON object on stdout, nothing else (NaN/inf become null)."""
     sys.stdout.write(json.dumps(_jsonable(data), indent=2) + "\n")
+
+
+@dataclass(frozen=True)
+class Answer:
+    """What a command found, in each form it is given: ``data()`` the JSON object of
+    ``--json``, ``draw(path)`` its figure(s) into ``path`` (``--plot``, ``--out``: matplotlib
+    imported only then), ``show()`` the table and notes for a person."""
+
+    data: Callable[[], dict]
+    draw: Callable[[Path], None]
+    show: Callable[[], None]
+
+    def give(self, as_json: bool, figure: Path | None) -> None:
+        """The figure first if asked for, then the JSON object or the table."""
+        if figure is not None:
+            self.draw(figure)
+        if as_json:
+            print_json(self.data())
+        else:
+            self.show()
 
 
 def parse_floats(
