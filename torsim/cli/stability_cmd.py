@@ -9,11 +9,11 @@ import typer
 from torsim.cli.common import (
     SET_HELP,
     VEHICLE_HELP,
+    Answer,
     clean_errors,
     image_file,
     parse_floats,
     parse_sets,
-    print_json,
 )
 from torsim.cli.progress import Progress, console
 from torsim.errors import TorsimInputError
@@ -117,8 +117,6 @@ def stability(
     plot: Path = typer.Option(None, "--plot", help="PNG of ζ over slip (+ _critical.png)"),
 ) -> None:
     """Linearise about each steady operating point; damping of every mode, tracked by shape."""
-    from rich.table import Table
-
     from torsim.config.parameters import load_vehicle
 
     plot = image_file(plot, "--plot")
@@ -126,40 +124,57 @@ def stability(
     kmh = parse_floats(speeds, "--speeds", 0.0, 600.0, "km/h", low_open=True)
     slips = parse_range(slip_range)
     veh = load_vehicle(vehicle, parse_sets(sets))
-    # SciPy and pandas once the input is known to be good
-    from torsim.analysis.stability import adhesion_maximum, critical_slip, wheelset_mode
-
+    # SciPy and pandas once the input is known to be good (_map_with_progress, the answers)
     frame = _map_with_progress(veh, kmh, slips, condition, not no_control, hold_speed)
     if veh.layout is not None and len(veh.layout.wheelsets) > 1:
-        _report_wheelsets(veh, frame, kmh, condition, hold_speed, plot, as_json)
-        return
+        answer = _wheelsets_answer(veh, frame, kmh, condition, hold_speed)
+    else:
+        answer = _wheelset_answer(veh, frame, kmh, condition)
+    answer.give(as_json, plot)
+
+
+def _wheelset_answer(veh, frame, kmh, condition) -> Answer:
+    """The table, JSON and figures of a vehicle of one wheelset: its torsion mode's critical
+    slip and the adhesion maximum per speed."""
+    from rich.table import Table
+
+    from torsim.analysis.stability import adhesion_maximum, critical_slip, wheelset_mode
+
     mode = wheelset_mode(frame)
     crit = critical_slip(frame, mode)
     maxima = {v: adhesion_maximum(veh, v, condition) for v in kmh}
-    if plot is not None:
+
+    def draw(path: Path) -> None:
         from torsim.analysis import plots
 
-        plots.plot_stability(frame, maxima, crit, mode, plot)
-        plots.plot_critical_slip(crit, maxima, _critical_png(plot))
-    if as_json:
-        print_json(
-            {
-                "wheelset_mode": mode,
-                "speeds": [_speed_json(v, maxima[v], crit.get(v)) for v in kmh],
-                "points": frame.to_dict(orient="records"),
-            }
-        )
-        return
-    table = Table(title=f"Wheelset torsion mode ({mode}): where its damping crosses zero")
-    for col in ("V \\[km/h]", "adhesion max at w \\[m/s]", "μ_max \\[-]", "ζ = 0 at w \\[m/s]"):
-        table.add_column(col, justify="right")
-    for v in kmh:
-        table.add_row(f"{v:g}", *_speed_cells(maxima[v], crit.get(v)))
-    console().print(table)
-    _footnote()
+        plots.plot_stability(frame, maxima, crit, mode, path)
+        plots.plot_critical_slip(crit, maxima, _critical_png(path))
+
+    def data() -> dict:
+        return {
+            "wheelset_mode": mode,
+            "speeds": [_speed_json(v, maxima[v], crit.get(v)) for v in kmh],
+            "points": frame.to_dict(orient="records"),
+        }
+
+    def show() -> None:
+        table = Table(title=f"Wheelset torsion mode ({mode}): where its damping crosses zero")
+        for col in (
+            "V \\[km/h]",
+            "adhesion max at w \\[m/s]",
+            "μ_max \\[-]",
+            "ζ = 0 at w \\[m/s]",
+        ):
+            table.add_column(col, justify="right")
+        for v in kmh:
+            table.add_row(f"{v:g}", *_speed_cells(maxima[v], crit.get(v)))
+        console().print(table)
+        _footnote()
+
+    return Answer(data, draw, show)
 
 
-def _report_wheelsets(veh, frame, kmh, condition, hold_speed, plot, as_json) -> None:
+def _wheelsets_answer(veh, frame, kmh, condition, hold_speed) -> Answer:
     """The table, JSON and figures of a vehicle of N > 1 wheelsets: per wheelset its torsion
     mode's critical slip and adhesion maximum at the map's operating point (stability.py)."""
     from rich.table import Table
@@ -180,60 +195,63 @@ def _report_wheelsets(veh, frame, kmh, condition, hold_speed, plot, as_json) -> 
     loads = {
         w: {v: wheel_load_at(frame, m, v, crit[w].get(v)) for v in kmh} for w, m in modes.items()
     }
-    if plot is not None:
+
+    def draw(path: Path) -> None:
         from torsim.analysis import stability_plots
 
-        stability_plots.plot_wheelset_stability(frame, modes, maxima, crit, plot)
-        stability_plots.plot_wheelset_critical_slip(crit, maxima, _critical_png(plot))
-    if as_json:
-        print_json(
-            {
-                "operating_point": OPERATING_POINT,
-                "load_transfer": veh.layout.load_transfer.model,
-                "wheelset_modes": modes,
-                "wheelsets": [
-                    {
-                        "wheelset": w,
-                        "mode": m,
-                        "speeds": [
-                            {
-                                **_speed_json(v, maxima[w][v], crit[w].get(v)),
-                                "wheel_load_at_critical_n": loads[w][v],
-                            }
-                            for v in kmh
-                        ],
-                    }
-                    for w, m in modes.items()
-                ],
-                "points": frame.to_dict(orient="records"),
-            }
+        stability_plots.plot_wheelset_stability(frame, modes, maxima, crit, path)
+        stability_plots.plot_wheelset_critical_slip(crit, maxima, _critical_png(path))
+
+    def data() -> dict:
+        return {
+            "operating_point": OPERATING_POINT,
+            "load_transfer": veh.layout.load_transfer.model,
+            "wheelset_modes": modes,
+            "wheelsets": [
+                {
+                    "wheelset": w,
+                    "mode": m,
+                    "speeds": [
+                        {
+                            **_speed_json(v, maxima[w][v], crit[w].get(v)),
+                            "wheel_load_at_critical_n": loads[w][v],
+                        }
+                        for v in kmh
+                    ],
+                }
+                for w, m in modes.items()
+            ],
+            "points": frame.to_dict(orient="records"),
+        }
+
+    def show() -> None:
+        table = Table(
+            title=f"Wheelset torsion modes of {veh.name} ({len(names)} wheelsets): where each "
+            f"one's damping crosses zero",
+            caption=f"operating point: {OPERATING_POINT} (load transfer: "
+            f"{veh.layout.load_transfer.model})",
         )
-        return
-    table = Table(
-        title=f"Wheelset torsion modes of {veh.name} ({len(names)} wheelsets): where each "
-        f"one's damping crosses zero",
-        caption=f"operating point: {OPERATING_POINT} (load transfer: "
-        f"{veh.layout.load_transfer.model})",
-    )
-    for col in (
-        "V \\[km/h]",
-        "wheelset",
-        "mode",
-        "adhesion max at w \\[m/s]",
-        "μ_max \\[-]",
-        "ζ = 0 at w \\[m/s]",
-        "Q there \\[kN]",
-    ):
-        table.add_column(col, justify="right")
-    for v in kmh:
-        for w, m in modes.items():
-            q = loads[w][v]
-            table.add_row(
-                f"{v:g}",
-                w,
-                m,
-                *_speed_cells(maxima[w][v], crit[w].get(v)),
-                "—" if q is None else f"{q / 1e3:.1f}",
-            )
-    console().print(table)
-    _footnote(wheelsets=True)
+        for col in (
+            "V \\[km/h]",
+            "wheelset",
+            "mode",
+            "adhesion max at w \\[m/s]",
+            "μ_max \\[-]",
+            "ζ = 0 at w \\[m/s]",
+            "Q there \\[kN]",
+        ):
+            table.add_column(col, justify="right")
+        for v in kmh:
+            for w, m in modes.items():
+                q = loads[w][v]
+                table.add_row(
+                    f"{v:g}",
+                    w,
+                    m,
+                    *_speed_cells(maxima[w][v], crit[w].get(v)),
+                    "—" if q is None else f"{q / 1e3:.1f}",
+                )
+        console().print(table)
+        _footnote(wheelsets=True)
+
+    return Answer(data, draw, show)
