@@ -62,12 +62,14 @@ def test_study_table_fits_80_columns_without_cutting(capsys, monkeypatch):
 
     monkeypatch.setattr("torsim.cli.progress.PIPE_WIDTH", 80)
 
-    from torsim.cli.study_cmd import _table
+    from torsim.cli.study_cmd import PROTECTION_COLUMNS, _table
 
     frame = pd.DataFrame(
         {
             "speed_kmh": [10.0, 20.0],
             "setting": ["off", "on (gain 0.5)"],
+            "rides": [32, 32],
+            "events": [64, 64],
             "peak_knm": [126.3, 41.2],
             "reduction_pct": [float("nan"), 67.4],
             "traction_kn": [251.2, 240.9],
@@ -76,17 +78,7 @@ def test_study_table_fits_80_columns_without_cutting(capsys, monkeypatch):
             "delay_ms": [float("nan"), 0.03125],
         }
     )
-    labels = {
-        "speed_kmh": "V [km/h]",
-        "setting": "setting",
-        "peak_knm": "peak |M_t| [kNm]",
-        "reduction_pct": "reduction [%]",
-        "traction_kn": "traction [kN]",
-        "lost_pct": "lost [%]",
-        "trips": "trips",
-        "delay_ms": "delay [ms]",
-    }
-    _table("protection", frame, labels)
+    _table("protection", frame, PROTECTION_COLUMNS)  # the command's own columns
     out = capsys.readouterr().out
     assert "…" not in out
     assert max(len(line) for line in out.splitlines()) <= 80

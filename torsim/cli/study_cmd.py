@@ -26,6 +26,19 @@ app = typer.Typer(no_args_is_help=True)
 RUN_OPTION = typer.Option(True, "--run/--no-run", help="run missing cases first")
 JSON_OPTION = typer.Option(False, "--json", help="print JSON")
 app.command("max-torque")(maxtorque_cmd.max_torque)  # torsim/cli/maxtorque_cmd.py
+# the protection table: its columns (of protection_table, scaled for display) and their labels
+PROTECTION_COLUMNS = {
+    "speed_kmh": "V [km/h]",
+    "setting": "setting",
+    "rides": "rides",
+    "events": "events",
+    "peak_knm": "peak |M_t| [kNm]",
+    "reduction_pct": "reduction [%]",
+    "traction_kn": "traction [kN]",
+    "lost_pct": "lost [%]",
+    "trips": "trips",
+    "delay_ms": "delay [ms]",
+}
 
 
 def _run(name: str, db: str | None, workers: int | None, run: bool):
@@ -175,18 +188,7 @@ def protection(store) -> Answer:
         _table(
             "protection: wet_intervals rides without and with the vibration protection",
             shown,
-            {
-                "speed_kmh": "V [km/h]",
-                "setting": "setting",
-                "rides": "rides",
-                "events": "events",
-                "peak_knm": "peak |M_t| [kNm]",
-                "reduction_pct": "reduction [%]",
-                "traction_kn": "traction [kN]",
-                "lost_pct": "lost [%]",
-                "trips": "trips",
-                "delay_ms": "delay [ms]",
-            },
+            PROTECTION_COLUMNS,
         )
         typer.echo(
             "traction [kN]: mean tangential force of the axle over the event windows; trips: "
