@@ -196,7 +196,7 @@ def status(
         metavar="KEY=VALUE",
         help="the runs made with these campaign run --set overrides (default: none)",
     ),
-    as_json: bool = typer.Option(False, "--json"),
+    as_json: bool = flag("--json"),
 ) -> None:
     """Runs stored for a campaign, by status, against the campaign's number of cases; those
     made with other --set overrides are counted apart."""
@@ -302,7 +302,7 @@ def report(
     names: list[str] = typer.Argument(..., help="one campaign, or several to compare"),
     db: str = DB_OPTION,
     mu: str = typer.Option("auto", "--mu", help=MU_HELP),
-    as_json: bool = typer.Option(False, "--json"),
+    as_json: bool = flag("--json"),
 ) -> None:
     """Per speed level, kind of change, rails and wheel (and campaign, where several are
     given): the fits of |dμ| over dv_s and M_t over dt_max (events at the adhesion limit on a

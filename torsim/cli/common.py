@@ -38,9 +38,12 @@ SCHEDULER_OPTION = typer.Option(
 )
 
 
-def flag(name: str, help: str) -> Any:  # noqa: A002 — typer's word for it
+def flag(name: str, help: str | None = None) -> Any:
     """A boolean option ``name`` (``--fresh``), off unless given."""
     return typer.Option(False, name, help=help)
+
+
+JSON_OPTION = flag("--json", "print one JSON object")
 
 
 def check_workers(workers: int | None) -> None:

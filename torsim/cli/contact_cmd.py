@@ -8,6 +8,7 @@ from pathlib import Path
 import typer
 
 from torsim.cli.common import (
+    JSON_OPTION,
     check_number,
     clean_errors,
     image_file,
@@ -37,7 +38,7 @@ def curves(
     sets: list[str] = typer.Option(
         None, "--set", metavar="KEY=VALUE", help="parameter override KEY=VALUE"
     ),
-    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
+    as_json: bool = JSON_OPTION,
     plot: Path = typer.Option(None, "--plot", help="write the curves to this PNG"),
     csv: Path = typer.Option(None, "--csv", help="write the curves to this CSV"),
 ) -> None:
@@ -140,7 +141,7 @@ def response(
         "br120", "--vehicle", metavar="NAME|FILE", help="vehicle name or TOML file"
     ),
     sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help="parameter override"),
-    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
+    as_json: bool = JSON_OPTION,
     plot: Path = typer.Option(None, "--plot", help="write the response to this PNG"),
 ) -> None:
     """Creep force's response ΔF/Δw to a slip oscillation: steady law, relaxation, patch."""

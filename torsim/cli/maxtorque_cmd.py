@@ -18,6 +18,7 @@ from torsim.cli.common import (
     WORKERS_OPTION,
     check_workers,
     clean_errors,
+    flag,
     output_dir,
 )
 from torsim.cli.progress import console, run_with_progress
@@ -41,7 +42,7 @@ def max_torque(
     workers: int = WORKERS_OPTION,
     scheduler: str = SCHEDULER_OPTION,
     run: bool = typer.Option(True, "--run/--no-run", help="run missing rides first"),
-    json_out: bool = typer.Option(False, "--json", help="print the numbers as JSON"),
+    json_out: bool = flag("--json", "print the numbers as JSON"),
     out: Path = typer.Option(None, "--out", help="folder for max_torque.html and .json"),
 ) -> None:
     """The maximum dynamic and total torsional load of the axle over a random test-ride
@@ -177,8 +178,8 @@ def _print_summary(numbers: dict) -> None:
     for model, data in numbers["models"].items():
         for group, g in data["groups"].items():
             for q, found in g.get("flags", {}).items():
-                for flag in found:
-                    out.print(f"⚠ {model}, {group}, {q}: {flag}", highlight=False)
+                for note in found:
+                    out.print(f"⚠ {model}, {group}, {q}: {note}", highlight=False)
     for model, data in numbers["models"].items():
         if data["verification"]:
             out.print(_strength_table(model, data["verification"]))

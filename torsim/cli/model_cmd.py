@@ -8,6 +8,7 @@ from pathlib import Path
 import typer
 
 from torsim.cli.common import (
+    JSON_OPTION,
     SET_HELP,
     VEHICLE_HELP,
     check_number,
@@ -30,7 +31,7 @@ def register(app: typer.Typer) -> None:
 def modal(
     vehicle: str = typer.Option("br120", "--vehicle", metavar="NAME|FILE", help=VEHICLE_HELP),
     sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP),
-    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
+    as_json: bool = JSON_OPTION,
     plot: Path = typer.Option(None, "--plot", help="write the mode shapes to this PNG"),
 ) -> None:
     """Eigenfrequencies, damping ratios and mode shapes of the levitating drive train."""
@@ -141,7 +142,7 @@ def identify(
     vehicle: str = typer.Option("br120", "--vehicle", metavar="NAME|FILE", help=VEHICLE_HELP),
     sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP),
     starts: int = typer.Option(60, "--starts", help="multi-start count of the search"),
-    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
+    as_json: bool = JSON_OPTION,
 ) -> None:
     """Fit the inertias (equal wheels) to measured eigenfrequencies; list every exact solution."""
     from rich.table import Table

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from torsim.cli.common import DB_OPTION, VEHICLE_HELP, clean_errors, print_json
+from torsim.cli.common import DB_OPTION, JSON_OPTION, VEHICLE_HELP, clean_errors, print_json
 from torsim.cli.progress import Progress, console
 from torsim.errors import TorsimInputError
 
@@ -102,7 +102,7 @@ def fit_adhesion(
     ),
     stride: float = typer.Option(5e-3, "--stride", help="one sample per this time [s]"),
     vehicle: str = typer.Option("br120", "--vehicle", metavar="NAME|FILE", help=VEHICLE_HELP),
-    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
+    as_json: bool = JSON_OPTION,
 ) -> None:
     """Fit Polach's μ0, k_A, k_S, A, B to measured creep force over slip (a slip sweep).
 

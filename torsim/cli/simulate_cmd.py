@@ -9,9 +9,11 @@ from pathlib import Path
 import typer
 
 from torsim.cli.common import (
+    JSON_OPTION,
     SET_HELP,
     VEHICLE_HELP,
     clean_errors,
+    flag,
     one_line,
     output_dir,
     parse_sets,
@@ -55,8 +57,8 @@ def simulate(
         None, "--set", metavar="KEY=VALUE", help=SET_HELP + "; scenario.KEY=VALUE too"
     ),
     out: Path = typer.Option(None, "--out", help="directory for time series and figures"),
-    csv: bool = typer.Option(False, "--csv", help="also write the time series as CSV"),
-    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
+    csv: bool = flag("--csv", "also write the time series as CSV"),
+    as_json: bool = JSON_OPTION,
 ) -> None:
     """Simulate one scenario in the time domain (drive train + contact + motor + control)."""
     from torsim.config.parameters import load_vehicle

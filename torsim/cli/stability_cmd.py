@@ -7,10 +7,12 @@ from pathlib import Path
 import typer
 
 from torsim.cli.common import (
+    JSON_OPTION,
     SET_HELP,
     VEHICLE_HELP,
     Answer,
     clean_errors,
+    flag,
     image_file,
     parse_floats,
     parse_sets,
@@ -111,9 +113,9 @@ def stability(
     slip_range: str = typer.Option(
         "0.005:2.0:200", "--slip-range", help="FROM:TO:COUNT slip velocities [m/s]"
     ),
-    no_control: bool = typer.Option(False, "--no-control", help="open loop: no speed P loop"),
-    hold_speed: bool = typer.Option(False, "--hold-speed", help="vehicle speed held constant"),
-    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
+    no_control: bool = flag("--no-control", "open loop: no speed P loop"),
+    hold_speed: bool = flag("--hold-speed", "vehicle speed held constant"),
+    as_json: bool = JSON_OPTION,
     plot: Path = typer.Option(None, "--plot", help="PNG of ζ over slip (+ _critical.png)"),
 ) -> None:
     """Linearise about each steady operating point; damping of every mode, tracked by shape."""

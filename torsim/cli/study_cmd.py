@@ -19,12 +19,12 @@ from torsim.cli.common import (
     Answer,
     check_workers,
     clean_errors,
+    flag,
 )
 from torsim.cli.progress import console, run_with_progress
 
 app = typer.Typer(no_args_is_help=True)
 RUN_OPTION = typer.Option(True, "--run/--no-run", help="run missing cases first")
-JSON_OPTION = typer.Option(False, "--json", help="print JSON")
 app.command("max-torque")(maxtorque_cmd.max_torque)  # torsim/cli/maxtorque_cmd.py
 # the protection table: its columns (of protection_table, scaled for display) and their labels
 PROTECTION_COLUMNS = {
@@ -102,7 +102,7 @@ def _study(campaign: str, figure: str) -> Callable[[Callable[..., Answer]], Call
             db: str = DB_OPTION,
             workers: int = WORKERS_OPTION,
             run: bool = RUN_OPTION,
-            json_out: bool = JSON_OPTION,
+            json_out: bool = flag("--json", "print JSON"),
             out: Path = typer.Option(None, "--out", help=f"folder for the figure {figure}"),
         ) -> None:
             found = answer(_run(campaign, db, workers, run))
