@@ -1,7 +1,8 @@
 """The wheelset mode's growth rate under the three contact models — the stability map's
 answer for the transient patch (torsim/analysis/response_growth.py; docs/stability.md, "The
 transient patch and the wheelset mode"): writes
-benchmarks/results/<date>-patch-growth-<calibration>.json and prints the table.
+benchmarks/results/<date>-patch-growth-<calibration>.json, prints the table and draws
+docs/figures/wheelset_mode_growth.png from every calibration's result of the day.
 
     .venv/bin/python -m benchmarks.patch_growth [--grid 20x40] [--speeds 10,20,40,60]
         [--calibration slope|maximum]
@@ -29,6 +30,7 @@ import numpy as np
 
 from torsim.analysis import response_growth as rg
 from torsim.analysis import stability as st
+from torsim.analysis.response_plots import plot_mode_growth
 from torsim.config.parameters import load_vehicle
 from torsim.model.contact.creep_laws import initial_reduction
 from torsim.model.contact.creep_response import patch_maximum, patch_steady_slope
@@ -177,6 +179,13 @@ def main(argv: list[str] | None = None) -> None:
     out = ROOT / "benchmarks" / "results" / f"{result['date']}-patch-growth-{args.calibration}.json"
     out.write_text(json.dumps(result, indent=1) + "\n")
     print("written to", out.relative_to(ROOT))
+    maps = {}
+    for name in ("slope", "maximum"):  # the figure takes every calibration that has a result
+        done = out.with_name(f"{result['date']}-patch-growth-{name}.json")
+        if done.exists():
+            maps[name] = json.loads(done.read_text())
+    figure = plot_mode_growth(maps, ROOT / "docs" / "figures" / "wheelset_mode_growth.png", "br120")
+    print("figure", figure.relative_to(ROOT))
 
 
 if __name__ == "__main__":

@@ -55,3 +55,40 @@ def plot_creep_response(study: dict, path: Path, title: str = "") -> Path:
         ph_ax.set_yticks(range(0, 361, 45))
     axes[0][-1].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.0), ncol=1)
     return _save(fig, path)
+
+
+def plot_mode_growth(maps: dict[str, dict], path: Path, title: str = "") -> Path:
+    """The wheelset mode's growth rate Re λ [1/s] over slip velocity [m/s], one panel per
+    speed, per contact model (torsim/analysis/response_growth.py; ``maps``: calibration name →
+    the result of ``python -m benchmarks.patch_growth``, whose steady and relaxation curves are
+    the same in each and drawn once). Dotted verticals: the law's and each patch's maximum."""
+    first = next(iter(maps.values()))
+    speeds = [s["speed_kmh"] for s in first["speeds"]]
+    fig, axes = plt.subplots(1, len(speeds), figsize=(4.2 * len(speeds), 4.2), squeeze=False)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for col, kmh in enumerate(speeds):
+        ax = axes[0][col]
+        curves: list[tuple[str, str, str, list, list, float | None]] = []
+        for k, (name, result) in enumerate(maps.items()):
+            here = next(s for s in result["speeds"] if s["speed_kmh"] == kmh)
+            w = [r["slip_velocity_ms"] for r in here["rows"]]
+            models = ("steady", "relaxation", "patch") if k == 0 else ("patch",)
+            for model in models:
+                label = f"patch ({name})" if model == "patch" else model
+                g = [r[model]["growth_rate_per_s"] for r in here["rows"]]
+                maximum = here["patch_maximum_ms"] if model == "patch" else None
+                curves.append((label, STYLES[model], colours[len(curves)], w, g, maximum))
+            if k == 0:
+                ax.axvline(here["law_maximum_ms"], color="0.5", ls=":", lw=0.8)
+        for label, style, colour, w, g, maximum in curves:
+            ax.plot(w, g, style, marker=".", color=colour, label=label)
+            if maximum is not None:
+                ax.axvline(maximum, color=colour, ls=":", lw=0.8)
+        ax.axhline(0.0, color="k", lw=0.6)
+        ax.set_ylim(-30, 20)
+        ax.set_xlabel("slip velocity w of every wheel [m/s]")
+        ax.set_title(f"{kmh:g} km/h" + (f", {title}" if title else ""), fontsize=10)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("growth rate of the wheelset mode Re λ [1/s] (> 0 grows)")
+    axes[0][-1].legend(fontsize=8, loc="lower right")
+    return _save(fig, path)
