@@ -51,6 +51,7 @@ from pydantic import (
     Field,
     ValidationError,
     field_validator,
+    model_serializer,
     model_validator,
 )
 from pydantic_core import PydanticCustomError
@@ -64,6 +65,9 @@ from torsim.plugins.registry import CONTACT_LAW_REGISTRY, CONTROLLER_REGISTRY
 
 DATA_DIR = Path(str(files("torsim.config") / "data"))
 M = TypeVar("M", bound=BaseModel)
+# the transient patch's grid in a coupled run (contact.model = "transient_patch"): the cheapest
+# grid within 0.5 % of the finest on an adhesion step's maxima (docs/contact.md)
+PATCH_STRIPS, PATCH_ELEMENTS = 20, 40
 
 Side = Annotated[str, Field(min_length=1, max_length=64)]  # "wheel", "motor" or a stage name
 
@@ -268,11 +272,52 @@ class Contact(_Strict):
     fastsim_pressure: Literal["parabolic", "hertz"] = Field(
         "parabolic", description="FASTSIM traction bound: Kalker's parabolic or Hertzian pressure"
     )
+    # The contact model of the coupled run: "law" is the steady law (``law``) or, with
+    # ``transient``, its first-order relaxation; "transient_patch" replaces both by the
+    # transient distributed patch (docs/contact.md, "The transient patch"). Named ``model``
+    # (the spelling): it chooses what computes the force, beside ``law`` (which
+    # formula) — the patch uses the rail's condition, not the law.
+    model: Literal["law", "transient_patch"] = Field(
+        "law",
+        description="contact model of the run: law (the steady law, or its relaxation with "
+        "transient = true) | transient_patch (the transient distributed patch, docs/contact.md)",
+    )
+    patch_strips: int = Field(
+        PATCH_STRIPS, ge=2, le=200, description="transient patch: lateral strips [-]"
+    )
+    patch_elements: int = Field(
+        PATCH_ELEMENTS,
+        ge=4,
+        le=400,
+        description="transient patch: elements per strip along the rolling direction [-]",
+    )
 
     @field_validator("law")
     @classmethod
     def _known_law(cls, value: str) -> str:
         return CONTACT_LAW_REGISTRY.check(value)
+
+    @field_validator("model")
+    @classmethod
+    def _one_transient_model(cls, value: str, info) -> str:
+        if value == "transient_patch" and info.data.get("transient"):
+            raise ValueError(
+                "the transient patch has its own contact dynamics and replaces the relaxation "
+                "model; expected contact.transient = false with contact.model = "
+                "'transient_patch'"
+            )
+        return value
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler, info):
+        # the patch's keys are left out of the JSON dump (the one hashed) unless the patch is
+        # the model: a vehicle written before the keys existed keeps its parameter hash (and
+        # campaigns resume by it); the Python dump keeps them, so that --set finds the keys
+        data = handler(self)
+        if info.mode == "json" and isinstance(data, dict) and data.get("model") == "law":
+            for key in ("model", "patch_strips", "patch_elements"):
+                data.pop(key, None)
+        return data
 
 
 class ConditionFile(_Strict):

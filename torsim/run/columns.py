@@ -126,7 +126,11 @@ class Columns(InitialState):
                 creepage = series(f"creep_{side}{tail}", "v")[:, 1]
             out[f"creepage_{side}{tail}"] = creepage
             slide = creepage * np.sqrt(speed**2 + v_min**2)  # the patch's slip
-            if load is None:
+            if model.patch is not None:  # the transient patch: its committed forces
+                force = self._patch_forces(model, 2 * j + wheel, t_out)
+                out[f"force_{side}{tail}"] = force
+                out[f"mu_{side}{tail}"] = force / self.patch.load
+            elif load is None:
                 force = self._forces_array(j, wheel, t_out, x, slide, creepage)
                 out[f"force_{side}{tail}"] = force
                 out[f"mu_{side}{tail}"] = force / self.patch.load
@@ -143,6 +147,16 @@ class Columns(InitialState):
         if load is not None:
             out[f"wheel_load{tail}"] = load
         return out
+
+    def _patch_forces(self, model: _Model, contact: int, t: np.ndarray) -> np.ndarray:
+        """Contact ``contact``'s force [N] at the output times t [s] with the transient patch:
+        the force of the accepted step ending at each (run/patch_contacts.py, no law to
+        recompute it from)."""
+        assert model.patch is not None
+        times, forces = model.patch.history()
+        tol = 1e-6 * self.scenario.step_size
+        idx = np.searchsorted(times, t + tol, side="right") - 1
+        return forces[np.clip(idx, 0, len(times) - 1), contact]
 
     def _forces_array(self, wheelset, wheel, t, x, slip, creepage) -> np.ndarray:
         """Contact force per sample, the same laws as the user function (vectorised path)."""

@@ -70,6 +70,7 @@ from torsim.errors import SimulationFailed
 from torsim.model.contact.kernel import DIRECTLY_DRIVEN, INDIRECTLY_DRIVEN, contact_kernel
 from torsim.model.contact.scaling import creepage_factor, load_factor
 from torsim.model.resistance import V_EPS
+from torsim.run.patch_contacts import PatchContacts
 
 
 class CreepRelaxation(NamedTuple):
@@ -207,13 +208,15 @@ def _step_cache(
     motor_torques,
     transient: bool,
     loads: WheelLoads | None = None,
+    patch: PatchContacts | None = None,
 ):
     """The per-step cache (module docstring), its ``refresh(t, x)`` and ``invalidate()``:
     ``stamp`` [t of the cached step], the motor torques per wheelset, and per contact the
     kernel's ``force`` and ``rates`` closures of its law (torsim/model/contact/kernel.py,
     ``contact_kernel``) and C1 at (t, x + offset) on its wheelset's profile — with ``loads``,
     the law scaled to each contact's load (:class:`WheelLoads`; closures built once per law and
-    contact)."""
+    contact); with ``patch``, each contact's transient patch (run/patch_contacts.py: the
+    closures of its trial step, told the step's end t at each refresh)."""
     static = all(p.is_static() for p in profiles)
     sides, offsets, n_contacts = table.side, table.offset, len(table.side)
     # the profile of each contact's wheelset (one for all unless the rail differs per wheelset)
@@ -227,7 +230,11 @@ def _step_cache(
 
     def closures(law, k: int):
         key = (id(law), -1 if loads is None else k)
-        if key not in scaled:
+        if patch is not None:
+            key = (id(law), k)
+            if key not in scaled:
+                scaled[key] = patch.kernel(law, k)
+        elif key not in scaled:
             scaled[key] = contact_kernel(law, transient, factors, k)
         return scaled[key]
 
@@ -240,6 +247,8 @@ def _step_cache(
 
     def refresh(t: float, x: float) -> None:
         stamp[0] = t
+        if patch is not None:
+            patch.begin(t)
         for j, torque in enumerate(motor_torques):
             torques[j] = torque(t)
         if not static:
@@ -273,6 +282,7 @@ def coupling_functions(
     hold_speed: float | None = None,
     creep: CreepRelaxation | None = None,
     loads: WheelLoads | None = None,
+    patch: PatchContacts | None = None,
 ):
     """The coupling's user functions for Exudyn and the cache's ``invalidate``.
 
@@ -282,7 +292,7 @@ def coupling_functions(
     vehicle speed of a load vehicle (then no vehicle coordinate); creep: the relaxation of
     transient creep (then one creep coordinate per contact, last), None for the steady law;
     loads: each contact's load (axle-load transfer), None for the static loads; profile: the
-    track's adhesion profile, or one per wheelset (the rail as each finds it).
+    track's adhesion profile, or one per wheelset; patch: the transient patch (the steady path).
 
     One set of functions for both contact forms: contact k's force and rates (F_x, F_V) come
     from the kernel (torsim/model/contact/kernel.py) at its own variable x_k — the slip velocity
@@ -292,21 +302,20 @@ def coupling_functions(
         vehicle row v:  +F    →  J[v][u] = −∂x/∂q_t[u] F_x,    J[v][v] = −Σ F_V + ∂F_res/∂V
 
     (each times f_qt; u = the coordinate x depends on: the wheel, ∂x/∂q_t = r; the creep
-    coordinate, ∂x/∂q_t = 1), with transient creep also the relaxation's rows (creep row c:
-    C (w − V_reg ξ)).
-    """
+    coordinate, ∂x/∂q_t = 1), with transient creep the relaxation's rows C (w − V_reg ξ) too."""
     profiles = [profile] if isinstance(profile, AdhesionProfile) else list(profile)
     transient = creep is not None
     r, r2 = radius, radius * radius
-    hold = hold_speed is not None
-    v0 = hold_speed or 0.0
+    hold, v0 = hold_speed is not None, hold_speed or 0.0
     sqrt = math.sqrt
     scale, vmin2 = (creep.scale, creep.v_min * creep.v_min) if creep is not None else (0.0, 0.0)
     size, rotors, iv, table = layout
     wheels, creeps = table.wheel, table.creep
     own = creeps if transient else wheels  # the coordinate whose velocity x_k depends on
     n_w, n_c = len(rotors), len(wheels)
-    cache, refresh, invalidate = _step_cache(profiles, table, motor_torques, transient, loads)
+    cache, refresh, invalidate = _step_cache(
+        profiles, table, motor_torques, transient, loads, patch
+    )
     stamp, torques, force_fns, rate_fns, c1s = cache
     last = [0.0] * n_c
 

@@ -26,6 +26,7 @@ if TYPE_CHECKING:  # for the annotations only
     from torsim.model.axle_loads import AxleLoads
     from torsim.model.wheelsets import Wheelsets
     from torsim.run.native.coupling import NativeCoupling
+    from torsim.run.patch_contacts import PatchContacts
 
 RUNAWAY_SLIP = 20.0  # [m/s] a wheel slipping faster than this has run away: the run failed
 START_OF_STEP = exu.ConfigurationType.StartOfStep
@@ -117,6 +118,8 @@ class _Model:
     wheel_loads: WheelLoads | None = None  # None: every contact at the laws' static load
     initial_loads: list = field(default_factory=list)  # Q per wheelset at t = 0 [N]
     vehicle_index: int = -1  # ODE2 index of the vehicle coordinate (-1: held speed)
+    patch: PatchContacts | None = None  # contact.model = "transient_patch": the patch states
+    contact_wheels: list = field(default_factory=list)  # each contact's wheel node (patch)
 
 
 def group_measurement(measurements: list[Measurement]) -> Measurement:
@@ -284,9 +287,29 @@ class _GateState(TypedDict):
     runaway: tuple[str, float, float] | None  # (wheel, time [s], slip [m/s]) of a run-away
 
 
-def _python_pre_step(state: _GateState, take_sample, t_s: float, tol: float, progress):
+def _patch_commit(model: _Model, radius: float, held_speed: float):
+    """``commit(t0)`` of the transient patch's states at the start t0 [s] of a new step (the
+    accepted end of the last: run/patch_contacts.py), from each contact's slip velocity
+    w = ω r − V [m/s] in Exudyn's start-of-step state; None without the patch."""
+    patch = model.patch
+    if patch is None:
+        return None
+    system: Any = model.mbs.systemData
+    wheels = [model.mbs.GetNodeODE2Index(node) for node in model.contact_wheels]
+    vehicle = model.vehicle_index
+
+    def commit(t0: float) -> None:
+        v = system.GetODE2Coordinates_t(START_OF_STEP, copy=False).tolist()
+        speed = held_speed if vehicle < 0 else v[vehicle]
+        patch.commit(t0, [v[i] * radius - speed for i in wheels], speed)
+
+    return commit
+
+
+def _python_pre_step(state: _GateState, take_sample, t_s: float, tol: float, progress, commit=None):
     """The Python preStep user function: the step bookkeeping of every step (the compiled gate,
-    torsim/native, does the same in C++) and ``take_sample`` at each sample t_k = k T_s."""
+    torsim/native, does the same in C++) and ``take_sample`` at each sample t_k = k T_s;
+    ``commit(t0)``, if given, at each step that starts after an accepted one (the patch)."""
     next_report = [0.1]
 
     def pre_step(mbs_, t):
@@ -297,6 +320,8 @@ def _python_pre_step(state: _GateState, take_sample, t_s: float, tol: float, pro
             state["reductions"] += 1
         else:
             state["t0"] = state["t_end"]
+            if commit is not None:
+                commit(state["t0"])
         state["t_end"] = t
         t0 = state["t0"]
         t_k = state["sample"] * t_s
@@ -374,7 +399,8 @@ class _ControlSampler:
             RUNAWAY_SLIP,
         )
         self.take_sample, self.progress = take_sample, progress
-        self.pre_step = _python_pre_step(state, take_sample, t_s, tol, progress)
+        commit = _patch_commit(model, r, sc.initial_speed)
+        self.pre_step = _python_pre_step(state, take_sample, t_s, tol, progress, commit)
 
     def _sample_function(self, sim: _Run, model: _Model, sensors, meas, update_loads):
         """``take_sample(t_k, t0) -> bool``: the controllers' sample at t_k [s] (read the

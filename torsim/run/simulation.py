@@ -57,6 +57,7 @@ as on torsional test rides. The tangential forces then act on the drive train on
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import exudyn as exu
 import exudyn.itemInterface as eii
@@ -76,11 +77,13 @@ from torsim.model.contact.laws import (
     require_transient,
 )
 from torsim.model.contact.patch import (
+    AdhesionCondition,
     contact_patch,
     load_condition,
     regularised_speed,
     resolve_condition,
 )
+from torsim.model.contact.patch_rail import PatchRail
 from torsim.model.drivetrain import add_drivetrain
 from torsim.model.resistance import resistance_coefficients
 from torsim.model.wheelsets import Wheelsets, vehicle_wheelsets
@@ -93,6 +96,7 @@ from torsim.run.coupling import (
     coupling_layout,
 )
 from torsim.run.native.coupling import NativeCoupling, compilable
+from torsim.run.patch_contacts import PatchContacts
 from torsim.run.result import COLUMNS_DOC, Result
 from torsim.run.sampler import (
     RUNAWAY_SLIP,
@@ -195,6 +199,13 @@ class Simulation(Columns):
         self.scaled_loads = self.axle_loads is not None or any(
             q != self.patch.load for q in self.wheelsets.loads
         )
+        if self.transient_patch and self.scaled_loads:
+            raise TorsimInputError(
+                "the transient patch runs at the wheel's static load (wheel.load) on every "
+                "contact: wheelsets at other loads and axle-load transfer are not modelled "
+                "with it; expected contact.model = 'law' for this vehicle",
+                key="contact.model",
+            )
         ratio = self.controller.sample_time / scenario.step_size
         if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
             raise TorsimInputError(
@@ -220,9 +231,10 @@ class Simulation(Columns):
         vehicle = self.vehicle
         self.patch = contact_patch(vehicle.wheel)
         self.contact_law = vehicle.contact.law if contact_law is None else contact_law
-        self.default_law = make_contact_law(
-            self.contact_law, self.patch, resolve_condition(vehicle.contact), vehicle.contact
-        )
+        # contact.model = "transient_patch": per rail condition the patch (PatchRail) in place
+        # of the law; its forces come from the patch's steps (run/patch_contacts.py)
+        self.transient_patch = vehicle.contact.model == "transient_patch"
+        self.default_law = self._rail(resolve_condition(vehicle.contact))
         self.creep = None  # the steady law; with transient creep its relaxation (coupling.py)
         if vehicle.contact.transient:
             require_transient(self.default_law, law_label(self.contact_law))
@@ -232,19 +244,23 @@ class Simulation(Columns):
     def _make_profiles(self) -> list[AdhesionProfile]:
         """The rail as each wheelset finds it: one profile, or one per wheelset where the
         wheelsets ahead have taken away part of the water (Spraying.rolled_over_recovery)."""
-        scenario, contact = self.scenario, self.vehicle.contact
+        scenario = self.scenario
         recovery = scenario.spraying.rolled_over_recovery if scenario.spraying else 0.0
         return [
             AdhesionProfile(
-                scenario,
-                self.default_law,
-                lambda name: make_contact_law(
-                    self.contact_law, self.patch, load_condition(name), contact
-                ),
-                rolled_over=j,
+                scenario, self.default_law, lambda name: self._rail(load_condition(name)), j
             )
             for j in range(self.wheelsets.count if recovery > 0.0 else 1)
         ]
+
+    def _rail(self, condition: AdhesionCondition):
+        """The contact law on the rail ``condition`` — or, with the transient patch, the patch
+        on it (model/contact/patch_rail.py)."""
+        contact = self.vehicle.contact
+        if self.transient_patch:
+            strips, elements = contact.patch_strips, contact.patch_elements
+            return PatchRail(self.patch, condition, strips, elements, contact.v_min)
+        return make_contact_law(self.contact_law, self.patch, condition, contact)
 
     @property
     def end_time(self) -> float:
@@ -370,6 +386,9 @@ class Simulation(Columns):
             mass += [self.creep.scale * self.creep.length] * len(model.creep_nodes)
         layout = coupling_layout(ws.offsets, bool(sc.hold_speed), self.creep is not None)
         hold = sc.initial_speed if sc.hold_speed else None
+        if self.transient_patch:
+            model.patch = self._patch_contacts(model)
+            model.contact_wheels = [coupled[i] for i in layout.contacts.wheel]
         if self._compiled_coupling():
             model.native = NativeCoupling(
                 veh.wheel.radius,
@@ -392,6 +411,7 @@ class Simulation(Columns):
                 hold,
                 self.creep,
                 model.wheel_loads,
+                model.patch,
             )
         model.mbs.AddObject(
             eii.ObjectGenericODE2(
@@ -402,10 +422,25 @@ class Simulation(Columns):
             )
         )
 
+    def _patch_contacts(self, model: _Model) -> PatchContacts:
+        """Every contact's transient patch at t = 0: the steady state of its wheelset's initial
+        slip on the rail where it stands (unstrained from standstill)."""
+        v0, r = self.scenario.initial_speed, self.vehicle.wheel.radius
+        states, forces = [], []
+        for j, omega0 in enumerate(model.omega0):
+            for rail, c1 in self._initial_laws(j):
+                state, force = rail.steady_state(omega0 * r - v0, v0, c1)
+                states.append(state)
+                forces.append(force)
+        return PatchContacts(states, forces)
+
     def _compiled_coupling(self) -> bool:
         """Whether this run takes the compiled coupling (torsim/native): asked for (``coupling``
         is "auto"), every law a built-in, the extension usable (said once if not) and free."""
-        if self.coupling == "python" or not native.use_compiled(compilable(self.profiles)):
+        # the compiled coupling has no transient patch: a run with it takes the Python coupling
+        if self.coupling == "python" or self.transient_patch:
+            return False
+        if not native.use_compiled(compilable(self.profiles)):
             return False
         self._claimed = native.claim()
         return self._claimed
@@ -471,7 +506,7 @@ class Simulation(Columns):
 
     def _metadata(self, model: _Model, sampler: _ControlSampler, wall: float) -> dict:
         veh, sc, h = self.vehicle, self.scenario, self.scenario.step_size
-        return {
+        meta: dict[str, Any] = {
             "torsim_version": torsim.__version__,
             "exudyn_version": exu.config.Version(),
             "vehicle_hash": veh.param_hash(),
@@ -502,6 +537,15 @@ class Simulation(Columns):
             "wall_time_s": wall,
             "units": COLUMNS_DOC,
         }
+        if model.patch is not None:  # the key only with the patch: older metadata unchanged
+            contact = self.vehicle.contact
+            meta["contact"] |= {
+                "model": contact.model,
+                "patch_grid": [contact.patch_strips, contact.patch_elements],
+                "patch_commits": model.patch.commits,
+                "patch_recomputed": model.patch.recomputed,
+            }
+        return meta
 
 
 def _describe(controller) -> dict | None:

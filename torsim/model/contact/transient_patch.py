@@ -315,13 +315,19 @@ class TransientPatch:
 
     def step(self, slip_velocity: float, speed: float, h: float, c1: float = 1.0) -> float:
         """Advance one accepted step h [s] at w, V [m/s]; the force F [N] at its end."""
-        if self.compiled:
-            self.force = self._native.step(
-                self.grid, self.state, self.law.condition, slip_velocity, speed, h, c1
-            )
-        else:
-            self.force = step_numpy(self.grid, self.state, self.law, slip_velocity, speed, h, c1)
+        self.force = self.advance(self.state, slip_velocity, speed, h, c1)
         return self.force
+
+    def advance(
+        self, state: PatchState, slip_velocity: float, speed: float, h: float, c1: float = 1.0
+    ) -> float:
+        """The step of :meth:`step` on ``state`` (any state of this grid, updated in place;
+        the coupling's trial steps and commits, torsim/run/patch_contacts.py); F [N]."""
+        if self.compiled:
+            return self._native.step(
+                self.grid, state, self.law.condition, slip_velocity, speed, h, c1
+            )
+        return step_numpy(self.grid, state, self.law, slip_velocity, speed, h, c1)
 
     def run(self, slip_velocity, speed, h: float, c1: float = 1.0) -> np.ndarray:
         """Forces [N] after each step of a slip-velocity (and speed) history [m/s], one value
