@@ -126,6 +126,12 @@ def test_patch_with_relaxation_is_one_clean_error():
     assert_clean_error(result, "br120.toml", "contact.model", "contact.transient = false")
 
 
+def test_stability_map_refuses_the_patch():
+    """No state matrix of the patch (docs/contact.md): a clean refusal, not the law's map."""
+    result = invoke("stability", "--set", "contact.model=transient_patch")
+    assert_clean_error(result, "contact.model", "expected contact.model = 'law'")
+
+
 def test_state_committed_once_per_accepted_step():
     """Every step evaluates the force several times (Newton, the Jacobian's differences) and
     commits once: after each accepted step but the last (no preStep follows it)."""

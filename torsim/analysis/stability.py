@@ -78,6 +78,7 @@ from scipy.optimize import linear_sum_assignment
 
 from torsim.config.parameters import Vehicle
 from torsim.config.scenario import WHEELS
+from torsim.errors import TorsimInputError
 from torsim.model import vehicle_modes as vm
 from torsim.model.contact.kernel import DIRECTLY_DRIVEN, SIDES, creep_rates, side_wheels
 from torsim.model.contact.laws import (
@@ -605,6 +606,14 @@ def vehicle_law(
     """The vehicle's contact law (``contact.law``, or ``contact_law``) on its rail
     (``contact.condition``, or ``condition`` with the vehicle's overrides); ``transient``: one
     that gives its force from a creepage state, else a clear refusal."""
+    if vehicle.contact.model == "transient_patch":  # no state matrix: docs/contact.md
+        raise TorsimInputError(
+            "the stability map linearises a contact law; the transient patch has no "
+            "linearisation in the state-matrix sense (its element states are not ODE states): "
+            "expected contact.model = 'law' (the patch's growth rate is fitted from a run, "
+            "benchmarks/patch_models.py)",
+            key="contact.model",
+        )
     choice = vehicle.contact.law if contact_law is None else contact_law
     law = make_contact_law(
         choice,

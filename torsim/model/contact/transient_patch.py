@@ -49,9 +49,9 @@ phases φ are internal to the patch and advanced once per *accepted* time step b
 :meth:`TransientPatch.step` (like a hysteresis state). They are not ODE states: 400 elements
 per wheel as ODE states would make the solver's Jacobian 400× larger for a quantity whose
 evolution over a step is known exactly (transport) or is a projection (the traction bound), and
-the sliding/sticking switch is not differentiable. The price: the force is explicit in the
-slip of the step (w is taken as constant over a step), so the step must resolve the patch's
-transit time 2a / V and the wheel–rail mode (docs/contact.md).
+the sliding/sticking switch is not differentiable. The price: w is taken as constant over a
+step, so the step must resolve the patch's transit time 2a / V; in a coupled run the step is
+implicit all the same (a trial step per force evaluation, torsim/run/patch_contacts.py).
 
 Compiled: :func:`~torsim.model.contact.compiled_patch.step` (``_patch.cpp`` beside this module)
 is the same step in C++; this module's :func:`step_numpy` is the fallback where the extension
