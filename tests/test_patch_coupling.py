@@ -179,3 +179,19 @@ def test_vehicle_hash_leaves_the_patch_keys_out_unless_the_patch_runs():
     patch = _vehicle()
     assert patch.model_dump(mode="json")["contact"]["patch_elements"] == 20
     assert patch.param_hash() != plain.param_hash()
+
+
+def test_four_wheelsets_each_carry_the_single_wheelset_patch():
+    """br120_loco without load transfer at a held speed: four identical wheelsets on one rail,
+    each its own patches (8 contacts in the table) — each wheelset's forces are the one
+    wheelset's of br120 (the same drive train, load and controller) through the drop."""
+    scenario = [("scenario.duration", 0.27), ("scenario.adhesion_drop", 0.7)]
+    loco = torsim.load_vehicle("br120_loco", [("layout.load_transfer.model", "off"), *GRID])
+    run = torsim.Simulation(loco, torsim.load_scenario("adhesion_step", scenario)).run()
+    single = torsim.Simulation(_vehicle(), torsim.load_scenario("adhesion_step", scenario)).run()
+    assert run.metadata["contact"]["patch_commits"] == run.metadata["solver"]["steps"] - 1
+    for j in range(1, 5):
+        for side in ("right", "left"):
+            np.testing.assert_allclose(
+                run.data[f"force_{side}.ws{j}"], single.data[f"force_{side}"], rtol=1e-6, atol=1e-3
+            )
