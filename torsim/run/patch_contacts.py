@@ -4,11 +4,14 @@ accepted step.
 
 Why implicit. Over a step h the patch's force answers to the slip velocity w of the step at
 once: every element in the patch takes up w τ (τ ≤ h its time in contact during the step), so
-∂F/∂w ≈ h Σ A/L in adhesion (A/L an element's cell area over the flexibility) — on the
-wheel a damper r² ∂F/∂w, as the steady law's r² k_creep/V. With the force of the last
-accepted step (explicit, one step late) that damper acts one step late, and a stiff damper
-one step late is unstable at h = 1e-4 s (docs/contact.md, "the coupled patch"). So the
-patch is a term of the step's own residual:
+∂F/∂w ≈ h Σ A/L in adhesion (A/L an element's cell area over the flexibility) — on the wheel
+the spring of the patch, seen through one step. With the force of the last accepted step
+(explicit, one step late, no Jacobian entry) the wheel-on-patch oscillation loses its damping
+at low speed: measured with such a variant (not kept) after a 70 % drop at 1 km/h and 50 %
+utilisation, the re-adhering wheel keeps a ~230 Hz swing of ±7 kN that this coupling damps out
+within 30 ms (at 20 km/h and at 97 % utilisation the two agree within 0.1–6 % of the drop's
+force fall; none blew up within 0.1 s — "unstable" would overstate it). So the patch is a term
+of the step's own residual:
 
 * the patch state S_n (element displacements and strip phases, ``PatchState``) is that of the
   last **accepted** step, ending at t_n;
@@ -30,10 +33,10 @@ patch is a term of the step's own residual:
   is committed twice (``commit`` acts only when the start advanced past the last commit).
 
 Alternatives weighed: the element states as ODE states (800 per wheel, a non-differentiable
-stick/slip switch inside the solver's Jacobian) or an explicit force with a step small enough
-for the damper (h ≲ 2 J/(r² ∂F/∂w): 1e-5 s and below near standstill) — both cost more than
-the trial, which is one patch step per force evaluation (~3 per step with modified Newton,
-plus 2 per Jacobian, renewed in ~10 % of the steps).
+stick/slip switch inside the solver's Jacobian), or the explicit force at a smaller step (the
+lost damping is that of one step's lag). The price of the trial: one patch step per force
+evaluation, ~3 per step with modified Newton (the Jacobian's differences add < 1 %), against
+one per step explicit (benchmarks/patch_cost.py).
 
 Where the coupling's functions see this: :meth:`PatchContacts.kernel` gives contact k the
 (force, rates) pair of the steady path of torsim/run/coupling.py — ``force(w, V, C1)`` and
