@@ -58,6 +58,12 @@ def timed(vehicle_set: list, options: dict, duration: float) -> dict:
     }
 
 
+def _relative(path: str) -> str:
+    """A profiled file's path inside the package (no path of the machine in the results)."""
+    parts = Path(path).parts
+    return "/".join(parts[parts.index("torsim") :]) if "torsim" in parts else Path(path).name
+
+
 def profile_patch(duration: float, top: int = 15) -> dict:
     """The patch run under cProfile: the ``top`` functions by own time, and the counters."""
     vehicle_set, options = SETUPS["patch"]
@@ -75,7 +81,7 @@ def profile_patch(duration: float, top: int = 15) -> dict:
         "profiled_total_s": total,
         "top_by_own_time": [
             {
-                "function": f"{path}:{line}({name})",
+                "function": f"{_relative(path)}:{line}({name})",
                 "calls": c[1],
                 "own_s": c[2],
                 "share": c[2] / total,
