@@ -49,9 +49,9 @@ phases φ are internal to the patch and advanced once per *accepted* time step b
 :meth:`TransientPatch.step` (like a hysteresis state). They are not ODE states: 400 elements
 per wheel as ODE states would make the solver's Jacobian 400× larger for a quantity whose
 evolution over a step is known exactly (transport) or is a projection (the traction bound), and
-the sliding/sticking switch is not differentiable. The price: the force is explicit in the
-slip of the step (w is taken as constant over a step), so the step must resolve the patch's
-transit time 2a / V and the wheel–rail mode (docs/contact.md).
+the sliding/sticking switch is not differentiable. The price: w is taken as constant over a
+step, so the step must resolve the patch's transit time 2a / V; in a coupled run the step is
+implicit all the same (a trial step per force evaluation, torsim/run/patch_contacts.py).
 
 Compiled: :func:`~torsim.model.contact.compiled_patch.step` (``_patch.cpp`` beside this module)
 is the same step in C++; this module's :func:`step_numpy` is the fallback where the extension
@@ -315,13 +315,19 @@ class TransientPatch:
 
     def step(self, slip_velocity: float, speed: float, h: float, c1: float = 1.0) -> float:
         """Advance one accepted step h [s] at w, V [m/s]; the force F [N] at its end."""
-        if self.compiled:
-            self.force = self._native.step(
-                self.grid, self.state, self.law.condition, slip_velocity, speed, h, c1
-            )
-        else:
-            self.force = step_numpy(self.grid, self.state, self.law, slip_velocity, speed, h, c1)
+        self.force = self.advance(self.state, slip_velocity, speed, h, c1)
         return self.force
+
+    def advance(
+        self, state: PatchState, slip_velocity: float, speed: float, h: float, c1: float = 1.0
+    ) -> float:
+        """The step of :meth:`step` on ``state`` (any state of this grid, updated in place;
+        the coupling's trial steps and commits, torsim/run/patch_contacts.py); F [N]."""
+        if self.compiled:
+            return self._native.step(
+                self.grid, state, self.law.condition, slip_velocity, speed, h, c1
+            )
+        return step_numpy(self.grid, state, self.law, slip_velocity, speed, h, c1)
 
     def run(self, slip_velocity, speed, h: float, c1: float = 1.0) -> np.ndarray:
         """Forces [N] after each step of a slip-velocity (and speed) history [m/s], one value
