@@ -610,8 +610,8 @@ def vehicle_law(
         raise TorsimInputError(
             "the stability map linearises a contact law; the transient patch has no "
             "linearisation in the state-matrix sense (its element states are not ODE states): "
-            "expected contact.model = 'law' (the patch's growth rate is fitted from a run, "
-            "benchmarks/patch_models.py)",
+            "expected contact.model = 'law' (the patch's growth rate of the wheelset mode comes "
+            "from its frequency response: torsim.analysis.response_growth, docs/stability.md)",
             key="contact.model",
         )
     choice = vehicle.contact.law if contact_law is None else contact_law
