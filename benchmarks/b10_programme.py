@@ -82,12 +82,12 @@ def ensure_compiled(tree: Tree) -> str:
     native, ours = _native_dir(tree.root), _native_dir(CURRENT_ROOT)
     if not list(native.glob("_coupling*.so")):
         package = native.relative_to(tree.root).as_posix()  # torsim/native or torsim/run/native
-        sources = (f"{package}/_coupling.cpp", "setup.py")
-        same = all(
-            (tree.root / f).exists()
-            and (tree.root / f).read_bytes() == (CURRENT_ROOT / f).read_bytes()
-            for f in sources
+        # the tree's sources beside this checkout's (each in its own layout's package)
+        sources = (
+            (native / "_coupling.cpp", ours / "_coupling.cpp"),
+            (tree.root / "setup.py", CURRENT_ROOT / "setup.py"),
         )
+        same = all(a.exists() and a.read_bytes() == b.read_bytes() for a, b in sources)
         built = list(ours.glob("_coupling*.so"))
         if same and built:
             shutil.copy2(built[0], native / built[0].name)
