@@ -67,7 +67,9 @@ _MEMORY_LIMIT: int | None = None
 
 
 def _query_columns(vehicle, scenario) -> dict:
-    """The run's columns that queries group by (speed [km/h], drop, train mass [t], …)."""
+    """The run's columns that queries group by (speed [km/h], drop, train mass [t], …);
+    ``simulated_s`` is the scenario's end time until the run is built (``run_case``: then the
+    time it integrates, ``Simulation.end_time``)."""
     return dict(
         speed_kmh=scenario.initial_speed_kmh,
         adhesion_drop=scenario.adhesion_drop,
@@ -95,7 +97,10 @@ def run_case(payload: dict) -> dict:
         vehicle = Vehicle.model_validate(payload["vehicle"])
         scenario = Scenario.model_validate(payload["scenario"])
         out.update(_query_columns(vehicle, scenario))
-        result = Simulation(vehicle, scenario).run()
+        simulation = Simulation(vehicle, scenario)
+        # what is integrated: a ride runs until its last wheelset has passed the water
+        out["simulated_s"] = simulation.end_time
+        result = simulation.run()
         if "summary" in payload["metrics"]:
             out["summary"] = result.summary()
         if "events" in payload["metrics"]:
