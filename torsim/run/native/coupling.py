@@ -94,6 +94,39 @@ def compilable(profile) -> bool:
     return all(law_spec(law) is not None for law in profile_laws(profile))
 
 
+def _tracks(profiles: list[AdhesionProfile], laws: list) -> list[tuple]:
+    """Per rail of each profile (right, left, in profile order): its section bounds [m], the
+    index in ``laws`` and the factor C1 of each section, its C1 steps' times [s] and factors."""
+    index = {id(law): i for i, law in enumerate(laws)}
+    return [
+        (
+            list(bounds),
+            [index[id(law)] for law, _ in items],
+            [float(f) for _, f in items],
+            list(times),
+            [float(f) for f in factors],
+        )
+        for p in profiles
+        for bounds, items, times, factors in p.wheels
+    ]
+
+
+def _contacts(layout: CouplingLayout, profiles: list[AdhesionProfile]) -> list[tuple]:
+    """Per contact of the flat table: wheel and creep coordinate, its rail's track index (its
+    wheelset's profile's rail where each wheelset has its own), offset [m] and wheelset."""
+    table, rails = layout.contacts, len(profiles[0].wheels)
+    return [
+        (
+            table.wheel[k],
+            table.creep[k],
+            (table.wheelset[k] if len(profiles) > 1 else 0) * rails + table.side[k],
+            float(table.offset[k]),
+            table.wheelset[k],
+        )
+        for k in range(len(table.wheel))
+    ]
+
+
 class NativeCoupling:
     """The compiled coupling of one run. ``functions`` are what the coupling object gets: the
     compiled force and Jacobian functions (pybind11 functions Exudyn calls directly) and
@@ -118,29 +151,7 @@ class NativeCoupling:
         self.ext = module()
         profiles = _profiles(profile)
         laws = profile_laws(profiles)
-        index = {id(law): i for i, law in enumerate(laws)}
-        tracks = [
-            (
-                list(bounds),
-                [index[id(law)] for law, _ in items],
-                [float(f) for _, f in items],
-                list(times),
-                [float(f) for f in factors],
-            )
-            for p in profiles
-            for bounds, items, times, factors in p.wheels
-        ]
-        table, rails = layout.contacts, len(profiles[0].wheels)
-        contacts = [
-            (
-                table.wheel[k],
-                table.creep[k],
-                (table.wheelset[k] if len(profiles) > 1 else 0) * rails + table.side[k],
-                float(table.offset[k]),
-                table.wheelset[k],
-            )
-            for k in range(len(table.wheel))
-        ]
+        tracks, contacts = _tracks(profiles, laws), _contacts(layout, profiles)
         self._args = (
             layout.size,
             layout.vehicle,
