@@ -289,7 +289,6 @@ def test_simulation_is_build_solve_collect_in_short_functions():
 # binds the compiled coupling's arrays once. Any other long function fails.
 LONG_FUNCTIONS_ALLOWED = {
     ("run/coupling.py", "coupling_functions"),
-    ("run/native/coupling.py", "__init__"),
 }
 
 
@@ -395,6 +394,8 @@ def test_simulation_failed_is_one_class_matched_by_class(monkeypatch):
 
     def failing(error):
         class Failing:
+            end_time = 0.01
+
             def __init__(self, *args, **kwargs):
                 pass
 
