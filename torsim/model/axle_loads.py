@@ -35,11 +35,12 @@ class AxleLoads:
         self.axles = vehicle.train.driven_axles
         self._drawbar = drawbar_pull
         self.count = wheelsets.count
-        # the per-sample path (``sample_loads``) in plain floats: the same values, and the same
-        # operations in the same order, as ``loads`` on numpy's arrays
+        # the per-sample path (``sample_loads``) in plain floats: the values of ``loads`` on
+        # numpy's arrays, the sums in an order of its own (its docstring)
         self._static = self.static.tolist()
         self._drawbar_gain = np.broadcast_to(self.drawbar_gain, self.static.shape).tolist()
         self._accel_gain = np.broadcast_to(self.accel_gain, self.static.shape).tolist()
+        self._rows = self.matrix.tolist()  # A's rows
         self._share = self.layout.mass / self.train_mass
         self._mass = self.layout.mass
         drawbar_pull(0.0, 0.0, self.layout, self.train_mass, 0.0)  # its mass check, once
@@ -62,24 +63,33 @@ class AxleLoads:
 
     def sample_loads(self, forces: list, acceleration: float, speed: float) -> list[float]:
         """:meth:`loads` at a controller sample from the coupling's ``forces`` per contact [N]
-        (two per wheelset, in the contact table's order), as a list — bit-identical to it.
+        (two per wheelset, in the contact table's order), as a list of floats.
 
-        Why not numpy throughout: on four-element arrays each numpy operation costs more than
-        the arithmetic; the per-sample Python work grows with N (issue 22). The sum and the
-        matrix product stay numpy's (its pairwise sum and BLAS round differently from a Python
-        sum); Q is summed element by element in :meth:`loads`' order, static + A F + b Z + c a
-        (IEEE operations on floats: the same as numpy's element-wise ones)."""
-        traction = np.array([forces[k] + forces[k + 1] for k in range(0, 2 * self.count, 2)])
-        total = float(traction.sum())
+        Why not numpy: on four-element arrays each numpy operation costs more than the
+        arithmetic; the per-sample Python work grows with N (issue 22). The order of the sums
+        is fixed here, so that the compiled sample (torsim/run/native/_coupling.cpp,
+        ``sample_loads``) repeats it bit for bit: Σ F left to right, as numpy sums four
+        elements; each row of A F as two interleaved partial sums (even and odd j, left to
+        right) added at the end, as the BLAS numpy ships with (OpenBLAS, two SIMD lanes)
+        computes a four-element row — :meth:`loads`' values to the last bit on that build
+        (tests/test_sample_loads.py), an order of torsim's own everywhere."""
+        traction = [forces[k] + forces[k + 1] for k in range(0, 2 * self.count, 2)]
+        total = 0.0
+        for f in traction:
+            total += f
         resistance = resistance_force(speed, *self.per_axle) * self.axles
         z = total - self._mass * acceleration - resistance * self._share
-        transfer = (self.matrix @ traction).tolist()
-        return [
-            s + af + b * z + c * acceleration
-            for s, af, b, c in zip(
-                self._static, transfer, self._drawbar_gain, self._accel_gain, strict=True
-            )
-        ]
+        out = []
+        for s, row, b, c in zip(
+            self._static, self._rows, self._drawbar_gain, self._accel_gain, strict=True
+        ):
+            even = odd = 0.0
+            for j in range(0, len(row), 2):
+                even += row[j] * traction[j]
+            for j in range(1, len(row), 2):
+                odd += row[j] * traction[j]
+            out.append(s + (even + odd) + b * z + c * acceleration)
+        return out
 
 
 def axle_loads(vehicle, scenario, wheelsets) -> AxleLoads | None:

@@ -18,6 +18,7 @@ from torsim.errors import SimulationFailed
 from torsim.model.contact.scaling import creepage_factor, load_factor
 from torsim.model.drivetrain import DriveTrainHandles
 from torsim.run.coupling import CouplingFunctions, WheelLoads
+from torsim.run.native.control import control_specs, load_spec, restore
 
 if TYPE_CHECKING:  # for the annotations only
     from torsim.config.parameters import Vehicle
@@ -199,6 +200,16 @@ def _load_update(sim: _Run, model: _Model, records: list):
     return update
 
 
+def _compiled_control(sim: _Run, model: _Model) -> tuple | None:
+    """``configure_control``'s arguments where every group's controller is a built-in and the
+    load balance is torsim's (torsim/run/native/control.py), else None."""
+    groups = control_specs(sim.controllers, sim.wheelsets.groups)
+    if groups is None or (sim.axle_loads is not None and model.wheel_loads is None):
+        return None
+    patch = sim._patch_loads() if sim.axle_loads is not None else [0.0]
+    return groups, load_spec(sim.axle_loads, patch[0])
+
+
 def _python_sample(model: _Model, sensors: list[_Sensors], meas: list[Measurement], r: float):
     """(read, set_values) of a controller sample with the Python coupling.
 
@@ -272,6 +283,34 @@ def _compiled_sample(model: _Model):
         )
 
     return read, ext.set_values
+
+
+def _compiled_control_sample(model: _Model, state: _GateState, tol: float, labels, off_rail):
+    """``take_sample`` of a run whose every controller is a built-in, in the compiled coupling
+    (torsim/run/native/control.py): the whole sample in one extension call
+    (``control_sample``), the records kept there until ``_ControlSampler.freeze``;
+    ``off_rail(Q per wheelset)`` raises for a wheel off the rail (``_load_update``'s
+    ``WheelLoads.set``)."""
+    assert model.native is not None
+    control, system = model.native.ext.control_sample, model.mbs.systemData
+    with_accel = model.wheel_loads is not None  # the load balance needs the acceleration
+
+    def take_sample(t_k: float, t0: float) -> bool:
+        lag = t0 - t_k if t0 - t_k > tol else 0.0
+        accel = None
+        if lag > 0.0 or with_accel:
+            accel = system.GetODE2Coordinates_tt(START_OF_STEP, copy=False)
+        velocities = system.GetODE2Coordinates_t(START_OF_STEP, copy=False)
+        out = control(t_k, lag, velocities, accel)
+        if out is None:
+            return True
+        if isinstance(out, list):  # Q per wheelset, one not > 0
+            off_rail(out)
+        j, side, slip = out  # stop: reported as a run-away by Simulation._solve
+        state["runaway"] = (f"{labels[j]}{SIDES[side]}", t0, slip)
+        return False
+
+    return take_sample
 
 
 class _GateState(TypedDict):
@@ -360,6 +399,9 @@ class _ControlSampler:
         }
         self._state, self.t_s = state, sim.controller.sample_time
         self.native, self._motors = model.native, model.motors
+        self._controllers = controllers
+        # the compiled controller sample's configuration (None: the Python sample)
+        self._control = _compiled_control(sim, model) if model.native is not None else None
         self.error: BaseException | None = None
         self._frozen: dict | None = None
         assert model.coupling is not None  # built by Simulation._add_coupling
@@ -389,6 +431,15 @@ class _ControlSampler:
             for g, members in enumerate(ws.groups)
         ]
         labels = [f"{ws.names[j]} " if not ws.single else "" for j in range(ws.count)]
+        if self._control is not None:
+            patch = sim._patch_loads()
+            loads = model.wheel_loads
+
+            def off_rail(q: list[float]) -> None:
+                assert loads is not None
+                loads.set(sim._per_contact(q), patch)
+
+            return _compiled_control_sample(model, state, tol, labels, off_rail)
         if model.native is None:
             read, set_values = _python_sample(model, sensors, meas, r)
         else:
@@ -443,6 +494,8 @@ class _ControlSampler:
             return
         ext = self.native.ext
         ext.configure_sensors(*self._sensor_config)
+        if self._control is not None:
+            ext.configure_control(*self._control)
         ext.configure_gate(self.t_s, self.tol, self.on_sample, self.progress)
         mbs.SetPreStepUserFunction(ext.gate_pre_step)
 
@@ -455,6 +508,11 @@ class _ControlSampler:
         """Keep the compiled gate's counts and give the Python PT2 motors the compiled PT2s'
         final state (before the extension is released)."""
         self._frozen = dict(self._gate())
+        if self._control is not None:
+            records, loads, states = self.native.ext.control_results()
+            self.records[:] = records  # arrays of rows, as columns.py reads the lists
+            self.load_records.extend(loads.tolist())
+            restore(self._controllers, states)
         if self.native is not None:
             for motor, (t0, m_set, c_cos, c_sin) in zip(
                 self._motors, self.native.ext.motor_states(), strict=True

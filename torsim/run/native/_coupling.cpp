@@ -635,6 +635,248 @@ void check_index(int i, int size, const char* what) {
     if (i < 0 || i >= size) throw std::invalid_argument(std::string(what) + " index out of range");
 }
 
+// The built-in controllers and the axle-load balance of a controller sample (sampler.py,
+// _compiled_control_sample): for a run whose every group has a built-in controller, the whole
+// sample — the sensors' rotor speeds, the wheel loads, each group's step, the PT2s' new set
+// values and the records — in one call, without Python. Each formula is the Python one with
+// the same operations in the same order: SchwartzSlipControl, SpeedHold and ConstantTorque
+// (control/slip.py), group_measurement (sampler.py: the group's fastest rotor),
+// AxleLoads.sample_loads (model/axle_loads.py) and resistance_force (model/resistance.py).
+enum ControllerKind { SCHWARTZ = 0, SPEED_HOLD = 1, CONSTANT_TORQUE = 2 };
+
+struct GroupController {
+    int kind = CONSTANT_TORQUE;
+    std::vector<int> members;  // its motors (wheelsets)
+    // SchwartzSlipControl's parameters (alpha, beta as its __init__ computes them)
+    double r = 0.0, k_p = 0.0, delta_a = 0.0, delta_m = 0.0, limit = 0.0, ts = 0.0;
+    double alpha = 0.0, beta = 0.0, accel_limit = 0.0;
+    // its state (branch and switches as floats: state() gives them so); SpeedHold's torque0,
+    // speed_set; ConstantTorque's torque
+    double branch = 1.0, switches = 0.0, speed_set = 0.0, accel = 0.0, accel_stored = 0.0;
+    double peak = 0.0, prev_speed = 0.0, smooth = 0.0, torque0 = 0.0, torque = 0.0;
+
+    int states() const { return kind == SCHWARTZ ? 5 : 0; }
+
+    double step(double speed) {
+        if (kind == SPEED_HOLD) return torque0 + k_p * (speed_set - speed);
+        if (kind == CONSTANT_TORQUE) return torque;
+        double a_meas = r * (speed - prev_speed) / ts;
+        accel += alpha * (a_meas - accel);
+        double lim = accel_limit;
+        accel = accel < -lim ? -lim : (accel > lim ? lim : accel);
+        double a_set = branch == 1.0 ? accel + delta_a : accel_stored - delta_a;
+        prev_speed = speed;
+        speed_set += a_set / r * ts;
+        double m_set = k_p * (speed_set - speed);
+        if (m_set > limit) {  // driver limit reached: no further speed increase released
+            m_set = limit;
+            speed_set = speed + m_set / k_p;
+        } else if (m_set < 0.0) {  // traction only: never wind below zero torque
+            m_set = 0.0;
+            speed_set = speed;
+        }
+        smooth += beta * (m_set - smooth);
+        double m_smooth = smooth;
+        if (branch == 1.0) {
+            if (m_smooth > peak) {
+                peak = m_smooth, accel_stored = accel;
+            } else if (m_smooth < peak - delta_m) {  // past the adhesion maximum
+                branch = 0.0, peak = m_smooth;
+                switches += 1.0;
+            }
+        } else {
+            if (m_smooth < peak) peak = m_smooth;
+            if (m_smooth > peak + delta_m || m_set == 0.0) {  // regained / no torque
+                branch = 1.0, peak = m_smooth;
+                switches += 1.0;
+            }
+        }
+        return m_set;
+    }
+};
+
+struct LoadBalance {  // AxleLoads.sample_loads' constants; on = false: no load transfer
+    bool on = false;
+    std::size_t n = 0;
+    std::vector<double> matrix, stat, drawbar_gain, accel_gain;  // A (n × n, row-major), ...
+    double f_roll = 0.0, c_air = 0.0, f_grade = 0.0, v_eps = 0.01, axles = 0.0;
+    double mass = 0.0, share = 0.0, q0 = 0.0;  // vehicle mass [kg], its share, Q_0 [N]
+};
+
+struct Control {
+    bool ready = false;
+    std::vector<GroupController> groups;
+    LoadBalance loads;
+    std::vector<std::vector<double>> records;  // per motor: rows (t_k, M_set, c_cos, c_sin, state)
+    std::vector<double> load_records;           // rows (t_k, Q per wheelset)
+    std::vector<double> values, loads_now;      // M_set per motor, Q per wheelset
+};
+
+Control K;
+
+// AxleLoads.sample_loads into K.loads_now from the coupling's last contact forces
+void sample_loads(double accel, double speed) {
+    const LoadBalance& L = K.loads;
+    std::vector<double> traction(L.n);
+    double total = 0.0;
+    for (std::size_t j = 0; j < L.n; ++j) {
+        traction[j] = C.last[2 * j] + C.last[2 * j + 1];
+        total += traction[j];
+    }
+    double res = (L.f_roll * std::tanh(speed / L.v_eps) + L.c_air * speed * std::abs(speed) +
+                  L.f_grade) * L.axles;
+    double z = total - L.mass * accel - res * L.share;
+    for (std::size_t i = 0; i < L.n; ++i) {  // A F: even and odd j apart, then added
+        double even = 0.0, odd = 0.0;
+        for (std::size_t j = 0; j < L.n; j += 2) even += L.matrix[i * L.n + j] * traction[j];
+        for (std::size_t j = 1; j < L.n; j += 2) odd += L.matrix[i * L.n + j] * traction[j];
+        K.loads_now[i] = L.stat[i] + (even + odd) + L.drawbar_gain[i] * z + L.accel_gain[i] * accel;
+    }
+}
+
+// control_sample(t_k, lag, v, a) -> None (go on), (wheelset, side, slip) of the first wheel
+// that ran away (the sample is taken and recorded, then the solve stops), or the list of Q
+// per wheelset [N] when one is not > 0 (a wheel off the rail: nothing set, WheelLoads.set
+// raises in Python, naming it)
+py::object control_sample(double t, double lag, py::array_t<double> v_arr, py::object a_obj) {
+    require_ready();
+    if (!K.ready) throw std::runtime_error("torsim.run.native: configure_control() first");
+    auto v = v_arr.unchecked<1>();
+    py::array_t<double> a_arr;
+    bool has_a = !a_obj.is_none();
+    if (has_a) a_arr = a_obj.cast<py::array_t<double>>();
+    if ((lag > 0.0 || K.loads.on) && !has_a) throw std::invalid_argument("accelerations needed");
+    std::size_t n = C.motors.size();
+    std::vector<double> rotor(n);
+    for (std::size_t j = 0; j < n; ++j) {
+        C.motors[j].sample(t);  // the PT2's state at t_k, for set_value
+        rotor[j] = v(S.ws[j].rotor);
+        if (lag > 0.0) rotor[j] -= lag * a_arr.at(S.ws[j].rotor);
+    }
+    double speed = S.vehicle < 0 ? S.v0 : v(S.vehicle);
+    double accel = has_a && S.vehicle >= 0 ? a_arr.at(S.vehicle) : 0.0;
+    py::object runaway = py::none();
+    for (std::size_t j = 0; j < n && runaway.is_none(); ++j) {
+        for (int side = 0; side < 2; ++side) {
+            double slip = v(S.ws[j].wheels[side]) * S.r - speed;
+            if (std::abs(slip) > S.runaway) {
+                runaway = py::make_tuple(j, side, slip);
+                break;
+            }
+        }
+    }
+    if (K.loads.on) {
+        sample_loads(accel, speed);
+        double q0 = K.loads.q0;
+        for (double qj : K.loads_now)
+            if (!(qj / q0 > 0.0)) return py::cast(K.loads_now);
+        for (Contact& ct : C.contacts) {
+            ct.lam = K.loads_now[ct.wheelset] / q0;
+            ct.kap = std::pow(ct.lam, third);
+        }
+        C.loaded = true;
+        K.load_records.push_back(t);
+        K.load_records.insert(K.load_records.end(), K.loads_now.begin(), K.loads_now.end());
+    }
+    for (GroupController& g : K.groups) {
+        int fastest = g.members[0];  // group_measurement: the first of the fastest rotors
+        for (int j : g.members)
+            if (rotor[j] > rotor[fastest]) fastest = j;
+        double m_set = g.step(rotor[fastest]);
+        for (int j : g.members) K.values[j] = m_set;
+    }
+    for (std::size_t j = 0; j < n; ++j) C.motors[j].set_value(t, K.values[j]);
+    C.stamp = NaN;  // the torques are recomputed at the next step
+    for (const GroupController& g : K.groups) {
+        double state[5] = {g.branch, g.speed_set, g.accel, g.peak, g.switches};
+        for (int j : g.members) {
+            const Motor& mo = C.motors[j];
+            std::vector<double>& rec = K.records[j];
+            rec.insert(rec.end(), {t, K.values[j], mo.c_cos, mo.c_sin});
+            rec.insert(rec.end(), state, state + g.states());
+        }
+    }
+    return runaway;
+}
+
+// configure_control(groups, loads): per group (kind, members, parameters, state) as
+// torsim/run/native/control.py builds them; loads: None or the load balance's constants
+void configure_control(const std::vector<py::tuple>& groups, py::object loads) {
+    require_ready();
+    Control k;
+    std::size_t n = C.motors.size();
+    std::vector<int> seen(n, 0);
+    for (const auto& gt : groups) {
+        GroupController g;
+        g.kind = gt[0].cast<int>();
+        g.members = gt[1].cast<std::vector<int>>();
+        auto p = gt[2].cast<std::vector<double>>();
+        if (g.members.empty()) throw std::invalid_argument("a group without motors");
+        for (int j : g.members) check_index(j, static_cast<int>(n), "motor"), ++seen[j];
+        if (g.kind == SCHWARTZ) {
+            if (p.size() != 16) throw std::invalid_argument("Schwartz: 16 numbers");
+            g.r = p[0], g.k_p = p[1], g.delta_a = p[2], g.delta_m = p[3], g.limit = p[4];
+            g.ts = p[5], g.alpha = p[6], g.beta = p[7], g.accel_limit = p[8];
+            g.branch = p[9], g.speed_set = p[10], g.accel = p[11], g.accel_stored = p[12];
+            g.peak = p[13], g.prev_speed = p[14], g.smooth = p[15];
+        } else if (g.kind == SPEED_HOLD) {
+            if (p.size() != 3) throw std::invalid_argument("speed hold: 3 numbers");
+            g.k_p = p[0], g.torque0 = p[1], g.speed_set = p[2];
+        } else if (g.kind == CONSTANT_TORQUE) {
+            if (p.size() != 1) throw std::invalid_argument("constant torque: 1 number");
+            g.torque = p[0];
+        } else {
+            throw std::invalid_argument("unknown controller kind");
+        }
+        k.groups.push_back(g);
+    }
+    if (std::any_of(seen.begin(), seen.end(), [](int c) { return c != 1; }))
+        throw std::invalid_argument("every motor in exactly one group");
+    if (!loads.is_none()) {
+        py::tuple lt = loads.cast<py::tuple>();
+        LoadBalance& L = k.loads;
+        L.on = true, L.n = n;
+        L.matrix = lt[0].cast<std::vector<double>>();
+        L.stat = lt[1].cast<std::vector<double>>();
+        L.drawbar_gain = lt[2].cast<std::vector<double>>();
+        L.accel_gain = lt[3].cast<std::vector<double>>();
+        auto c = lt[4].cast<std::vector<double>>();
+        if (L.matrix.size() != n * n || L.stat.size() != n || L.drawbar_gain.size() != n ||
+            L.accel_gain.size() != n || c.size() != 8 || C.contacts.size() != 2 * n)
+            throw std::invalid_argument("load balance: sizes do not fit the coupling");
+        L.f_roll = c[0], L.c_air = c[1], L.f_grade = c[2], L.v_eps = c[3], L.axles = c[4];
+        L.mass = c[5], L.share = c[6], L.q0 = c[7];
+    }
+    k.records.assign(n, {});
+    k.values.assign(n, 0.0);
+    k.loads_now.assign(n, 0.0);
+    k.ready = true;
+    K = std::move(k);
+}
+
+// the records as numpy arrays (rows), and each group's state (for its Python controller)
+py::tuple control_results() {
+    if (!K.ready) throw std::runtime_error("torsim.run.native: configure_control() first");
+    auto rows = [](const std::vector<double>& flat, std::size_t width) {
+        py::array_t<double> out({static_cast<py::ssize_t>(flat.size() / width),
+                                 static_cast<py::ssize_t>(width)});
+        std::copy(flat.begin(), flat.end(), out.mutable_data());
+        return out;
+    };
+    py::list records, states;
+    for (std::size_t j = 0; j < K.records.size(); ++j) {
+        std::size_t width = 4;
+        for (const GroupController& g : K.groups)
+            for (int m : g.members)
+                if (m == static_cast<int>(j)) width += g.states();
+        records.append(rows(K.records[j], width));
+    }
+    for (const GroupController& g : K.groups)
+        states.append(py::make_tuple(g.branch, g.speed_set, g.accel, g.accel_stored, g.peak,
+                                     g.prev_speed, g.smooth, g.switches));
+    return py::make_tuple(records, rows(K.load_records, K.loads.n + 1), states);
+}
+
 // configure(...): the whole coupling of one run (torsim/run/native/coupling.py builds the arguments)
 void configure(int size, int vehicle, double hold_speed, double radius, py::tuple res,
                double v_eps, py::object creep, const std::vector<py::dict>& laws,
@@ -725,10 +967,14 @@ PYBIND11_MODULE(_coupling, m) {
 
     m.def("configure", &configure);
     m.def("configure_sensors", &configure_sensors);
+    m.def("configure_control", &configure_control);
+    m.def("control_sample", &control_sample);
+    m.def("control_results", &control_results);
     m.def("measure", &measure);
     m.def("release", [] {
         C = Coupling();
         S = Sensors();
+        K = Control();
         G.on_sample = py::none();
         G.on_progress = py::none();
         G.ready = false;
