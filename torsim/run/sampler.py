@@ -508,7 +508,7 @@ class _ControlSampler:
         """Keep the compiled gate's counts and give the Python PT2 motors the compiled PT2s'
         final state (before the extension is released)."""
         self._frozen = dict(self._gate())
-        if self._control is not None:
+        if self.native is not None and self._control is not None:
             records, loads, states = self.native.ext.control_results()
             self.records[:] = records  # arrays of rows, as columns.py reads the lists
             self.load_records.extend(loads.tolist())
