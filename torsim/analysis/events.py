@@ -56,6 +56,7 @@ Definitions (article Section 4, Figs. 13–15; Vogel: article eq. 1 and Section 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass
 
@@ -709,12 +710,21 @@ def band_envelope(t, x, frequency: float, order: int = 2) -> np.ndarray:
 
     t, x = np.asarray(t, float), np.asarray(x, float)
     nyquist = 0.5 / float(np.median(np.diff(t)))
-    band = [0.8 * frequency / nyquist, 1.2 * frequency / nyquist]
-    # second-order sections: a narrow band at 1 % of the sample rate in one transfer function
-    # of order 8 loses its precision (measured: a 4th-order band envelope of a clean swing-up
-    # then beats by ±50 %)
-    sos = signal.butter(order, band, btype="band", output="sos")
+    # a copy for each call: scipy's filter wants a writeable array, the cached one is shared
+    sos = _band_pass(order, 0.8 * frequency / nyquist, 1.2 * frequency / nyquist).copy()
     return np.abs(signal.hilbert(signal.sosfiltfilt(sos, x - np.mean(x))))
+
+
+@functools.lru_cache(maxsize=64)
+def _band_pass(order: int, low: float, high: float) -> np.ndarray:
+    """The Butterworth band-pass of ``order`` between ``low`` and ``high`` (fractions of the
+    Nyquist frequency) as second-order sections, designed once per band: a ride's events of
+    one wheelset share its mode's band (2 ms a design). Second-order sections: a narrow band
+    at 1 % of the sample rate in one transfer function of order 8 loses its precision
+    (measured: a 4th-order band envelope of a clean swing-up then beats by ±50 %)."""
+    from scipy import signal
+
+    return signal.butter(order, [low, high], btype="band", output="sos")
 
 
 def _wheelset_frequency(modal, drivetrain) -> float:
