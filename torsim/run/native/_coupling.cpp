@@ -35,7 +35,9 @@
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <initializer_list>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace py = pybind11;
@@ -591,35 +593,32 @@ py::object probe_jacobian(const MainSystem&, double, int, std::vector<double>,
     return out;
 }
 
+// a law's parameters from its dict (torsim/run/native/coupling.py, law_spec): each member
+// read under its key, numbers and coefficient arrays alike
+template <typename T>
+void read(const py::dict& d, Law& L, std::initializer_list<std::pair<const char*, T Law::*>> keys) {
+    for (const auto& [key, member] : keys) L.*member = d[key].template cast<T>();
+}
+
 Law make_law(const py::dict& d) {
     Law L;
     std::string kind = d["kind"].cast<std::string>();
     L.vmin2 = d["vmin2"].cast<double>();
     if (kind == "polach") {
         L.kind = POLACH;
-        L.mu0 = d["mu0"].cast<double>();
-        L.ka = d["ka"].cast<double>();
-        L.ks = d["ks"].cast<double>();
-        L.a_inf = d["a_inf"].cast<double>();
-        L.one_minus_a = d["one_minus_a"].cast<double>();
-        L.b = d["b"].cast<double>();
-        L.eps_coef = d["eps_coef"].cast<double>();
-        L.k = d["k"].cast<double>();
+        read<double>(d, L, {{"mu0", &Law::mu0}, {"ka", &Law::ka}, {"ks", &Law::ks},
+                            {"a_inf", &Law::a_inf}, {"one_minus_a", &Law::one_minus_a},
+                            {"b", &Law::b}, {"eps_coef", &Law::eps_coef}, {"k", &Law::k}});
     } else if (kind == "kalker") {
         L.kind = KALKER;
-        L.stiffness = d["stiffness"].cast<double>();
+        read<double>(d, L, {{"stiffness", &Law::stiffness}});
     } else if (kind == "fastsim") {
         L.kind = FASTSIM;
-        L.stiffness = d["stiffness"].cast<double>();
-        L.c0 = d["c0"].cast<std::vector<double>>();
-        L.c1 = d["c1"].cast<std::vector<double>>();
-        L.c2 = d["c2"].cast<std::vector<double>>();
-        L.c3 = d["c3"].cast<std::vector<double>>();
-        L.du = d["du"].cast<double>();
-        L.inv_du = d["inv_du"].cast<double>();
-        L.u_sat = d["u_sat"].cast<double>();
-        L.phi_sat = d["phi_sat"].cast<double>();
-        L.mu0q = d["mu0q"].cast<double>();
+        read<double>(d, L, {{"stiffness", &Law::stiffness}, {"du", &Law::du},
+                            {"inv_du", &Law::inv_du}, {"u_sat", &Law::u_sat},
+                            {"phi_sat", &Law::phi_sat}, {"mu0q", &Law::mu0q}});
+        read<std::vector<double>>(
+            d, L, {{"c0", &Law::c0}, {"c1", &Law::c1}, {"c2", &Law::c2}, {"c3", &Law::c3}});
         L.last = d["last"].cast<long>();
         std::size_t n = L.c0.size();
         if (n == 0 || L.c1.size() != n || L.c2.size() != n || L.c3.size() != n ||
