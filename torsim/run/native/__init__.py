@@ -46,6 +46,7 @@ REQUIRED = (
     "measure",
     "set_values",
     "set_wheelset_loads",
+    "control_sample",
 )
 
 _status: tuple[bool, str] | None = None
