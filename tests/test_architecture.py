@@ -286,13 +286,10 @@ def test_simulation_is_build_solve_collect_in_short_functions():
     assert {"_build", "_solve", "_collect"} <= calls
 
 
-# The two functions over the limit, by name: coupling_functions builds the per-step user
-# functions (called ~10^5 times a run) as closures over one scope, so that the hot loops read
-# locals, not attributes — split, they would pay that per call; native/coupling's __init__
-# binds the compiled coupling's arrays once. Any other long function fails.
-LONG_FUNCTIONS_ALLOWED = {
-    ("run/coupling.py", "coupling_functions"),
-}
+# Functions allowed over the limit, by name: none. (The coupling's per-step user functions are
+# closures built by factories — run/coupling.py — so that their hot loops read closure cells,
+# not attributes; the factories keep each closure's scope, not one long function.)
+LONG_FUNCTIONS_ALLOWED: set[tuple[str, str]] = set()
 
 
 def test_no_function_in_run_or_model_over_60_lines():

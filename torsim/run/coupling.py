@@ -304,30 +304,52 @@ def coupling_functions(
     (each times f_qt; u = the coordinate x depends on: the wheel, ∂x/∂q_t = r; the creep
     coordinate, ∂x/∂q_t = 1), with transient creep the relaxation's rows C (w − V_reg ξ) too."""
     profiles = [profile] if isinstance(profile, AdhesionProfile) else list(profile)
-    transient = creep is not None
-    r, r2 = radius, radius * radius
     hold, v0 = hold_speed is not None, hold_speed or 0.0
-    sqrt = math.sqrt
-    scale, vmin2 = (creep.scale, creep.v_min * creep.v_min) if creep is not None else (0.0, 0.0)
     size, rotors, iv, table = layout
-    wheels, creeps = table.wheel, table.creep
-    own = creeps if transient else wheels  # the coordinate whose velocity x_k depends on
-    n_w, n_c = len(rotors), len(wheels)
+    n_w = len(rotors)
     cache, refresh, invalidate = _step_cache(
-        profiles, table, motor_torques, transient, loads, patch
+        profiles, table, motor_torques, creep is not None, loads, patch
     )
-    stamp, torques, force_fns, rate_fns, c1s = cache
-    last = [0.0] * n_c
+    stamp, torques, force_fns, _, c1s = cache
+    last = [0.0] * len(table.wheel)
+    contacts = _contacts_function(table, radius, creep, force_fns, c1s, last)
+    jacobian = _jacobian_function(layout, radius, hold_speed, creep, resistance, cache, refresh)
 
-    def steady_contacts(q_t, speed, out) -> float:
-        total = 0.0
-        for k in range(n_c):
-            i = wheels[k]
-            f = force_fns[k](q_t[i] * r - speed, speed, c1s[k])
-            out[i] = -f * r
-            last[k] = f
-            total += f
-        return total
+    def forces(mbs, t, item, q, q_t):
+        speed = v0 if hold else q_t[iv]
+        if t != stamp[0]:
+            refresh(t, v0 * t if hold else q[iv])
+        out = [0.0] * size
+        for j in range(n_w):
+            out[rotors[j]] = torques[j]
+        total = contacts(q_t, speed, out)
+        if not hold:
+            out[iv] = total - _resistance(resistance, speed)
+        return out
+
+    return CouplingFunctions(forces, jacobian, invalidate, last)
+
+
+def _contacts_function(table: ContactTable, r: float, creep, force_fns, c1s, last) -> Callable:
+    """The contacts' part of the generalised forces, ``contacts(q_t, speed, out) -> ΣF``: each
+    wheel's −F r (and with transient creep each creep row's C (w − V_reg ξ)) written into
+    ``out``, each F into ``last``; the force closures and C1 of the step cache. Its own
+    function so that each of the two loops reads alone; the closures are the same."""
+    wheels, creeps, n_c = table.wheel, table.creep, len(table.wheel)
+    if creep is None:
+
+        def steady_contacts(q_t, speed, out) -> float:
+            total = 0.0
+            for k in range(n_c):
+                i = wheels[k]
+                f = force_fns[k](q_t[i] * r - speed, speed, c1s[k])
+                out[i] = -f * r
+                last[k] = f
+                total += f
+            return total
+
+        return steady_contacts
+    sqrt, scale, vmin2 = math.sqrt, creep.scale, creep.v_min * creep.v_min
 
     def transient_contacts(q_t, speed, out) -> float:
         v_reg = sqrt(speed * speed + vmin2)
@@ -343,19 +365,22 @@ def coupling_functions(
             total += f
         return total
 
-    contacts = transient_contacts if transient else steady_contacts
+    return transient_contacts
 
-    def forces(mbs, t, item, q, q_t):
-        speed = v0 if hold else q_t[iv]
-        if t != stamp[0]:
-            refresh(t, v0 * t if hold else q[iv])
-        out = [0.0] * size
-        for j in range(n_w):
-            out[rotors[j]] = torques[j]
-        total = contacts(q_t, speed, out)
-        if not hold:
-            out[iv] = total - _resistance(resistance, speed)
-        return out
+
+def _jacobian_function(
+    layout: CouplingLayout, r: float, hold_speed, creep, resistance, cache, refresh
+) -> Callable:
+    """The coupling's ``jacobianUserFunction`` (``coupling_functions``' docstring: the entries
+    per contact), on the step cache's rate closures and C1."""
+    size, _, iv, table = layout
+    wheels, creeps = table.wheel, table.creep
+    transient = creep is not None
+    own = creeps if transient else wheels  # the coordinate whose velocity x_k depends on
+    r2, n_c = r * r, len(wheels)
+    hold, v0 = hold_speed is not None, hold_speed or 0.0
+    scale, vmin2 = (creep.scale, creep.v_min * creep.v_min) if creep is not None else (0.0, 0.0)
+    stamp, _, _, rate_fns, c1s = cache
 
     def jacobian(mbs, t, item, q, q_t, f_q, f_qt):
         speed = v0 if hold else q_t[iv]
@@ -382,7 +407,7 @@ def coupling_functions(
             jac[iv][iv] = -f_qt * (dsum - _resistance_slope(resistance, speed))
         return jac
 
-    return CouplingFunctions(forces, jacobian, invalidate, last)
+    return jacobian
 
 
 def _relaxation_rows(jac, q_t, speed, kv, r, vmin2, wheels, creeps, iv) -> None:
