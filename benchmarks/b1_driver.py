@@ -11,9 +11,7 @@ import sys
 import time
 
 import torsim
-from torsim.config.parameters import load_vehicle
-from torsim.config.scenario import load_scenario
-from torsim.run.simulation import Simulation
+from torsim import Simulation, load_scenario, load_vehicle  # the public names: in every tree
 
 
 def main() -> None:

@@ -561,7 +561,11 @@ def main(argv: list[str] | None = None) -> None:
     with contextlib.ExitStack() as stack:
         trees = [current_tree()]
         if wants_baseline:
-            trees.append(stack.enter_context(baseline_tree(args.baseline)))
+            base = stack.enter_context(baseline_tree(args.baseline))
+            if (b10_programme._native_dir(base.root) / "_coupling.cpp").exists():
+                # a baseline with a compiled coupling runs it (a bare checkout has no build)
+                results["baseline_coupling"] = b10_programme.ensure_compiled(base)
+            trees.append(base)
         results["trees"] = {t.label: t.check_import() for t in trees}
         print("trees:", json.dumps(results["trees"]), flush=True)
         for name in args.selected:

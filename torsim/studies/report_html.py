@@ -566,12 +566,13 @@ def _models_side_by_side(numbers: dict) -> str:
     for m in models:
         header += [f"{m}: {rr:g}-ride level [kNm]", f"{m}: largest [kNm]"]
     return (
-        "<h3>The contact model as an axis: steady law and transient creep side by side</h3>"
+        "<h3>The contact model as an axis: the models side by side</h3>"
         + _table(header, rows)
         + "<p class='note'>Same rides, same draws. The first maximum after a change agrees "
-        "between the models; the swing-up that sets the maxima depends on the contact patch's "
-        "relaxation (σ/V against the 50 Hz mode), strongest at low speed — docs/max_torque.md."
-        "</p>"
+        "between the models; the swing-up that sets the maxima depends on the contact's "
+        "dynamics: the relaxation's one lag (σ/V against the 50 Hz mode) damps it at low "
+        "speed, the transient patch has no lag on the falling branch and swings up as the "
+        "steady law — docs/max_torque.md.</p>"
     )
 
 
