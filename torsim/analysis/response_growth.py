@@ -34,7 +34,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from torsim.analysis.stability import OperatingPoint, operating_point, state_index, state_matrix
+from torsim.analysis.stability import (
+    OperatingPoint,
+    _mac,
+    operating_point,
+    state_index,
+    state_matrix,
+)
 from torsim.config.parameters import Vehicle
 from torsim.model import vehicle_modes as vm
 from torsim.model.contact.kernel import SIDES, creep_rates
@@ -58,12 +64,6 @@ class ModeGrowth:
     growth_rate: float  # Re λ [1/s] (> 0: the mode grows, the swing-up)
     damping_ratio: float  # −Re λ / |λ| [-]
     iterations: int  # of the fixed point on Im λ
-
-
-def _angle_mac(vector: np.ndarray, shape: np.ndarray, n: int) -> float:
-    u = vector[:n]
-    num = abs(np.vdot(u, shape)) ** 2
-    return float(num / (np.vdot(u, u).real * np.vdot(shape, shape).real))
 
 
 def _wheelset_shapes(vehicle: Vehicle) -> list[np.ndarray]:
@@ -99,7 +99,7 @@ def wheelset_mode_growth(
     values, vectors = np.linalg.eig(a0)
     shape = _wheelset_shapes(vehicle)[wheelset]
     upper = [m for m in range(len(values)) if values[m].imag > 0]
-    lam = values[max(upper, key=lambda m: _angle_mac(vectors[:, m], shape, n))]
+    lam = values[max(upper, key=lambda m: _mac(vectors[:n, m], shape))]  # by the angles' shape
     iterations = 0
     while iterations < ITERATIONS:
         iterations += 1
